@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fleetctl.sim.ports import free_base_port
+from fleetctl.sim.emulate.ports import free_base_port
 
 __all__ = [
     "ProcSample",

@@ -8,11 +8,11 @@ and sensors are stepped outside the timed region; inside it, per tick, exactly w
 loop computes from one snapshot in mode track (``mission.py`` ``_gather`` and the laws):
 
 - ``ranging``: the UWB innovation gate over the N x (N+1) streams, freshness, pair fusion
-  (``fleetctl/ranging.py``);
+  (``fleetctl/estimation/ranging.py``);
 - ``gnss``: the N x N GNSS distance matrix (``control/geometry.py``);
 - ``laws``: ``control_step`` (swarm, tracking, yaw, limits, separation guard; ``control/step.py``);
 - ``localize``: anchors to local NED and ``estimate_target`` (multilateration with outlier gating,
-  Kalman filter; ``fleetctl/localization.py``).
+  Kalman filter; ``fleetctl/estimation/localization.py``).
 
 The commands are fed back to the World, so the states are those of a flight. Times are
 ``time.perf_counter`` around each part; the total is the sum, tick by tick.
@@ -31,11 +31,11 @@ from bench.common import Section, fmt, markdown_table, percentile, text_curve
 from fleetctl.config import default_config
 from fleetctl.control.geometry import gnss_distance_matrix_m
 from fleetctl.control.step import FleetState, Goal, LawState, control_step
-from fleetctl.drivers.base import FlightMode
+from fleetctl.estimation.localization import LocalizerParams, LocalizerState, estimate_target
+from fleetctl.estimation.ranging import RangeGate, fused_pair_ranges
 from fleetctl.geo import LocalFrame
-from fleetctl.localization import LocalizerParams, LocalizerState, estimate_target
-from fleetctl.ranging import RangeGate, fused_pair_ranges
 from fleetctl.sim.fleet import build_sim_fleet
+from fleetctl.vehicle import FlightMode
 
 SIZES = (4, 16, 64, 256)
 PARTS = ("ranging", "gnss", "laws", "localize")

@@ -4,7 +4,7 @@ process of their own, recording when every velocity setpoint arrived and what it
     python -m bench.emulator_proc --vehicles N --base-port P --out arrivals.npz [--seed 1]
                                   [--sensors FLEET_TOML]
 
-Runs :class:`fleetctl.sim.emulator.Emulator` (the same World and MAVLink vehicles as ``fleetctl
+Runs :class:`fleetctl.sim.emulate.emulator.Emulator` (the same World and MAVLink vehicles as ``fleetctl
 emulate``; start ``square``, scenario ``hover``). Without ``--sensors`` as ``fleetctl emulate
 --no-sensors``: lasers come from PX4's DISTANCE_SENSOR (``laser = "mavlink"``), no UWB. With
 ``--sensors`` also the lasers and UWB modules on TCP loopback (``SensorEmulator``, ports the OS
@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fleetctl.sim.emulator import Emulator
-from fleetctl.sim.sensor_emulator import SensorEmulator
+from fleetctl.sim.emulate.emulator import Emulator
+from fleetctl.sim.emulate.sensor_emulator import SensorEmulator
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -41,7 +41,7 @@ from bench.arrivals import SetpointStats, setpoint_stats
 from bench.common import Section, fmt, free_udp_base_port, markdown_table, percentile, thread_cpu, thread_cpu_by_name
 from bench.procs import Started, emulator, started, stop, wait_for_line
 from fleetctl.flightlog import read_flight_log
-from fleetctl.sim.emulator import emulated_fleet_toml
+from fleetctl.sim.emulate.emulator import emulated_fleet_toml
 
 SIZES = (4, 8, 16, 32, 64)
 SENSOR_SIZES = (4, 8, 16, 32)  # flown again with the sensor emulator: UWB ranges, so no GNSS fallback

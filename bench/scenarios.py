@@ -4,7 +4,7 @@
 
 Flies every scenario (hover, line, broken, random, circle) from every start (square, line, far)
 with one fixed seed (``hover`` in mode hover, the others in mode track), computes each flight's
-numbers with ``fleetctl report``'s engine (:func:`fleetctl.report.analyze`), prints the table and
+numbers with ``fleetctl report``'s engine (:func:`fleetctl.analysis.report.analyze`), prints the table and
 writes it to ``<out>/results.md`` beside what the thesis reports for the case, with the figures of
 the ``square`` run of each scenario under ``<out>/figures/``. About a minute on a laptop.
 """
@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
+from fleetctl.analysis.report import FlightReport, analyze
 from fleetctl.config import default_config
 from fleetctl.control.step import Goal
+from fleetctl.flight.mission import Mission
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
-from fleetctl.mission import Mission
-from fleetctl.report import FlightReport, analyze
 from fleetctl.sim.fleet import build_sim_fleet
 from fleetctl.sim.scenarios import SCENARIOS, STARTS
 
@@ -169,7 +169,7 @@ closest any pair came over the whole flight (climb included) and when; alt err m
 and RMS, max after the first 15 s of the mission (as `fleetctl report` prints it), max after the
 first {APPROACH_S:g} s, the mission time from which it stays below 1 m, final; heading mean = steady mean |heading -
 direction of v_track| when |v_track| >= v_th; loc = the target localization error (the estimate of
-`fleetctl/localization.py` against the truth) after the first 20 s of the mission: p95, max, and the
+`fleetctl/estimation/localization.py` against the truth) after the first 20 s of the mission: p95, max, and the
 share of ticks within 0.5 m (a tick without an estimate counts as a miss), from the
 `target_estimate` the mission logged each tick; late = how late the tick started against its
 schedule (lockstep: 0); missed = ticks skipped to keep the schedule. Positions are the simulator's truth.
@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=Path("docs"), help="writes OUT/results.md and OUT/figures/")
     args = parser.parse_args(argv)
-    from fleetctl.figures import write_figures
+    from fleetctl.analysis.figures import write_figures
 
     out: Path = args.out
     fig_dir = out / "figures"

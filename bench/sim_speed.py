@@ -27,11 +27,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from bench.common import Section, fmt, machine, markdown_table
+from fleetctl.analysis.metrics import summarize
 from fleetctl.config import FleetConfig, default_config
 from fleetctl.control.step import Goal
+from fleetctl.flight.mission import Mission
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
-from fleetctl.metrics import summarize
-from fleetctl.mission import Mission
 from fleetctl.sim.fleet import build_sim_fleet
 
 HELD_LIMIT_S = 10.0  # as the CLI: a flight held by a failsafe ends after this long

@@ -28,8 +28,8 @@ from fleetctl import __version__
 from fleetctl.config import ConfigError, FleetConfig, default_config, load_config
 from fleetctl.control.goto import distance_to_goal_m
 from fleetctl.control.step import Goal
+from fleetctl.flight.run import fly_real, fly_sim
 from fleetctl.flightlog import FlightLogError
-from fleetctl.flights import fly_real, fly_sim
 
 __all__ = ["app", "main"]
 
@@ -183,7 +183,7 @@ def preflight(
     as_json: Annotated[bool, typer.Option("--json", help="JSON instead of a table.")] = False,
 ) -> int:
     """Is every vehicle and sensor ready? A table (or JSON); exit 0 when nothing failed, 1 otherwise."""
-    from fleetctl.preflight import MODES, run_preflight_command
+    from fleetctl.preflight.runner import MODES, run_preflight_command
 
     if mode not in MODES:
         raise ConfigError(f"--mode: expected one of {', '.join(MODES)}, got {mode!r}")
@@ -202,7 +202,7 @@ def report(
     csv: Annotated[bool, typer.Option("--csv", help="Also write one CSV row per tick and vehicle.")] = False,
 ) -> int:
     """Metrics, thesis-style figures and CSV of a recorded flight."""
-    from fleetctl.report import run_report
+    from fleetctl.analysis.report import run_report
 
     return run_report(flight, out, csv)
 
@@ -214,7 +214,7 @@ def sensors(
     as_json: Annotated[bool, typer.Option("--json", help="JSON instead of a table.")] = False,
 ) -> int:
     """Live readings of every laser and UWB link (is my hardware talking?)."""
-    from fleetctl.sensors.monitor import run_sensors_command
+    from fleetctl.monitor import run_sensors_command
 
     return run_sensors_command(load_config(config) if config else default_config(), once, as_json)
 
@@ -237,7 +237,7 @@ def emulate(
     ] = None,
 ) -> int:
     """N PX4-like vehicles and their sensors on loopback, for rehearsal; Ctrl-C stops them."""
-    from fleetctl.sim.rehearsal import run_rehearsal
+    from fleetctl.sim.emulate.rehearsal import run_rehearsal
 
     if no_sensors and sensors_only:
         raise ConfigError("--no-sensors and --sensors-only exclude each other")

@@ -8,7 +8,7 @@ import time
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fleetctl.sim.ports import free_base_port
+from fleetctl.sim.emulate.ports import free_base_port
 
 __all__ = ["RawGcs", "free_base_port"]
 

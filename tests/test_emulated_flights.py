@@ -12,16 +12,16 @@ from emulator_support import free_base_port
 from fleetctl.clock import WallClock
 from fleetctl.config import config_from_mapping
 from fleetctl.control.step import Goal
-from fleetctl.drivers.base import FlightMode
-from fleetctl.drivers.mavsdk_backend import connect_fleet
+from fleetctl.drivers.mavsdk.connect import connect_fleet
+from fleetctl.flight.mission import Mission, MissionAborted
+from fleetctl.flight.watchdog import Watchdog
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
 from fleetctl.geo import LocalFrame
-from fleetctl.mission import Mission, MissionAborted
 from fleetctl.sensors.base import SensorFrame
 from fleetctl.sensors.fleet_sensors import SerialSensors
-from fleetctl.sim.emulator import Emulator
-from fleetctl.sim.mavlink_vehicle import StartupModel, VehicleFaults
-from fleetctl.watchdog import Watchdog
+from fleetctl.sim.emulate.emulator import Emulator
+from fleetctl.sim.emulate.mavlink_vehicle import StartupModel, VehicleFaults
+from fleetctl.vehicle import FlightMode
 
 
 @pytest.fixture
@@ -176,7 +176,7 @@ class TagGoesQuiet:
 
 
 async def test_target_lost_over_the_real_uwb_decoders_holds_the_fleet(tmp_path):
-    from fleetctl.sim.sensor_emulator import SensorEmulator
+    from fleetctl.sim.emulate.sensor_emulator import SensorEmulator
 
     emu = Emulator(4, free_base_port(4), "line", seed=2, startup=StartupModel(settle_s=0.5, first_arm_denied=False))
     emu.start()

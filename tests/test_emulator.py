@@ -13,9 +13,9 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
 from fleetctl.config import config_from_mapping
-from fleetctl.drivers.base import FlightMode
 from fleetctl.sim.autopilot import AutopilotParams
-from fleetctl.sim.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
+from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
+from fleetctl.vehicle import FlightMode
 
 FAST = StartupModel(settle_s=0.2, first_arm_denied=False)
 REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED

@@ -8,12 +8,12 @@ import pytest
 
 from fleetctl.config import default_config
 from fleetctl.control.step import Goal
-from fleetctl.drivers.base import FlightMode
+from fleetctl.flight.mission import Mission, MissionAborted
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
 from fleetctl.geo import LocalFrame
-from fleetctl.mission import Mission, MissionAborted
 from fleetctl.sensors.base import SensorFrame
 from fleetctl.sim.fleet import build_sim_fleet
+from fleetctl.vehicle import FlightMode
 
 
 def config_with(safety=None, sim=None):

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from fleetctl.config import FleetConfig, SimConfig
-from fleetctl.drivers.base import CommandRejected, FlightMode
-from fleetctl.drivers.fleet_actions import arm_all, hold_all, start_offboard_all
+from fleetctl.flight.fanout import arm_all, hold_all, start_offboard_all
 from fleetctl.sim.fleet import build_sim_fleet
+from fleetctl.vehicle import CommandRejected, FlightMode
 
 
 def sim_fleet(n: int = 3):

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from fleetctl.analysis.metrics import flight_arrays
 from fleetctl.control.yaw import desired_heading_deg, wrap_deg
-from fleetctl.metrics import flight_arrays
 
 SIDE, DIAGONAL = 10.314, 14.586
 

@@ -8,15 +8,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fleetctl.geo import LocalFrame
-from fleetctl.localization import (
+from fleetctl.analysis.metrics import flight_arrays, localization_error_m, target_track
+from fleetctl.estimation.localization import (
     LocalizerParams,
     LocalizerState,
     estimate_record,
     estimate_target,
     multilaterate,
 )
-from fleetctl.metrics import flight_arrays, localization_error_m, target_track
+from fleetctl.geo import LocalFrame
 
 # the equilibrium square of table 5.1 (side 10.314 m) at h_des = 5 m, centred on (2, -1)
 HALF = 10.314 / 2

@@ -13,10 +13,10 @@ from emulator_support import free_base_port
 from pymavlink.dialects.v20 import common as mavlink
 
 from fleetctl.config import config_from_mapping
-from fleetctl.drivers.base import CommandRejected, ConnectError, FlightMode, Vehicle
-from fleetctl.drivers.mavsdk_backend import FleetConnectError, MavsdkVehicle, connect_fleet
+from fleetctl.drivers.mavsdk.connect import FleetConnectError, MavsdkVehicle, connect_fleet
 from fleetctl.geo import LocalFrame
-from fleetctl.sim.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
+from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
+from fleetctl.vehicle import CommandRejected, ConnectError, FlightMode, Vehicle
 
 FAST = StartupModel(settle_s=0.3, first_arm_denied=True)
 

@@ -8,11 +8,11 @@ import pytest
 
 from fleetctl.config import default_config
 from fleetctl.control.step import Goal
-from fleetctl.drivers.base import CommandRejected, FlightMode
+from fleetctl.flight.mission import Mission, MissionAborted
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
-from fleetctl.mission import Mission, MissionAborted
 from fleetctl.sensors.base import SensorFrame
 from fleetctl.sim.fleet import build_sim_fleet
+from fleetctl.vehicle import CommandRejected, FlightMode
 
 
 def make_mission(tmp_path, mode="hover", scenario="hover", duration=30.0, vehicles=None, sensors=None, **kw):

@@ -15,9 +15,9 @@ from emulator_support import free_base_port
 from rich.console import Console
 
 from fleetctl.config import FleetConfig, SafetyConfig, VehicleConfig, config_from_mapping
-from fleetctl.drivers.base import FlightMode, Telemetry
-from fleetctl.drivers.mavsdk_backend import MavsdkVehicle
-from fleetctl.preflight import (
+from fleetctl.drivers.mavsdk.connect import MavsdkVehicle
+from fleetctl.preflight.fleet_checks import formation_check, link_budget_checks, vehicles_check
+from fleetctl.preflight.runner import (
     Check,
     FleetLinks,
     PreflightConfig,
@@ -28,12 +28,12 @@ from fleetctl.preflight import (
     run_preflight,
     run_preflight_command,
 )
-from fleetctl.preflight_checks import VehicleSnapshot, gnss_check, health_check, param_checks
-from fleetctl.preflight_fleet_checks import formation_check, link_budget_checks, vehicles_check
+from fleetctl.preflight.vehicle_checks import VehicleSnapshot, gnss_check, health_check, param_checks
 from fleetctl.sensors.serial_port import ReaderOptions
 from fleetctl.sim.autopilot import AutopilotParams
-from fleetctl.sim.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
-from fleetctl.sim.sensor_emulator import SensorEmulator, SensorEmulatorOptions
+from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
+from fleetctl.sim.emulate.sensor_emulator import SensorEmulator, SensorEmulatorOptions
+from fleetctl.vehicle import FlightMode, Telemetry
 from tests.sensors.emulated import closed_port
 
 FAST = StartupModel(settle_s=0.3, first_arm_denied=True)

@@ -3,8 +3,8 @@ import json
 import numpy as np
 import pytest
 
+from fleetctl.estimation.ranging import RangeGate, fused_pair_ranges
 from fleetctl.flightlog import FlightLogError, FlightLogWriter, read_flight_log
-from fleetctl.ranging import RangeGate, fused_pair_ranges
 
 
 def test_gate_follows_a_moving_range_and_rejects_long_outliers():

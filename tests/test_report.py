@@ -9,11 +9,11 @@ import struct
 import numpy as np
 import pytest
 
-from fleetctl.flightcsv import CSV_COLUMNS
+from fleetctl.analysis.flightcsv import CSV_COLUMNS
+from fleetctl.analysis.report import run_report
+from fleetctl.estimation.localization import LocalizerParams, LocalizerState, estimate_target
 from fleetctl.flightlog import FlightLogError, read_flight_log
 from fleetctl.geo import LocalFrame
-from fleetctl.localization import LocalizerParams, LocalizerState, estimate_target
-from fleetctl.report import run_report
 
 CIRCLE = ("track", "--scenario", "circle", "--duration", "60")  # as in test_flights.py: flown once
 HOVER = ("hover", "--start", "far", "--duration", "60")
@@ -54,7 +54,7 @@ def circle_report(fly, tmp_path_factory):
 
 
 def raw(log):
-    """The log's ticks as plain arrays, straight from the JSON (not through fleetctl.metrics)."""
+    """The log's ticks as plain arrays, straight from the JSON (not through fleetctl.analysis.metrics)."""
     ticks = log.ticks
     mission = np.array([t["phase"] == "mission" for t in ticks])
     t = np.array([x["t"] for x in ticks])

@@ -10,12 +10,12 @@ import numpy as np
 from emulator_support import free_base_port
 
 from fleetctl.config import FleetConfig, SimConfig, config_from_mapping
-from fleetctl.drivers.base import CommandRejected, FlightMode
-from fleetctl.drivers.fleet_actions import arm_all, start_offboard_all
-from fleetctl.drivers.mavsdk_backend import connect_fleet
-from fleetctl.sim.emulator import Emulator, StartupModel, emulated_fleet_toml
+from fleetctl.drivers.mavsdk.connect import connect_fleet
+from fleetctl.flight.fanout import arm_all, start_offboard_all
+from fleetctl.flight.watchdog import Watchdog
+from fleetctl.sim.emulate.emulator import Emulator, StartupModel, emulated_fleet_toml
 from fleetctl.sim.fleet import build_sim_fleet
-from fleetctl.watchdog import Watchdog
+from fleetctl.vehicle import CommandRejected, FlightMode
 
 
 async def test_blocked_event_loop_stops_every_emulated_vehicle():

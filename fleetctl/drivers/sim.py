@@ -1,4 +1,4 @@
-"""The simulated backend: a :class:`~fleetctl.drivers.base.Vehicle` onto one vehicle of a World.
+"""The simulated backend: a :class:`~fleetctl.vehicle.Vehicle` onto one vehicle of a World.
 
 Commands go to the vehicle's PX4-like autopilot model (``sim/autopilot.py``) exactly as a real
 backend's go to PX4, and its refusals come back as :class:`CommandRejected`, so the mission loop
@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import math
 
-from fleetctl.drivers.base import CommandRejected, ConnectError, FlightMode, Telemetry
 from fleetctl.sim.autopilot import AutopilotRejection
 from fleetctl.sim.sensors import SimGnss
 from fleetctl.sim.world import World
+from fleetctl.vehicle import CommandRejected, ConnectError, FlightMode, Telemetry
 
 __all__ = ["SimVehicle"]
 

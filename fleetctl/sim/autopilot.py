@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from fleetctl.drivers.base import FlightMode
+from fleetctl.vehicle import FlightMode
 
 __all__ = ["AutopilotParams", "AutopilotRejection", "SimAutopilot"]
 

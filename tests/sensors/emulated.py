@@ -15,8 +15,8 @@ import numpy as np
 
 from fleetctl.config import FleetConfig, SimConfig, config_from_mapping
 from fleetctl.sensors.serial_port import SerialReader
+from fleetctl.sim.emulate.sensor_emulator import SensorEmulator, SensorEmulatorOptions, hold_in_air
 from fleetctl.sim.scenarios import BodyMotion, start_positions
-from fleetctl.sim.sensor_emulator import SensorEmulator, SensorEmulatorOptions, hold_in_air
 from fleetctl.sim.sensors import SimSensors
 from fleetctl.sim.world import World
 

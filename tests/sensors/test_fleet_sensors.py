@@ -10,7 +10,7 @@ import numpy as np
 from fleetctl.sensors.base import LaserStatus
 from fleetctl.sensors.fleet_sensors import SerialSensors
 from fleetctl.sensors.serial_port import ReaderOptions
-from fleetctl.sim.sensor_emulator import SensorEmulator, SensorEmulatorOptions
+from fleetctl.sim.emulate.sensor_emulator import SensorEmulator, SensorEmulatorOptions
 from tests.sensors.emulated import closed_port, config_of, step_for, still_sensors, true_ranges_m, wait_until
 
 FAST = ReaderOptions(read_timeout_s=0.01, backoff_initial_s=0.02, backoff_max_s=0.1)

@@ -10,7 +10,7 @@ import pytest
 from rich.console import Console
 
 from fleetctl.config import default_config
-from fleetctl.sensors.monitor import MAVLINK_NOTE, render_table, run_sensors_command, watch_sensors
+from fleetctl.monitor import MAVLINK_NOTE, render_table, run_sensors_command, watch_sensors
 from tests.sensors.emulated import EmulatorThread, closed_port, config_of, still_sensors, true_ranges_m
 
 PORT_KEYS = {"url", "connected", "rate_hz", "age_s", "counters", "error"}

@@ -13,7 +13,7 @@ from fleetctl.sensors.base import LaserStatus
 from fleetctl.sensors.linktrack import LinkTrackDecoder, LinkTrackRole
 from fleetctl.sensors.serial_port import ReaderOptions, SerialReader, evo_reader, linktrack_reader
 from fleetctl.sensors.teraranger import CMD_STOP_STREAMING, CMD_TEXT_MODE, EvoDecoder, EvoMode
-from fleetctl.sim.sensor_emulator import (
+from fleetctl.sim.emulate.sensor_emulator import (
     SensorEmulator,
     SensorEmulatorOptions,
     default_node_ids,

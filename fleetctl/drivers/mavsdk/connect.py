@@ -1,0 +1,110 @@
+"""The MAVSDK backend: real PX4 vehicles over ``mavsdk`` >= 4, connected as one fleet.
+
+- :class:`~fleetctl.drivers.mavsdk.vehicle.MavsdkVehicle`: one vehicle (the Vehicle protocol);
+- :func:`connect_fleet`: every vehicle of a fleet file, connected concurrently; all or none.
+
+A swarm that fails to open one link closes all and says so (crazyflie-lib-python's Swarm does
+the same, test/crazyflie/test_swarm.py): flying three of four vehicles by accident is worse than
+not flying.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable, Sequence
+
+from fleetctl.config import FleetConfig
+from fleetctl.drivers.mavsdk.log_routing import route_mavsdk_logs
+from fleetctl.drivers.mavsdk.vehicle import MavsdkVehicle
+from fleetctl.vehicle import ConnectError, VehicleError
+
+__all__ = ["FleetConnectError", "MavsdkVehicle", "connect_fleet"]
+
+
+class FleetConnectError(ConnectError):
+    """Some vehicles of the fleet did not connect (or clashed); every link has been closed.
+
+    ``errors`` holds one :class:`ConnectError` per vehicle at fault; ``vehicle_id`` is the first.
+    """
+
+    def __init__(self, errors: Sequence[VehicleError], total: int) -> None:
+        self.errors = tuple(errors)
+        detail = "; ".join(str(e) for e in self.errors)
+        super().__init__(
+            self.errors[0].vehicle_id,
+            f"{len(self.errors)} of {total} vehicles failed to connect, all links closed: {detail}",
+        )
+
+
+async def connect_fleet(
+    config: FleetConfig,
+    now: Callable[[], float],
+    *,
+    timeout_s: float | None = None,
+    ready_timeout_s: float = 60.0,
+) -> list[MavsdkVehicle]:
+    """Connect every ``[[vehicles]]`` entry concurrently; all connected, or :class:`ConnectError`.
+
+    ``timeout_s`` defaults to ``[mission] connect_timeout_s``; ``now`` stamps telemetry (the
+    flight's clock). Refused: no vehicles, two entries with one URL, two vehicles reporting the
+    same MAVLink system id. On any failure every link opened is closed before the error is raised.
+    """
+    route_mavsdk_logs()
+    if not config.vehicles:
+        raise ConnectError("fleet", f"{config.source}: no [[vehicles]] to connect")
+    timeout = config.mission.connect_timeout_s if timeout_s is None else timeout_s
+    by_url: dict[str, str] = {}
+    for v in config.vehicles:
+        if v.url in by_url:
+            raise ConnectError(v.id, f"url {v.url} is also the url of {by_url[v.url]}")
+        by_url[v.url] = v.id
+    telemetry_hz = max(20.0, 1.25 * config.mission.rate_hz)
+    vehicles = [
+        MavsdkVehicle(
+            v.id,
+            v.url,
+            now,
+            position_rate_hz=telemetry_hz,
+            distance_sensor_rate_hz=telemetry_hz if v.laser == "mavlink" else 0.0,
+            ready_timeout_s=ready_timeout_s,
+        )
+        for v in config.vehicles
+    ]
+    try:
+        results = await asyncio.gather(
+            *(v.connect(timeout) for v in vehicles), return_exceptions=True
+        )
+        errors: list[VehicleError] = []
+        connected = []
+        for vehicle, result in zip(vehicles, results, strict=True):
+            if isinstance(result, VehicleError):
+                errors.append(result)
+            elif isinstance(result, BaseException):
+                raise result
+            else:
+                connected.append(vehicle)
+        errors += _duplicate_ids(connected)
+        if errors:
+            raise FleetConnectError(errors, len(vehicles))
+    except BaseException:
+        await asyncio.gather(*(v.close() for v in vehicles), return_exceptions=True)
+        raise
+    return vehicles
+
+
+def _duplicate_ids(vehicles: Sequence[MavsdkVehicle]) -> list[ConnectError]:
+    first: dict[int, MavsdkVehicle] = {}
+    errors = []
+    for v in vehicles:
+        if v.system_id is None:
+            continue
+        if v.system_id in first:
+            other = first[v.system_id]
+            errors.append(ConnectError(
+                v.id,
+                f"{v.url} reports MAVLink system id {v.system_id}, already taken by {other.id} "
+                f"({other.url}); give every vehicle its own MAV_SYS_ID",
+            ))
+        else:
+            first[v.system_id] = v
+    return errors

@@ -1,0 +1,204 @@
+"""In-flight failsafes: what is wrong this tick, and what fleetctl does about it.
+
+:class:`FailsafeMonitor` looks at one tick's telemetry and fleet state and returns the
+:class:`Failsafe` decisions to carry out; each condition fires once (it is latched per vehicle or
+pair), so the log gets one event per incident, not one per tick. ``mission.py`` carries the
+actions out. The rules (``[safety]`` in the fleet file):
+
+=================  ================================================  ==========================
+condition          vehicle                                           the fleet
+=================  ================================================  ==========================
+link lost          leaves the formation (no more setpoints)          ``on_link_loss``: continue,
+                                                                     hold (default) or land
+mode changed       released: a pilot or PX4 took it (no setpoints)   the others hold
+low battery        lands, leaves the formation                       ``on_low_battery``: land
+                                                                     (the rest re-form) or
+                                                                     land_all
+closer than        repulsive override (control/separation.py), and   -
+min_separation     a warning
+closer than        -                                                 hold
+separation_floor
+GNSS and UWB       a warning                                         -
+disagree
+geofence           -                                                 hold, then ``on_geofence``
+target lost        -                                                 after ``target_lost_timeout_s``
+                                                                     ``on_sensor_loss``
+=================  ================================================  ==========================
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fleetctl.config import SafetyConfig
+from fleetctl.vehicle import FlightMode, Telemetry
+
+__all__ = ["Failsafe", "FailsafeMonitor"]
+
+
+@dataclass(frozen=True, slots=True)
+class Failsafe:
+    """One decision. ``vehicle`` is an index or None; ``release`` takes it out of the formation;
+    ``vehicle_action`` is "land" or "" for that vehicle; ``fleet_action`` is "hold", "land" or ""."""
+
+    kind: str
+    text: str
+    level: str = "error"
+    vehicle: int | None = None
+    release: bool = False
+    vehicle_action: str = ""
+    fleet_action: str = ""
+
+
+@dataclass
+class FailsafeMonitor:
+    safety: SafetyConfig
+    n_vehicles: int
+    _latched: set[tuple[str, int, int]] = field(default_factory=set)
+    _target_ok_s: float = math.nan
+
+    def _once(self, kind: str, i: int = -1, j: int = -1) -> bool:
+        key = (kind, i, j)
+        if key in self._latched:
+            return False
+        self._latched.add(key)
+        return True
+
+    def check(
+        self,
+        now_s: float,
+        telemetry: list[Telemetry],
+        linked: NDArray[np.bool_],
+        released: NDArray[np.bool_],
+        horizontal_from_start_m: NDArray[np.float64],
+        height_m: NDArray[np.float64],
+        gnss_distance_m: NDArray[np.float64],
+        uwb_distance_m: NDArray[np.float64],
+        target_ranges_ok: bool | None,
+    ) -> list[Failsafe]:
+        """Decisions for this tick of the mission phase. ``target_ranges_ok`` is None when not tracking."""
+        s = self.safety
+        out: list[Failsafe] = []
+        for i, t in enumerate(telemetry):
+            if released[i]:
+                continue
+            if not linked[i]:
+                if self._once("link", i):
+                    act = "" if s.on_link_loss == "continue" else s.on_link_loss
+                    out.append(
+                        Failsafe(
+                            "link_lost",
+                            f"link lost (no telemetry for {s.link_timeout_s:g} s): "
+                            f"left the formation; fleet: {s.on_link_loss}",
+                            vehicle=i,
+                            release=True,
+                            fleet_action=act,
+                        )
+                    )
+            elif t.mode is not FlightMode.OFFBOARD:
+                if self._once("mode", i):
+                    out.append(
+                        Failsafe(
+                            "mode_change",
+                            f"left offboard (now {t.mode}): released, the others hold",
+                            vehicle=i,
+                            release=True,
+                            fleet_action="hold",
+                        )
+                    )
+            elif math.isfinite(t.battery_pct) and t.battery_pct < s.min_battery_pct:
+                if self._once("battery", i):
+                    fleet = "land" if s.on_low_battery == "land_all" else ""
+                    out.append(
+                        Failsafe(
+                            "low_battery",
+                            f"battery {t.battery_pct:.0f} % below {s.min_battery_pct:g} %: "
+                            f"landing it; fleet: {'land' if fleet else 're-form without it'}",
+                            vehicle=i,
+                            release=True,
+                            vehicle_action="land",
+                            fleet_action=fleet,
+                        )
+                    )
+        active = linked & ~released
+        out += self._separation(active, gnss_distance_m, uwb_distance_m)
+        outside = active & ((horizontal_from_start_m > s.geofence_radius_m) | (height_m > s.max_altitude_m))
+        for index in np.flatnonzero(outside):
+            i = int(index)
+            if self._once("fence", i):
+                out.append(
+                    Failsafe(
+                        "geofence",
+                        f"outside the geofence ({horizontal_from_start_m[i]:.0f} m from the "
+                        f"start, {height_m[i]:.1f} m high): every vehicle holds; then {s.on_geofence}",
+                        vehicle=int(i),
+                        fleet_action=s.on_geofence,
+                    )
+                )
+        if target_ranges_ok is not None:
+            out += self._target(now_s, target_ranges_ok)
+        return out
+
+    def _separation(
+        self, active: NDArray[np.bool_], gnss: NDArray[np.float64], uwb: NDArray[np.float64]
+    ) -> list[Failsafe]:
+        s = self.safety
+        out = []
+        guarded = np.fmin(gnss, uwb)
+        for ii, jj in zip(*np.triu_indices(self.n_vehicles, 1), strict=True):
+            i, j = int(ii), int(jj)
+            if not (active[i] and active[j]):
+                continue
+            d = guarded[i, j]
+            if d < s.separation_floor_m and self._once("floor", i, j):
+                out.append(
+                    Failsafe(
+                        "separation_floor",
+                        f"vehicles {i} and {j} are {d:.2f} m apart, below the floor "
+                        f"of {s.separation_floor_m:g} m: every vehicle holds",
+                        fleet_action="hold",
+                    )
+                )
+            elif d < s.min_separation_m and self._once("close", i, j):
+                out.append(
+                    Failsafe(
+                        "separation",
+                        f"vehicles {i} and {j} are {d:.2f} m apart (min {s.min_separation_m:g} m): pushing them apart",
+                        level="warning",
+                    )
+                )
+            elif d >= s.min_separation_m * 1.5:
+                self._latched.discard(("close", i, j))
+            if math.isfinite(uwb[i, j]) and abs(gnss[i, j] - uwb[i, j]) > s.uwb_gnss_margin_m:
+                if self._once("disagree", i, j):
+                    out.append(
+                        Failsafe(
+                            "sensor_disagreement",
+                            f"vehicles {i} and {j}: GNSS says {gnss[i, j]:.2f} m, "
+                            f"UWB {uwb[i, j]:.2f} m (margin {s.uwb_gnss_margin_m:g} m); the guard uses "
+                            "the smaller",
+                            level="warning",
+                        )
+                    )
+        return out
+
+    def _target(self, now_s: float, ok: bool) -> list[Failsafe]:
+        s = self.safety
+        if ok or math.isnan(self._target_ok_s):
+            self._target_ok_s = now_s if ok or math.isnan(self._target_ok_s) else self._target_ok_s
+            if ok:
+                self._latched.discard(("target", -1, -1))
+            return []
+        if now_s - self._target_ok_s >= s.target_lost_timeout_s and self._once("target"):
+            return [
+                Failsafe(
+                    "target_lost",
+                    f"no fresh target ranges for {s.target_lost_timeout_s:g} s: fleet: {s.on_sensor_loss}",
+                    fleet_action=s.on_sensor_loss,
+                )
+            ]
+        return []

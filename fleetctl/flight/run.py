@@ -1,0 +1,199 @@
+"""Running one flight for the command line: build the backend, run the mission, print the summary.
+
+``fly_sim`` builds the simulated fleet; ``fly_real`` runs preflight on the fleet file's vehicles,
+asks before arming (unless ``--yes``) and adds the dead-man watchdog. Both then go through
+:func:`run_mission`: the flight log, the live status, Ctrl-C and SIGTERM, the exit code.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import signal
+import sys
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+from fleetctl.analysis.metrics import summarize
+from fleetctl.config import ConfigError, FleetConfig
+from fleetctl.control.step import Goal
+from fleetctl.control.swarm import equilibrium_polygon_distances
+from fleetctl.flight.mission import Mission, MissionAborted
+from fleetctl.flight.status import LiveStatus, print_event, summary_table
+from fleetctl.flightlog import FlightLogWriter, default_log_path, read_flight_log
+
+__all__ = ["fly_real", "fly_sim", "run_mission"]
+
+SIM_HELD_LIMIT_S = 10.0  # simulator: after one Ctrl-C, hold this long, then end holding
+
+
+async def fly_sim(
+    config: FleetConfig,
+    goal: Goal,
+    duration_s: float,
+    log_path: Path | None,
+    scenario: str,
+    start: str,
+    seed: int,
+    realtime: bool,
+) -> int:
+    from fleetctl.sim.fleet import build_sim_fleet
+
+    fleet = build_sim_fleet(config, scenario, start, seed, realtime=realtime)
+    origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
+    extra = {"sim": {"scenario": scenario, "start": start, "seed": seed, "realtime": realtime}}
+    return await run_mission(
+        config,
+        goal,
+        duration_s,
+        log_path,
+        fleet.vehicles,
+        fleet.sensors,
+        fleet.clock,
+        "sim",
+        origin,
+        fleet.truth,
+        extra,
+        live=realtime,
+        held_limit_s=SIM_HELD_LIMIT_S,
+    )
+
+
+async def fly_real(
+    config: FleetConfig, goal: Goal, duration_s: float, log_path: Path | None, yes: bool, skip_preflight: bool
+) -> int:
+    """Preflight (a failure refuses to arm, a warning asks unless --yes), confirm, fly, close."""
+    from fleetctl.clock import WallClock
+    from fleetctl.drivers.mavsdk.connect import connect_fleet
+    from fleetctl.flight.watchdog import Watchdog
+    from fleetctl.preflight.runner import FleetLinks, preflight_fleet, render_checks
+    from fleetctl.sensors.fleet_sensors import SerialSensors
+    from fleetctl.vehicle import ConnectError
+
+    err = Console(stderr=True, highlight=False)
+    clock = WallClock()
+    err.print(f"connecting to {len(config.vehicles)} vehicles ...", markup=False)
+    extra: dict[str, Any] = {"preflight": "skipped" if skip_preflight else "passed"}
+    if skip_preflight:
+        try:
+            links = FleetLinks(await connect_fleet(config, clock.now), SerialSensors(config, now=clock.now))
+        except ConnectError as exc:
+            err.print(f"fleetctl: {exc}", markup=False)
+            return 1
+        await links.sensors.start()
+        err.print("preflight skipped (--skip-preflight); this is recorded in the flight log", markup=False)
+    else:
+        checks, kept = await preflight_fleet(config, goal.mode, clock.now, keep=True)
+        counts = {s: sum(c.status == s for c in checks) for s in ("pass", "warn", "fail")}
+        err.print(f"preflight: {counts['pass']} pass, {counts['warn']} warn, {counts['fail']} fail "
+                  "(`fleetctl preflight` shows every check)", markup=False)
+        if counts["warn"] or counts["fail"]:
+            err.print(render_checks([c for c in checks if c.status != "pass"]))
+        if kept is None:
+            err.print("fleetctl: preflight failed: not arming", markup=False)
+            return 1
+        links = kept
+        warnings = [c for c in checks if c.status == "warn"]
+        if warnings:
+            extra["preflight"] = f"passed with {len(warnings)} warnings"
+    async with links:
+        if not yes and not await _confirm_arming(err, [v.id for v in links.vehicles], goal, extra["preflight"]):
+            err.print("not armed.", markup=False)
+            return 1
+        watchdog = Watchdog(links.vehicles, timeout_s=config.safety.watchdog_timeout_s)
+        return await run_mission(
+            config, goal, duration_s, log_path, links.vehicles, links.sensors, clock, "mavsdk", None, None, extra,
+            live=True, held_limit_s=None, watchdog=watchdog, connected=True,
+        )
+
+
+async def _confirm_arming(err: Console, ids: list[str], goal: Goal, preflight: str) -> bool:
+    """Real vehicles are never armed without --yes or a typed confirmation."""
+    if not sys.stdin.isatty():
+        err.print("fleetctl: refusing to arm real vehicles without --yes (no terminal to confirm on)", markup=False)
+        return False
+    err.print(f"Preflight {preflight}. About to ARM {len(ids)} vehicles ({', '.join(ids)}) and fly '{goal.mode}'.",
+              markup=False)
+    answer = await asyncio.get_running_loop().run_in_executor(None, input, "Type 'arm' to arm them: ")
+    return answer.strip().lower() == "arm"
+
+
+async def run_mission(
+    config: FleetConfig,
+    goal: Goal,
+    duration_s: float,
+    log_path: Path | None,
+    vehicles: list[Any],
+    sensors: Any,
+    clock: Any,
+    backend: str,
+    origin: dict[str, float] | None,
+    truth: Any,
+    header_extra: dict[str, Any],
+    live: bool,
+    held_limit_s: float | None,
+    watchdog: Any = None,
+    connected: bool = False,
+) -> int:
+    err = Console(stderr=True, highlight=False)
+    out = Console(highlight=False)
+    path = log_path or default_log_path(goal.mode)
+    try:
+        writer = FlightLogWriter(path)
+    except FileExistsError:
+        raise ConfigError(f"{path}: the flight log already exists; choose another --log") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot write the flight log: {exc.strerror}") from None
+    n = len(vehicles)
+    expected = equilibrium_polygon_distances(n, config.swarm.a, config.swarm.b, config.swarm.c)
+    status = LiveStatus(err, expected) if (live and err.is_terminal) else None
+    mission = Mission(
+        vehicles,
+        sensors,
+        clock,
+        config,
+        writer,
+        goal,
+        duration_s,
+        backend,
+        origin=origin,
+        truth=truth,
+        on_event=lambda e: print_event(err, e),
+        on_tick=status.update if status else None,
+        header_extra=header_extra,
+        held_limit_s=held_limit_s, watchdog=watchdog, connected=connected,
+    )
+    loop = asyncio.get_running_loop()
+    with contextlib.suppress(NotImplementedError, RuntimeError):
+        loop.add_signal_handler(signal.SIGINT, mission.interrupt)
+        loop.add_signal_handler(signal.SIGTERM, mission.interrupt)  # as Ctrl-C: a service manager stops us
+    code = 0
+    try:
+        with writer, status if status else contextlib.nullcontext():
+            result = await mission.run()
+        if result.reason == "interrupted":
+            code = 130
+        elif result.reason.startswith("failsafe") or result.reason.endswith("timeout"):
+            code = 1
+    except MissionAborted as exc:
+        err.print(f"fleetctl: flight aborted: {exc}", markup=False)
+        code = 1
+    finally:
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.remove_signal_handler(signal.SIGINT)
+            loop.remove_signal_handler(signal.SIGTERM)
+    _print_summary(out, err, path, goal)
+    return code
+
+
+def _print_summary(out: Console, err: Console, path: Path, goal: Goal) -> None:
+    log = read_flight_log(path)
+    try:
+        summary = summarize(log)
+    except ValueError:
+        err.print(f"flight log: {path} (no mission flown)", markup=False)
+        return
+    out.print(summary_table(summary, f"fleetctl {goal.mode}: summary"))
+    out.print(f"flight log: {path}", markup=False, soft_wrap=True)

@@ -1,0 +1,80 @@
+"""One tick of the flight log, as DESIGN.md ("Flight log") specifies it: built from what the loop saw
+and sent. Field names are a contract (``fleetctl report``, pandas users): add fields, never rename."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from fleetctl.control.step import ControlOutput, FleetState, LawState
+from fleetctl.vehicle import Telemetry
+
+__all__ = ["rounded", "tick_record"]
+
+
+def rounded(x: float, digits: int) -> float | None:
+    """``x`` rounded for the log; None (JSON null) when not finite."""
+    x = float(x)
+    return round(x, digits) if math.isfinite(x) else None
+
+
+def tick_record(
+    *,
+    t_s: float,
+    phase: str,
+    ids: list[str],
+    telemetry: list[Telemetry],
+    state: FleetState,
+    output: ControlOutput | None,
+    commands: LawState | None,
+    target_estimate: dict[str, float] | None,
+    late_ms: float,
+    compute_ms: float,
+) -> dict[str, Any]:
+    """The ``tick`` record. ``commands``: the laws' state whose commands went out this tick (None
+    when no setpoints were sent: held, landing); a vehicle not ``active`` gets ``cmd: null``."""
+    r = rounded
+    vehicles = []
+    for i, (vid, t) in enumerate(zip(ids, telemetry, strict=True)):
+        cmd = None
+        if commands is not None and state.active[i]:
+            c, yaw = commands.command_ned_m_s[i], commands.yaw.setpoint_deg[i]
+            cmd = {"vn": r(c[0], 3), "ve": r(c[1], 3), "vd": r(c[2], 3), "yaw": r(yaw, 2)}
+        vehicles.append(
+            {
+                "id": vid,
+                "lat": r(t.lat_deg, 8),
+                "lon": r(t.lon_deg, 8),
+                "alt": r(t.alt_rel_m, 3),
+                "laser": r(state.height_m[i], 3),
+                "heading": r(t.heading_deg, 2),
+                "vn": r(t.vel_ned_m_s[0], 3),
+                "ve": r(t.vel_ned_m_s[1], 3),
+                "vd": r(t.vel_ned_m_s[2], 3),
+                "mode": str(t.mode),
+                "armed": t.armed,
+                "cmd": cmd,
+            }
+        )
+    pr = state.pair_range_m
+    i_idx, j_idx = np.triu_indices(len(ids), 1)
+    return {
+        "t": round(t_s, 3),
+        "phase": phase,
+        "vehicles": vehicles,
+        "uwb": {
+            "pairs": [
+                [int(i), int(j), r(pr[i, j], 3)] for i, j in zip(i_idx, j_idx, strict=True) if np.isfinite(pr[i, j])
+            ],
+            "target": [r(x, 3) for x in state.target_range_m],
+        },
+        "track": None if output is None else {"vn": r(output.track_ne_m_s[0], 3), "ve": r(output.track_ne_m_s[1], 3)},
+        "target_estimate": target_estimate,
+        "gnss_fallback": []
+        if output is None
+        else [[int(i), int(j)] for i, j in np.argwhere(np.triu(output.gnss_fallback, 1))],
+        "active": [bool(a) for a in state.active],
+        "loop": {"late_ms": round(late_ms, 3), "compute_ms": round(compute_ms, 3)},
+    }

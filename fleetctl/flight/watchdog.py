@@ -1,0 +1,163 @@
+"""The dead-man watchdog: a stalled mission loop must not leave the fleet flying its last velocity.
+
+MAVSDK resends the last offboard setpoint by itself at 20 Hz (SENSORS.md; MAVSDK
+offboard_impl.cpp), so when fleetctl's loop stalls (a blocked event loop, a dead task) PX4 keeps
+receiving setpoints and its own offboard-loss failsafe (COM_OF_LOSS_T) never fires. The watchdog
+is a thread, independent of the asyncio loop: the loop calls :meth:`Watchdog.kick` once per
+completed tick; when no kick came for ``timeout_s`` (default 0.3 s) the watchdog calls
+``emergency_halt()`` on every vehicle (zero velocity, then Hold; synchronous and thread-safe,
+see ``drivers/base.py``), all vehicles at once, and records a :class:`WatchdogTrip` per vehicle
+saying why and what happened.
+
+After tripping it stays quiet until the next kick (the loop is alive again); a later stall trips
+it again. Times are ``time.monotonic()`` seconds: a stall is a wall-clock matter, also when the
+flight itself runs on a simulated clock.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+from fleetctl.vehicle import Vehicle, VehicleError
+
+__all__ = ["Watchdog", "WatchdogTrip"]
+
+
+@dataclass(frozen=True, slots=True)
+class WatchdogTrip:
+    """What the watchdog did to one vehicle, and why."""
+
+    vehicle_id: str
+    stamp_s: float  # monotonic time of the trip
+    stale_s: float  # how long the loop had been silent
+    halted: bool  # zero velocity + Hold were sent and accepted
+    text: str  # for the flight log's event line
+
+    @property
+    def level(self) -> str:
+        return "error" if not self.halted and "failed" in self.text else "warning"
+
+
+class Watchdog:
+    """Kick it every tick; if the kicks stop for ``timeout_s``, it halts every vehicle.
+
+    ``on_trip`` (optional) is called from the watchdog's thread with each trip, so it must be
+    thread-safe (``loop.call_soon_threadsafe``, a queue, a list append); :meth:`drain` returns the
+    trips not yet drained, for the loop to log once it runs again.
+    """
+
+    def __init__(
+        self,
+        vehicles: Sequence[Vehicle],
+        timeout_s: float = 0.3,
+        on_trip: Callable[[WatchdogTrip], None] | None = None,
+        poll_s: float | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if timeout_s <= 0:
+            raise ValueError(f"timeout_s: expected > 0, got {timeout_s}")
+        self.vehicles = list(vehicles)
+        self.timeout_s = timeout_s
+        self.on_trip = on_trip
+        self.poll_s = poll_s if poll_s is not None else min(0.02, timeout_s / 10)
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._last_kick_s = clock()
+        self._tripped = False
+        self._trips: list[WatchdogTrip] = []
+        self._undrained = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # --- the loop's side -----------------------------------------------------------------
+
+    def start(self) -> Watchdog:
+        """Start watching; counts as a first kick."""
+        if self._thread is not None:
+            raise RuntimeError("watchdog already started")
+        self.kick()
+        self._thread = threading.Thread(target=self._run, name="fleetctl-watchdog", daemon=True)
+        self._thread.start()
+        return self
+
+    def kick(self) -> None:
+        """A tick completed: the loop is alive. Re-arms a tripped watchdog."""
+        with self._lock:
+            self._last_kick_s = self._clock()
+            self._tripped = False
+
+    def stop(self) -> None:
+        """Stop watching (on every exit path, before the vehicles are closed)."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=5.0)
+
+    def __enter__(self) -> Watchdog:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    @property
+    def tripped(self) -> bool:
+        """True from a trip until the next kick."""
+        with self._lock:
+            return self._tripped
+
+    @property
+    def trips(self) -> list[WatchdogTrip]:
+        """Every trip so far, oldest first."""
+        with self._lock:
+            return list(self._trips)
+
+    def drain(self) -> list[WatchdogTrip]:
+        """The trips recorded since the last drain, oldest first."""
+        with self._lock:
+            new = self._trips[len(self._trips) - self._undrained :] if self._undrained else []
+            self._undrained = 0
+            return new
+
+    # --- the thread ----------------------------------------------------------------------
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.poll_s):
+            with self._lock:
+                stale_s = self._clock() - self._last_kick_s
+                due = not self._tripped and stale_s >= self.timeout_s
+                if due:
+                    self._tripped = True
+            if due:
+                self._halt_all(stale_s)
+
+    def _halt_all(self, stale_s: float) -> None:
+        """Every vehicle at once: one slow link must not delay the others' zero velocity."""
+        if not self.vehicles:
+            return
+        stamp = self._clock()
+        with ThreadPoolExecutor(len(self.vehicles), thread_name_prefix="fleetctl-halt") as pool:
+            trips = list(pool.map(lambda v: self._halt(v, stamp, stale_s), self.vehicles))
+        for trip in trips:
+            with self._lock:
+                self._trips.append(trip)
+                self._undrained += 1
+            if self.on_trip is not None:
+                self.on_trip(trip)
+
+    @staticmethod
+    def _halt(vehicle: Vehicle, stamp_s: float, stale_s: float) -> WatchdogTrip:
+        why = f"watchdog: no completed tick for {stale_s:.2f} s"
+        try:
+            acted = vehicle.emergency_halt()
+        except VehicleError as exc:
+            return WatchdogTrip(vehicle.id, stamp_s, stale_s, False, f"{why}; halt failed: {exc}")
+        except Exception as exc:  # noqa: BLE001 - one vehicle's bug must not stop the others
+            return WatchdogTrip(
+                vehicle.id, stamp_s, stale_s, False, f"{why}; halt failed: {type(exc).__name__}: {exc}"
+            )
+        if acted:
+            return WatchdogTrip(vehicle.id, stamp_s, stale_s, True, f"{why}; zero velocity, then Hold")
+        return WatchdogTrip(vehicle.id, stamp_s, stale_s, False, f"{why}; not in offboard, left alone")

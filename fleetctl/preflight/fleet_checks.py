@@ -1,0 +1,226 @@
+"""Fleet-wide preflight checks: enough vehicles, the formation inside the geofence, the links' budget.
+
+Formation: the regular N-gon at equilibrium of the potential law (eq. 4.9/4.10, generalised by
+:func:`~fleetctl.control.swarm.equilibrium_polygon_distances`) has circumradius
+R = d_1 / (2 sin(pi / N)) (d_1 its side); it is flown around the start centre, so R must be inside
+``[safety] geofence_radius_m``, and ``[swarm] h_des`` below ``[safety] max_altitude_m``.
+
+Link budget, from SENSORS.md "Links" (mavlink.io serialization; SiK radio defaults; PX4
+mavlink_main.cpp): a SET_POSITION_TARGET_LOCAL_NED is 65 bytes on the wire and a HEARTBEAT 21; MAVSDK
+resends the setpoint at 20 Hz by itself, so a vehicle needs 65 B x max(rate, 20 Hz) + 21 B/s up;
+PX4 caps telemetry on TELEM1 at 1200 B/s down. A default SiK 433 MHz pair (57600 baud serial,
+64 kbit/s air) carries roughly 7 kB/s in all: about two vehicles a link at most, and SiK pairs do
+not share a channel without multipoint firmware. A ``serial://`` URL at 115200 baud or less (or
+with no baud) is taken as a SiK-class radio; faster serial (USB to the autopilot, a companion
+UART) and UDP/TCP (Wi-Fi, Ethernet) links are not held to that budget.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from fleetctl.config import FleetConfig
+from fleetctl.control.swarm import equilibrium_polygon_distances
+from fleetctl.geo import LocalFrame
+from fleetctl.preflight.vehicle_checks import Check, Status, VehicleSnapshot
+
+__all__ = [
+    "SIK_BUDGET_B_S",
+    "fleet_checks",
+    "formation_radius_m",
+    "link_budget_checks",
+    "serial_link",
+    "vehicle_demand_b_s",
+]
+
+SETPOINT_B = 65  # SET_POSITION_TARGET_LOCAL_NED on the wire, MAVLink 2 (SENSORS.md "Links")
+HEARTBEAT_B = 21
+MAVSDK_RESEND_HZ = 20.0  # MAVSDK resends the last setpoint at 20 Hz (offboard_impl.cpp)
+TELEM1_CAP_B_S = 1200.0  # PX4's default telemetry cap on TELEM1
+SIK_BUDGET_B_S = 7000.0  # a default SiK 433 MHz pair, both directions together
+SIK_MAX_BAUD = 115200
+SERIAL_SCHEMES = ("serial", "serial_flowcontrol")
+
+
+def fleet_checks(
+    config: FleetConfig, mode: str, connected: Sequence[str], snaps: Mapping[str, VehicleSnapshot]
+) -> list[Check]:
+    return [
+        vehicles_check(config, mode, connected),
+        formation_check(config),
+        *start_area_checks(config, snaps),
+        *link_budget_checks(config),
+    ]
+
+
+def vehicles_check(config: FleetConfig, mode: str, connected: Sequence[str]) -> Check:
+    n, total = len(connected), len(config.vehicles)
+    have = f"{n} of {total} configured vehicles connected"
+    missing = [v.id for v in config.vehicles if v.id not in connected]
+    if missing:
+        have += f" (missing: {', '.join(missing)})"
+    if mode == "track" and n < config.track.min_vehicles:
+        return Check(
+            None,
+            "vehicles",
+            "fail",
+            f"track needs at least {config.track.min_vehicles} vehicles ([track] min_vehicles); {have}",
+        )
+    if n == 0:
+        return Check(None, "vehicles", "fail", have)
+    if missing:
+        return Check(None, "vehicles", "fail", f"{have}: fleetctl flies the whole fleet or none")
+    if n == 1:
+        return Check(None, "vehicles", "warn", f"{have}: a single vehicle, no formation")
+    return Check(None, "vehicles", "pass", f"{have}, enough for {mode}")
+
+
+def formation_radius_m(n: int, a: float, b: float, c: float) -> tuple[float, float]:
+    """(side, circumradius) of the regular n-gon at equilibrium, metres; (0, 0) for one vehicle."""
+    if n < 2:
+        return 0.0, 0.0
+    side = float(equilibrium_polygon_distances(n, a, b, c)[0])
+    return side, side / (2.0 * math.sin(math.pi / n))
+
+
+def formation_check(config: FleetConfig) -> Check:
+    n = len(config.vehicles) or config.sim.vehicles
+    s, sw = config.safety, config.swarm
+    side, radius = formation_radius_m(n, sw.a, sw.b, sw.c)
+    shape = f"the {n}-vehicle formation at equilibrium (eq. 4.10): side {side:.2f} m, radius {radius:.2f} m"
+    fence = f"[safety] geofence_radius_m = {s.geofence_radius_m:g} m"
+    if radius >= s.geofence_radius_m:
+        return Check(None, "formation", "fail", f"{shape}, does not fit inside {fence}")
+    if sw.h_des >= s.max_altitude_m:
+        return Check(
+            None,
+            "formation",
+            "fail",
+            f"[swarm] h_des = {sw.h_des:g} m is not below [safety] max_altitude_m = {s.max_altitude_m:g} m",
+        )
+    status: Status = "warn" if radius > 0.8 * s.geofence_radius_m else "pass"
+    room = ": little room inside the fence" if status == "warn" else ""
+    return Check(
+        None,
+        "formation",
+        status,
+        f"{shape}, inside {fence}; h_des {sw.h_des:g} m below max altitude {s.max_altitude_m:g} m{room}",
+    )
+
+
+def start_area_checks(config: FleetConfig, snaps: Mapping[str, VehicleSnapshot]) -> list[Check]:
+    """The vehicles where they stand: inside the fence around their centre, not too close together."""
+    placed = [(vid, s.telemetry) for vid, s in snaps.items() if s.telemetry.is_valid]
+    if not placed:
+        return []
+    lat = np.array([t.lat_deg for _, t in placed])
+    lon = np.array([t.lon_deg for _, t in placed])
+    ne = LocalFrame(float(lat.mean()), float(lon.mean())).to_ned(lat, lon)[:, :2]
+    s = config.safety
+    far = [
+        f"{vid} {r:.1f} m"
+        for (vid, _), r in zip(placed, np.linalg.norm(ne, axis=1), strict=True)
+        if r > s.geofence_radius_m
+    ]
+    if far:
+        return [
+            Check(
+                None,
+                "start area",
+                "fail",
+                f"outside [safety] geofence_radius_m = {s.geofence_radius_m:g} m of the start centre: {', '.join(far)}",
+            )
+        ]
+    close, closest = [], math.inf
+    for i in range(len(placed)):
+        for j in range(i + 1, len(placed)):
+            d = float(np.linalg.norm(ne[i] - ne[j]))
+            closest = min(closest, d)
+            if d < s.min_separation_m:
+                close.append((d, f"{placed[i][0]}-{placed[j][0]} {d:.2f} m"))
+    if any(d < s.separation_floor_m for d, _ in close):
+        return [
+            Check(
+                None,
+                "start area",
+                "fail",
+                f"closer than [safety] separation_floor_m = "
+                f"{s.separation_floor_m:g} m: {', '.join(t for _, t in close)}",
+            )
+        ]
+    if close:
+        return [
+            Check(
+                None,
+                "start area",
+                "warn",
+                f"closer than [safety] min_separation_m = {s.min_separation_m:g} m: {', '.join(t for _, t in close)}",
+            )
+        ]
+    spread = f"closest pair {closest:.1f} m apart" if math.isfinite(closest) else "one vehicle"
+    return [Check(None, "start area", "pass", f"every vehicle inside the fence of the start centre; {spread}")]
+
+
+def vehicle_demand_b_s(rate_hz: float) -> tuple[float, float]:
+    """(up, down) bytes per second one vehicle needs at the control rate (see the module docstring)."""
+    return SETPOINT_B * max(rate_hz, MAVSDK_RESEND_HZ) + HEARTBEAT_B, TELEM1_CAP_B_S
+
+
+def serial_link(url: str) -> tuple[str, int | None] | None:
+    """(device, baud or None) of a MAVSDK ``serial://`` URL, None for other links."""
+    scheme, sep, rest = url.partition("://")
+    if not sep or scheme not in SERIAL_SCHEMES:
+        return None
+    device, colon, baud = rest.rpartition(":")
+    if colon and baud.isdigit() and device:
+        return device, int(baud)
+    return rest, None
+
+
+def link_budget_checks(config: FleetConfig) -> list[Check]:
+    rate = config.mission.rate_hz
+    up, down = vehicle_demand_b_s(rate)
+    groups: dict[str, list[tuple[str, int | None]]] = {}
+    network = []
+    for v in config.vehicles:
+        link = serial_link(v.url)
+        if link is None:
+            network.append(v.id)
+        else:
+            groups.setdefault(link[0], []).append((v.id, link[1]))
+    out = []
+    for device, members in groups.items():
+        bauds = [b for _, b in members if b is not None]
+        baud = min(bauds) if bauds else None
+        ids = ", ".join(vid for vid, _ in members)
+        need = len(members) * (up + down)
+        speed = f"{baud} baud" if baud else "default baud"
+        if baud is not None and baud > SIK_MAX_BAUD:
+            capacity, kind = 2 * baud / 10.0, "a fast serial link"
+        else:
+            capacity, kind = SIK_BUDGET_B_S, "a SiK-class radio"
+        budget = (
+            f"at {rate:g} Hz {len(members)} vehicle(s) need about {need / 1000:.1f} kB/s "
+            f"({up / 1000:.2f} up + {down / 1000:.2f} down each) of the ~{capacity / 1000:.0f} kB/s {kind} carries "
+            "(SENSORS.md 'Links')"
+        )
+        if need > capacity:
+            out.append(Check(None, "link budget", "fail", f"{ids} on {device} ({speed}): {budget}: too much"))
+        elif len(members) > 1:
+            out.append(
+                Check(
+                    None,
+                    "link budget",
+                    "warn",
+                    f"{ids} share {device} ({speed}): {budget}; SiK pairs do not share a channel without "
+                    "multipoint firmware: give each vehicle its own radio pair, or Wi-Fi",
+                )
+            )
+        else:
+            out.append(Check(None, "link budget", "pass", f"{ids} on {device} ({speed}): {budget}"))
+    if network:
+        out.append(Check(None, "link budget", "pass", f"{', '.join(network)} over UDP/TCP: no SiK budget applies"))
+    return out

@@ -1,0 +1,43 @@
+"""The preflight report: a rich table for the terminal, a JSON document for ``--json``, an exit code.
+
+``--json`` prints ``{"ok": bool, "checks": [{"vehicle": "v0" or null, "name": ..., "status":
+"pass|warn|fail", "detail": ...}]}``; ``ok`` and the exit code say whether anything failed
+(warnings do not fail a preflight; the flying commands ask about them, or take ``--yes``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from rich.table import Table
+from rich.text import Text
+
+from fleetctl.preflight.vehicle_checks import Check
+
+__all__ = ["checks_json", "preflight_exit_code", "render_checks"]
+
+_STYLE = {"pass": "green", "warn": "yellow", "fail": "bold red"}
+
+
+def render_checks(checks: Sequence[Check], title: str = "fleetctl preflight") -> Table:
+    counts = {s: sum(c.status == s for c in checks) for s in ("pass", "warn", "fail")}
+    table = Table(title=f"{title}: {counts['pass']} pass, {counts['warn']} warn, {counts['fail']} fail")
+    table.add_column("vehicle", no_wrap=True)
+    table.add_column("check", no_wrap=True)
+    table.add_column("status", no_wrap=True)
+    table.add_column("detail", overflow="fold")
+    for c in checks:
+        table.add_row(c.vehicle or "fleet", c.name, Text(c.status, style=_STYLE[c.status]), Text(c.detail))
+    return table
+
+
+def checks_json(checks: Sequence[Check]) -> dict[str, Any]:
+    return {
+        "ok": preflight_exit_code(checks) == 0,
+        "checks": [{"vehicle": c.vehicle, "name": c.name, "status": c.status, "detail": c.detail} for c in checks],
+    }
+
+
+def preflight_exit_code(checks: Sequence[Check]) -> int:
+    return 1 if any(c.status == "fail" for c in checks) else 0

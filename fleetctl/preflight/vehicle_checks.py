@@ -1,0 +1,270 @@
+"""Preflight checks of one vehicle: pure functions of what was read from it (a :class:`VehicleSnapshot`).
+
+``fleetctl/preflight/runner.py`` reads the snapshots (I/O); these functions judge them, so every rule is
+testable without a vehicle. Each returns :class:`Check` objects: ``pass``, ``warn`` (fly only if the
+operator agrees) or ``fail`` (fleetctl refuses to arm).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+from fleetctl.config import FleetConfig
+from fleetctl.config.preflight import (
+    COM_OBL_RC_ACT_NAMES,
+    COM_RC_IN_MODE_NAMES,
+    FIX_NAMES,
+    NAV_DLL_ACT_NAMES,
+    PreflightConfig,
+)
+from fleetctl.vehicle import Telemetry
+
+__all__ = ["PARAMS", "Check", "Status", "VehicleSnapshot", "system_id_clashes", "vehicle_checks", "worst"]
+
+Status = Literal["pass", "warn", "fail"]
+PARAMS = ("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT", "COM_RC_IN_MODE")
+_RANK = {"pass": 0, "warn": 1, "fail": 2}
+_HEALTH_FLAGS = (  # mavsdk Health field -> what it means when false
+    ("is_gyrometer_calibration_ok", "gyroscope not calibrated"),
+    ("is_accelerometer_calibration_ok", "accelerometer not calibrated"),
+    ("is_magnetometer_calibration_ok", "magnetometer not calibrated"),
+)
+
+
+@dataclass(frozen=True)
+class Check:
+    """One line of the preflight report; ``vehicle`` is None for a fleet-wide check."""
+
+    vehicle: str | None
+    name: str
+    status: Status
+    detail: str
+
+
+def worst(checks: Sequence[Check]) -> Status:
+    return max((c.status for c in checks), key=_RANK.__getitem__, default="pass")
+
+
+@dataclass(frozen=True)
+class VehicleSnapshot:
+    """What preflight read from one connected vehicle over its listening window.
+
+    Ages are the largest seen while listening (a stream that paused shows its gap), ``inf`` if the
+    stream never arrived. ``params`` holds a value, or the error text when it could not be read.
+    """
+
+    id: str
+    url: str
+    system_id: int | None
+    autopilot: str | None  # "PX4", "ARDUPILOT", "GENERIC", "UNKNOWN"; None if not known
+    telemetry: Telemetry
+    position_age_s: float
+    heartbeat_age_s: float
+    distance_sensor_age_s: float
+    health: Mapping[str, bool] | None  # mavsdk Health fields; None if never received
+    fix_type: int | None  # MAVLink GPS_FIX_TYPE; None if GPS info never received
+    satellites: int | None
+    readiness: tuple[str, ...] = ()  # what the vehicle still waits for before it can arm
+    status_texts: tuple[str, ...] = ()  # the autopilot's warnings while listening, oldest first
+    params: Mapping[str, int | float | str] = field(default_factory=dict)
+
+
+def vehicle_checks(
+    snap: VehicleSnapshot, config: FleetConfig, pf: PreflightConfig, clash: str | None = None
+) -> list[Check]:
+    """Every per-vehicle check except the sensors': link, GNSS, position, health, battery, parameters.
+
+    ``clash``: another vehicle reports the same MAVLink system id (:func:`system_id_clashes`).
+    """
+    return [
+        link_check(snap, config, pf, clash),
+        gnss_check(snap, pf),
+        position_check(snap),
+        health_check(snap),
+        battery_check(snap, config.safety.min_battery_pct, pf.battery_margin_pct),
+        *param_checks(snap, pf),
+    ]
+
+
+def system_id_clashes(snaps: Sequence[VehicleSnapshot]) -> dict[str, str]:
+    """Vehicle id -> what it clashes with, for every vehicle whose system id an earlier one reported."""
+    first: dict[int, VehicleSnapshot] = {}
+    clashes = {}
+    for s in snaps:
+        if s.system_id is None:
+            continue
+        if s.system_id in first:
+            other = first[s.system_id]
+            clashes[s.id] = f"system id {s.system_id} is also {other.id}'s ({other.url})"
+        else:
+            first[s.system_id] = s
+    return clashes
+
+
+def link_check(snap: VehicleSnapshot, config: FleetConfig, pf: PreflightConfig, clash: str | None = None) -> Check:
+    def check(status: Status, detail: str) -> Check:
+        return Check(snap.id, "link", status, detail)
+
+    where = f"{snap.url}, system id {snap.system_id}"
+    if clash:
+        return check("fail", f"{snap.url}: {clash}: give every vehicle its own MAV_SYS_ID")
+    if snap.autopilot is not None and snap.autopilot != "PX4":
+        return check("fail", f"{where}: the autopilot is {snap.autopilot}, not PX4 (fleetctl speaks PX4's modes)")
+    timeout = config.safety.link_timeout_s
+    if snap.position_age_s > timeout:
+        return check(
+            "fail", f"{where}: position telemetry {_age(snap.position_age_s, timeout)} ([safety] link_timeout_s)"
+        )
+    beat = snap.heartbeat_age_s
+    if beat > pf.heartbeat_timeout_s:
+        return check("fail", f"{where}: heartbeat {_age(beat, pf.heartbeat_timeout_s)}")
+    detail = f"{where}, heartbeat {beat:.1f} s, position {snap.position_age_s:.2f} s old at worst"
+    if snap.autopilot is None:
+        return check("warn", f"{detail}; autopilot type not reported")
+    if beat > pf.heartbeat_timeout_s / 2:
+        return check("warn", f"{detail}: heartbeats irregular (PX4 sends 1 Hz), a lossy link?")
+    return check("pass", f"{detail}, PX4")
+
+
+def gnss_check(snap: VehicleSnapshot, pf: PreflightConfig) -> Check:
+    def check(status: Status, detail: str) -> Check:
+        return Check(snap.id, "gnss", status, detail)
+
+    if snap.fix_type is None:
+        return check("fail", "no GPS info received")
+    fix = FIX_NAMES.get(snap.fix_type, f"fix type {snap.fix_type}")
+    sats = snap.satellites or 0
+    detail = f"{fix}, {sats} satellites"
+    if snap.fix_type < pf.min_fix_type:
+        return check("fail", f"{detail}; needs at least {FIX_NAMES[pf.min_fix_type]} ([preflight] min_fix)")
+    if sats < pf.min_satellites:
+        return check("fail", f"{detail}; needs at least {pf.min_satellites} ([preflight] min_satellites)")
+    if snap.fix_type < 6:
+        return check("warn", f"{detail}: not RTK fixed; GNSS distances are good to a metre or so, not centimetres")
+    return check("pass", detail)
+
+
+def position_check(snap: VehicleSnapshot) -> Check:
+    tel, health = snap.telemetry, snap.health
+    problems = []
+    if not tel.is_valid:
+        problems.append("no valid position/velocity/heading telemetry")
+    if health is None:
+        problems.append("no health report")
+    else:
+        problems += [
+            text
+            for attr, text in (
+                ("is_global_position_ok", "global position not valid"),
+                ("is_local_position_ok", "local position not valid"),
+                ("is_home_position_ok", "home position not set"),
+            )
+            if not health.get(attr, False)
+        ]
+    if problems:
+        return Check(snap.id, "position", "fail", "; ".join(problems))
+    return Check(
+        snap.id,
+        "position",
+        "pass",
+        f"global and local position valid, home set; at {tel.lat_deg:.7f}, {tel.lon_deg:.7f}",
+    )
+
+
+def health_check(snap: VehicleSnapshot) -> Check:
+    health = snap.health
+    if health is None:
+        return Check(snap.id, "health", "fail", "no health report (SYS_STATUS) received")
+    problems = [text for attr, text in _HEALTH_FLAGS if not health.get(attr, False)]
+    if not health.get("is_armable", False):
+        waiting = [w for w in snap.readiness if not w.startswith("armable")]
+        problems.append("not armable" + (f" (waiting for {', '.join(waiting)})" if waiting else ""))
+    if problems:
+        reasons = f"; PX4 says: {' | '.join(snap.status_texts[-3:])}" if snap.status_texts else ""
+        return Check(snap.id, "health", "fail", "; ".join(problems) + reasons)
+    return Check(snap.id, "health", "pass", "sensors calibrated, armable")
+
+
+def battery_check(snap: VehicleSnapshot, min_pct: float, margin_pct: float) -> Check:
+    pct = snap.telemetry.battery_pct
+    if not math.isfinite(pct):
+        return Check(snap.id, "battery", "fail", "no battery level reported")
+    if pct < min_pct:
+        return Check(
+            snap.id, "battery", "fail", f"{pct:.0f}%, below the minimum {min_pct:g}% ([safety] min_battery_pct)"
+        )
+    if pct < min_pct + margin_pct:
+        return Check(
+            snap.id,
+            "battery",
+            "warn",
+            f"{pct:.0f}%, within {margin_pct:g} points of the minimum {min_pct:g}%: a short flight at best",
+        )
+    return Check(snap.id, "battery", "pass", f"{pct:.0f}% (minimum {min_pct:g}%)")
+
+
+def param_checks(snap: VehicleSnapshot, pf: PreflightConfig) -> list[Check]:
+    out = []
+    enums = {
+        "COM_OBL_RC_ACT": (pf.com_obl_rc_act, COM_OBL_RC_ACT_NAMES, "com_obl_rc_act"),
+        "NAV_DLL_ACT": (pf.nav_dll_act, NAV_DLL_ACT_NAMES, "nav_dll_act"),
+        "COM_RC_IN_MODE": (pf.com_rc_in_mode, COM_RC_IN_MODE_NAMES, "com_rc_in_mode"),
+    }
+    for name in PARAMS:
+        if name in enums and not enums[name][0]:
+            continue  # an empty list in the profile: not checked
+        value = snap.params.get(name, "not read")
+        if isinstance(value, str):
+            out.append(Check(snap.id, f"param {name}", "fail", f"cannot read {name}: {value}"))
+        elif name == "COM_OF_LOSS_T":
+            out.append(_loss_time_check(snap.id, float(value), pf))
+        else:
+            allowed, names, key = enums[name]
+            out.append(_enum_check(snap.id, name, int(value), allowed, names, key))
+    return out
+
+
+def _loss_time_check(vehicle: str, value: float, pf: PreflightConfig) -> Check:
+    lo, hi = pf.com_of_loss_t_min_s, pf.com_of_loss_t_max_s
+    found = f"COM_OF_LOSS_T = {value:g} s, expected {lo:g}-{hi:g} s ([preflight] com_of_loss_t_min_s/max_s)"
+    if value > hi:
+        return Check(
+            vehicle,
+            "param COM_OF_LOSS_T",
+            "fail",
+            f"{found}: after a link loss the vehicle keeps its last velocity this long",
+        )
+    if value < lo:
+        return Check(vehicle, "param COM_OF_LOSS_T", "fail", f"{found}: setpoint jitter would trip the failsafe")
+    return Check(vehicle, "param COM_OF_LOSS_T", "pass", found)
+
+
+def _enum_check(
+    vehicle: str, name: str, value: int, allowed: tuple[int, ...], names: Mapping[int, str], key: str
+) -> Check:
+    def label(v: int) -> str:
+        return f"{v} {names.get(v, '(unknown value)')}"
+
+    labels = [label(v) for v in allowed]
+    expected = labels[0] if len(labels) == 1 else f"{', '.join(labels[:-1])} or {labels[-1]}"
+    found = f"{name} = {label(value)}, expected {expected} ([preflight] {key})"
+    if value in allowed:
+        return Check(vehicle, f"param {name}", "pass", found)
+    if name == "COM_OBL_RC_ACT" and value == 0:
+        return Check(
+            vehicle,
+            f"param {name}",
+            "warn",
+            f"{found}: on offboard loss PX4 switches to Position mode, which needs a pilot on the RC "
+            "sticks; a fleet flown without RC should use 4 Land or 5 Hold",
+        )
+    return Check(vehicle, f"param {name}", "fail", found)
+
+
+def _age(age_s: float, limit_s: float) -> str:
+    if math.isinf(age_s):
+        return "never received"
+    return f"{age_s:.1f} s old at worst, more than {limit_s:g} s"
