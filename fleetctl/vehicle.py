@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import StrEnum
+from enum import IntEnum, StrEnum
 from typing import Protocol, runtime_checkable
 
 __all__ = [
@@ -29,6 +29,8 @@ __all__ = [
     "ConnectError",
     "FlightMode",
     "LinkLost",
+    "Severity",
+    "StatusText",
     "Telemetry",
     "Vehicle",
     "VehicleError",
@@ -71,6 +73,41 @@ class FlightMode(StrEnum):
     LAND = "land"
     RETURN = "return"
     OTHER = "other"
+
+
+class Severity(IntEnum):
+    """MAVLink ``MAV_SEVERITY`` (common.xml): lower is worse. PX4 sends its commander's and
+    failsafe's explanations as STATUSTEXT with these levels."""
+
+    EMERGENCY = 0
+    ALERT = 1
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+    DEBUG = 7
+
+    @property
+    def is_warning(self) -> bool:
+        """Warning or worse: what an operator must see."""
+        return self <= Severity.WARNING
+
+    @property
+    def log_level(self) -> str:
+        """The flight log's event level for a text of this severity."""
+        if self <= Severity.ERROR:
+            return "error"
+        return "warning" if self is Severity.WARNING else "info"
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    """A text the autopilot sent (STATUSTEXT): its severity, the text, the clock time it arrived."""
+
+    severity: Severity
+    text: str
+    stamp_s: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,7 +154,13 @@ class Vehicle(Protocol):
         """The latest telemetry snapshot; never blocks."""
         ...
 
-    async def arm(self) -> None: ...
+    def drain_status_texts(self) -> list[StatusText]:
+        """The autopilot's status texts that arrived since the last call, oldest first."""
+        ...
+
+    async def arm(self) -> None:
+        """Arm; the backend owns the wait for readiness and its own timeouts."""
+        ...
 
     async def disarm(self) -> None: ...
 
