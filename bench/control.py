@@ -31,10 +31,11 @@ from bench.common import Section, fmt, markdown_table, percentile, text_curve
 from fleetctl.config import default_config
 from fleetctl.control.geometry import gnss_distance_matrix_m
 from fleetctl.control.step import FleetState, Goal, LawState, control_step
+from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.estimation.localization import LocalizerParams, LocalizerState, estimate_target
 from fleetctl.estimation.ranging import RangeGate, fused_pair_ranges
+from fleetctl.flight.control_params import control_params
 from fleetctl.geo import LocalFrame
-from fleetctl.sim.fleet import build_sim_fleet
 from fleetctl.vehicle import FlightMode
 
 SIZES = (4, 16, 64, 256)
@@ -62,6 +63,7 @@ def measure(n: int, ticks: int, seed: int = 1) -> dict[str, np.ndarray]:
     goal = Goal("track")
     gate = RangeGate((n, n + 1), gate_m=config.safety.uwb_gate_m)
     laws = LawState.initial(world.heading_deg.copy())
+    params = control_params(config)
     loc_params = LocalizerParams.from_config(config)
     loc_state = LocalizerState()
     frame = LocalFrame(config.sim.origin_lat, config.sim.origin_lon)
@@ -85,7 +87,7 @@ def measure(n: int, ticks: int, seed: int = 1) -> dict[str, np.ndarray]:
         gnss = gnss_distance_matrix_m(lat, lon)
         t2 = time.perf_counter()
         state = FleetState(lat, lon, height, heading, pair, gnss, fresh[:, n], np.ones(n, bool))
-        output, laws = control_step(state, laws, config, goal, period)
+        output, laws = control_step(state, laws, params, goal, period)
         t3 = time.perf_counter()
         anchors = frame.to_ned(lat, lon)[:, :2]
         _, loc_state = estimate_target(loc_state, anchors, height, state.target_range_m, now, loc_params)

@@ -4,9 +4,10 @@
 
 Flies every scenario (hover, line, broken, random, circle) from every start (square, line, far)
 with one fixed seed (``hover`` in mode hover, the others in mode track), computes each flight's
-numbers with ``fleetctl report``'s engine (:func:`fleetctl.analysis.report.analyze`), prints the table and
-writes it to ``<out>/results.md`` beside what the thesis reports for the case, with the figures of
-the ``square`` run of each scenario under ``<out>/figures/``. About a minute on a laptop.
+numbers with ``fleetctl report``'s engine (:func:`fleetctl.analysis.flight_report.analyze`), prints
+the table and writes it to ``<out>/results.md`` beside what the thesis reports for the case, with
+the figures of the ``square`` run of each scenario under ``<out>/figures/``. About a minute on a
+laptop.
 """
 
 from __future__ import annotations
@@ -23,12 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
-from fleetctl.analysis.report import FlightReport, analyze
+from fleetctl.analysis.flight_report import FlightReport, analyze
 from fleetctl.config import default_config
 from fleetctl.control.step import Goal
-from fleetctl.flight.mission import Mission
+from fleetctl.drivers.sim import build_sim_fleet
+from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
-from fleetctl.sim.fleet import build_sim_fleet
 from fleetctl.sim.scenarios import SCENARIOS, STARTS
 
 FIGURE_START = "square"
@@ -66,8 +67,8 @@ def fly(scenario: str, start: str, seed: int, duration_s: float, path: Path) -> 
     origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
     extra = {"sim": {"scenario": scenario, "start": start, "seed": seed, "realtime": False}}
     with FlightLogWriter(path) as log:
-        mission = Mission(fleet.vehicles, fleet.sensors, fleet.clock, config, log, goal, duration_s, "sim",
-                          origin=origin, truth=fleet.truth, header_extra=extra)
+        handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", origin=origin, truth=fleet.truth)
+        mission = Mission(handle, config, FlightPlan(goal, duration_s, header=extra), log)
         asyncio.run(mission.run())
 
 

@@ -30,9 +30,9 @@ from bench.common import Section, fmt, machine, markdown_table
 from fleetctl.analysis.metrics import summarize
 from fleetctl.config import FleetConfig, default_config
 from fleetctl.control.step import Goal
-from fleetctl.flight.mission import Mission
+from fleetctl.drivers.sim import build_sim_fleet
+from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
-from fleetctl.sim.fleet import build_sim_fleet
 
 HELD_LIMIT_S = 10.0  # as the CLI: a flight held by a failsafe ends after this long
 
@@ -81,8 +81,8 @@ def fly_once(case: Case, duration_s: float, seed: int, directory: Path) -> Fligh
     path = directory / f"n{case.vehicles}-{case.mode}-s{seed}.jsonl"
     start = time.perf_counter()
     with FlightLogWriter(path) as log:
-        mission = Mission(fleet.vehicles, fleet.sensors, fleet.clock, config, log, Goal(case.mode),
-                          duration_s, "sim", truth=fleet.truth, held_limit_s=HELD_LIMIT_S)
+        handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", truth=fleet.truth)
+        mission = Mission(handle, config, FlightPlan(Goal(case.mode), duration_s, HELD_LIMIT_S), log)
         result = asyncio.run(mission.run())
     wall = time.perf_counter() - start
     summary = summarize(read_flight_log(path))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import inspect
 import signal
 import sys
 from enum import StrEnum
@@ -25,10 +26,9 @@ except ImportError:  # pragma: no cover
     from click import exceptions as click_exceptions  # type: ignore[no-redef]
 
 from fleetctl import __version__
-from fleetctl.config import ConfigError, FleetConfig, default_config, load_config
-from fleetctl.control.goto import distance_to_goal_m
+from fleetctl.config import ConfigError, default_config, load_config
 from fleetctl.control.step import Goal
-from fleetctl.flight.run import fly_real, fly_sim
+from fleetctl.flight.run import fly_command
 from fleetctl.flightlog import FlightLogError
 
 __all__ = ["app", "main"]
@@ -121,37 +121,7 @@ def _scenario_opt() -> Any:
     return typer.Option("--scenario", help="Simulator: the reference body's motion (thesis 5.2).")
 
 
-def _flight_command(mode: str, default_scenario: Scenario, doc: str) -> Any:
-    """``hover`` and ``track``: the same options, a different goal (``goto`` adds its point)."""
-
-    def command(
-        config: ConfigOpt = None,
-        sim: SimOpt = False,
-        duration: DurationOpt = None,
-        log: LogOpt = None,
-        yes: YesOpt = False,
-        scenario: Annotated[Scenario, _scenario_opt()] = default_scenario,
-        start: StartOpt = Start.square,
-        seed: SeedOpt = 1,
-        realtime: RealtimeOpt = False,
-        end_action: EndOpt = None,
-        skip_preflight: SkipPreflightOpt = False,
-    ) -> int:
-        return _fly(
-            Goal(mode), config, sim, duration, log, yes, scenario, start, seed, realtime, end_action, skip_preflight
-        )
-
-    command.__doc__ = doc
-    return command
-
-
-app.command("hover")(_flight_command("hover", Scenario.hover, "Take off, form the swarm at h_des and hold it."))
-
-
-@app.command()
-def goto(
-    lat: Annotated[float, typer.Argument(help="Goal latitude, degrees.", min=-90, max=90)],
-    lon: Annotated[float, typer.Argument(help="Goal longitude, degrees.", min=-180, max=180)],
+def _flight_options(
     config: ConfigOpt = None,
     sim: SimOpt = False,
     duration: DurationOpt = None,
@@ -163,14 +133,43 @@ def goto(
     realtime: RealtimeOpt = False,
     end_action: EndOpt = None,
     skip_preflight: SkipPreflightOpt = False,
-) -> int:
-    """Fly the formation's centre to a GNSS point, then the end action."""
-    return _fly(
-        Goal("goto", lat, lon), config, sim, duration, log, yes, scenario, start, seed, realtime, end_action,
-        skip_preflight,
+) -> None:
+    """The options of every flying command: only its signature is used (see _flight_command)."""
+
+
+_GOAL_POINT = [
+    inspect.Parameter(
+        name,
+        inspect.Parameter.POSITIONAL_OR_KEYWORD,
+        annotation=Annotated[float, typer.Argument(help=text, min=-limit, max=limit)],
     )
+    for name, text, limit in (("lat", "Goal latitude, degrees.", 90), ("lon", "Goal longitude, degrees.", 180))
+]
 
 
+def _flight_command(mode: str, default_scenario: Scenario, doc: str) -> Any:
+    """``hover``, ``goto`` and ``track``: the same options (typer reads them from the signature
+    given here), a different goal; ``goto`` takes its point first."""
+    takes_point = mode == "goto"
+
+    def command(**options: Any) -> int:
+        goal = Goal(mode, options.pop("lat"), options.pop("lon")) if takes_point else Goal(mode)
+        options["scenario"] = options["scenario"].value
+        options["start"] = options["start"].value
+        options["end_action"] = options["end_action"].value if options["end_action"] else None
+        return fly_command(goal, **options)
+
+    options = inspect.signature(_flight_options, eval_str=True).parameters.values()
+    params = [p.replace(default=default_scenario) if p.name == "scenario" else p for p in options]
+    command.__signature__ = inspect.Signature([*(_GOAL_POINT if takes_point else ()), *params])  # type: ignore[attr-defined]
+    command.__doc__ = doc
+    return command
+
+
+app.command("hover")(_flight_command("hover", Scenario.hover, "Take off, form the swarm at h_des and hold it."))
+app.command("goto")(
+    _flight_command("goto", Scenario.hover, "Fly the formation's centre to a GNSS point, then the end action.")
+)
 app.command("track")(
     _flight_command("track", Scenario.line, "Follow the UWB-tagged reference body, from ranges alone.")
 )
@@ -178,19 +177,22 @@ app.command("track")(
 
 @app.command()
 def preflight(
-    config: Annotated[Path, typer.Option("--config", "-c", help="Fleet file (TOML).", dir_okay=False)],
+    config: ConfigOpt = None,
+    sim: Annotated[bool, typer.Option("--sim", help="Check the built-in simulator's fleet, no hardware.")] = False,
     mode: Annotated[str, typer.Option("--mode", help="The mission to check for: hover, goto or track.")] = "hover",
     as_json: Annotated[bool, typer.Option("--json", help="JSON instead of a table.")] = False,
+    scenario: Annotated[
+        Scenario | None,
+        typer.Option("--scenario", help="Simulator: the body's motion (default: line for track, else hover)."),
+    ] = None,
+    start: StartOpt = Start.square,
+    seed: SeedOpt = 1,
 ) -> int:
     """Is every vehicle and sensor ready? A table (or JSON); exit 0 when nothing failed, 1 otherwise."""
-    from fleetctl.preflight.runner import MODES, run_preflight_command
+    from fleetctl.preflight.command import preflight_command
 
-    if mode not in MODES:
-        raise ConfigError(f"--mode: expected one of {', '.join(MODES)}, got {mode!r}")
-    fleet = load_config(config)
-    if not fleet.vehicles:
-        raise ConfigError(f"{config}: no [[vehicles]] to check")
-    return run_preflight_command(fleet, mode, as_json)
+    body = scenario.value if scenario else None
+    return preflight_command(config, mode, as_json, sim=sim, scenario=body, start=start.value, seed=seed)
 
 
 @app.command()
@@ -274,61 +276,6 @@ def emulate(
 def version() -> None:
     """Print fleetctl's version."""
     typer.echo(__version__)
-
-
-def _fly(
-    goal: Goal,
-    config_path: Path | None,
-    sim: bool,
-    duration: float | None,
-    log_path: Path | None,
-    yes: bool,
-    scenario: Scenario,
-    start: Start,
-    seed: int,
-    realtime: bool,
-    end_action: EndAction | None,
-    skip_preflight: bool = False,
-) -> int:
-    config = load_config(config_path) if config_path else default_config()
-    if end_action is not None:
-        config = _with_end_action(config, end_action.value)
-    _check_mission(config, goal, scenario, sim)
-    duration_s = duration if duration is not None else (600.0 if goal.mode == "goto" else 60.0)
-    if not sim:
-        if not config.vehicles:
-            raise ConfigError(
-                f"{config.source}: no [[vehicles]] to fly; give a fleet file with --config, or use --sim"
-            )
-        return asyncio.run(fly_real(config, goal, duration_s, log_path, yes, skip_preflight))
-    return asyncio.run(fly_sim(config, goal, duration_s, log_path, scenario.value, start.value, seed, realtime))
-
-
-def _with_end_action(config: FleetConfig, action: str) -> FleetConfig:
-    from dataclasses import replace
-
-    return replace(config, mission=replace(config.mission, end_action=action))
-
-
-def _check_mission(config: FleetConfig, goal: Goal, scenario: Scenario, sim: bool) -> None:
-    n = len(config.vehicle_ids)
-    if goal.mode == "track":
-        if n < config.track.min_vehicles:
-            raise ConfigError(
-                f"{config.source}: track needs at least {config.track.min_vehicles} vehicles, the fleet has {n}"
-            )
-        if sim and scenario is Scenario.hover:
-            raise ConfigError("--scenario hover has no reference body to track; use line, broken, random or circle")
-    if goal.mode == "goto" and sim:
-        origin = config.sim
-        s12 = distance_to_goal_m(origin.origin_lat, origin.origin_lon, goal.lat_deg, goal.lon_deg)
-        fence = config.safety.geofence_radius_m
-        if s12 > fence:
-            raise ConfigError(
-                f"goal {goal.lat_deg:.6f}, {goal.lon_deg:.6f} is {s12:.0f} m from the start, outside the "
-                f"geofence radius of {fence:.0f} m ([safety] geofence_radius_m); the simulator's origin "
-                f"is {origin.origin_lat:.6f}, {origin.origin_lon:.6f}"
-            )
 
 
 def main() -> None:

@@ -80,8 +80,9 @@ class FlightLogWriter:
     def tick(self, record: Mapping[str, Any]) -> None:
         self._write({"type": "tick", **record})
 
-    def event(self, t_s: float, level: str, text: str, vehicle: str | None = None) -> None:
-        self._write({"type": "event", "t": round(t_s, 3), "level": level, "vehicle": vehicle, "text": text})
+    def event(self, record: Mapping[str, Any]) -> None:
+        """An ``event`` line: ``t``, ``level``, ``vehicle``, ``text`` and any further fields."""
+        self._write({"type": "event", **record})
 
     def _write(self, obj: Mapping[str, Any]) -> None:
         if self._file is None:

@@ -24,16 +24,21 @@ from enum import IntEnum, StrEnum
 from typing import Protocol, runtime_checkable
 
 __all__ = [
+    "RECENT_TEXTS_S",
     "CommandRejected",
     "CommandTimeout",
     "ConnectError",
+    "FixType",
     "FlightMode",
+    "GnssStatus",
+    "Health",
     "LinkLost",
     "Severity",
     "StatusText",
     "Telemetry",
     "Vehicle",
     "VehicleError",
+    "VehicleStatus",
 ]
 
 
@@ -137,6 +142,74 @@ class Telemetry:
         return all(math.isfinite(v) for v in values)
 
 
+class FixType(IntEnum):
+    """MAVLink ``GPS_FIX_TYPE`` (common.xml), the GNSS fix's quality; higher is better."""
+
+    NO_GPS = 0
+    NO_FIX = 1
+    FIX_2D = 2
+    FIX_3D = 3
+    DGPS = 4
+    RTK_FLOAT = 5
+    RTK_FIXED = 6
+
+    @property
+    def label(self) -> str:
+        """As an operator says it: "3D fix", "RTK fixed", ..."""
+        return ("no GPS", "no fix", "2D fix", "3D fix", "DGPS", "RTK float", "RTK fixed")[self]
+
+
+@dataclass(frozen=True, slots=True)
+class GnssStatus:
+    """The GNSS receiver's fix and how many satellites it uses."""
+
+    fix: FixType
+    satellites: int
+
+    def __str__(self) -> str:
+        return f"{self.fix.label}, {self.satellites} satellites"
+
+
+@dataclass(frozen=True, slots=True)
+class Health:
+    """What the autopilot reports of itself (PX4: SYS_STATUS sensor bits, HOME_POSITION)."""
+
+    gyro_calibrated: bool
+    accel_calibrated: bool
+    mag_calibrated: bool
+    local_position_ok: bool
+    global_position_ok: bool
+    home_position_set: bool
+    armable: bool  # PX4's pre-arm checks pass
+
+
+RECENT_TEXTS_S = 30.0  # VehicleStatus.warnings: texts this recent (before the newest position)
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleStatus:
+    """One vehicle's readiness as preflight judges it, whatever the backend; never blocks to take.
+
+    Ages are seconds since the newest message of the stream (``inf``: never received). ``link``
+    says where the vehicle is reached (a MAVSDK URL, or the simulator's vehicle). ``health`` and
+    ``gnss`` are None until the autopilot reported them. ``waiting_for``: what the vehicle still
+    waits for before it can arm (empty when ready). ``warnings``: the autopilot's texts of warning
+    severity or worse from the last :data:`RECENT_TEXTS_S` seconds, oldest first.
+    """
+
+    telemetry: Telemetry
+    link: str
+    system_id: int | None
+    autopilot: str | None  # "PX4", "ARDUPILOT", "GENERIC", "UNKNOWN"; None if not reported
+    position_age_s: float
+    heartbeat_age_s: float
+    distance_sensor_age_s: float
+    health: Health | None
+    gnss: GnssStatus | None
+    waiting_for: tuple[str, ...] = ()
+    warnings: tuple[StatusText, ...] = ()
+
+
 @runtime_checkable
 class Vehicle(Protocol):
     """One vehicle behind any backend. Every command raises a :class:`VehicleError` on failure."""
@@ -156,6 +229,14 @@ class Vehicle(Protocol):
 
     def drain_status_texts(self) -> list[StatusText]:
         """The autopilot's status texts that arrived since the last call, oldest first."""
+        ...
+
+    def status(self) -> VehicleStatus:
+        """Link, GNSS, health, readiness and recent warnings, for preflight; never blocks."""
+        ...
+
+    async def get_param(self, name: str) -> int | float:
+        """An autopilot parameter by name (PX4's: ``COM_OF_LOSS_T``, ...); a VehicleError if it cannot be read."""
         ...
 
     async def arm(self) -> None:

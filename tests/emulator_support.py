@@ -1,16 +1,53 @@
-"""Helpers for the tests that run the MAVLink emulator: free ports and a raw pymavlink ground station."""
+"""Helpers for the tests that run the MAVLink emulator: free ports, an emulated fleet with its fleet
+file, and a raw pymavlink ground station."""
 
 from __future__ import annotations
 
 import contextlib
 import socket
 import time
+import tomllib
+from collections.abc import Iterator, Mapping
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from fleetctl.config import FleetConfig, config_from_mapping
+from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults
 from fleetctl.sim.emulate.ports import free_base_port
 
-__all__ = ["RawGcs", "free_base_port"]
+__all__ = ["RawGcs", "emulated_fleet", "free_base_port"]
+
+QUICK_BOOT = StartupModel(settle_s=0.5, first_arm_denied=False)
+
+
+@contextlib.contextmanager
+def emulated_fleet(
+    n: int = 4,
+    *,
+    startup: StartupModel = QUICK_BOOT,
+    scenario: str = "hover",
+    seed: int = 2,
+    faults: Mapping[int, VehicleFaults] | None = None,
+    **sections: dict[str, Any],
+) -> Iterator[tuple[Emulator, FleetConfig]]:
+    """A running emulator of ``n`` PX4-like vehicles on free loopback ports and the fleet file that
+    flies them, stopped on exit.
+
+    Every vehicle boots as ``startup`` (e.g. ``StartupModel(settle_s=20.0, first_arm_denied=True)``:
+    not armable for 20 s, then its first arm denied), counted in emulator time, which is wall-clock
+    time since the emulator started. ``sections`` are added to the fleet file as tables, e.g.
+    ``mission={"end_action": "land"}``, ``safety={...}``.
+    """
+    emu = Emulator(n, free_base_port(n), scenario, seed, startup=startup, faults=faults)
+    raw = tomllib.loads(emu.fleet_toml())
+    raw.update(sections)
+    config = config_from_mapping(raw, source="emulated.toml")
+    emu.start()
+    try:
+        yield emu, config
+    finally:
+        emu.stop()
 
 
 class RawGcs:

@@ -156,6 +156,6 @@ def test_no_module_is_over_the_size_limit() -> None:
 
 def test_the_checker_sees_a_cycle_and_an_upward_edge() -> None:
     """The graph is read correctly: known edges are in it, so the tests above can fail."""
-    assert "fleetctl.vehicle" in _internal("fleetctl.flight.mission")
+    assert "fleetctl.vehicle" in _internal("fleetctl.flight.fanout")
     assert "fleetctl.control.swarm" in _internal("fleetctl.control.step")
     assert "mavsdk" in {d.split(".")[0] for d in GRAPH["fleetctl.drivers.mavsdk.vehicle"]}

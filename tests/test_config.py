@@ -1,6 +1,10 @@
+import tomllib
+from dataclasses import fields
+
 import pytest
 
-from fleetctl.config import ConfigError, default_config, load_config
+from fleetctl.config import ConfigError, VehicleConfig, config_from_mapping, default_config, load_config
+from fleetctl.config.schema import SECTIONS
 
 
 def write(tmp_path, text):
@@ -74,6 +78,14 @@ gnss = "standard"
         ("[track]\nmin_vehicles = 2\n", "[track] min_vehicles: expected an integer >= 3, got 2"),
         ("[sim]\nuwb_nlos_prob = 1.5\n", "[sim] uwb_nlos_prob: expected a probability in [0, 1], got 1.5"),
         ("not toml [", "not valid TOML"),
+        ("[preflight]\nlisten_s = 0\n", "[preflight] listen_s: expected a number > 0, got 0.0"),
+        ('[preflight]\nmin_fix = "2d"\n', "[preflight] min_fix: expected one of 3d, dgps, rtk_fixed, rtk_float"),
+        (
+            "[preflight]\ncom_obl_rc_act = [4, 9]\n",
+            "[preflight] com_obl_rc_act: expected a list of integers in 0..7 (COM_OBL_RC_ACT), got [4, 9]",
+        ),
+        ('[preflight]\nnav_dll_act = ["hold"]\n', "[preflight] nav_dll_act: expected a list of integers, got ['hold']"),
+        ("[preflight]\ncom_of_loss_t_min_s = 2.0\n", "com_of_loss_t_min_s: expected <= com_of_loss_t_max_s"),
     ],
 )
 def test_bad_files_name_the_file_the_key_and_what_was_expected(tmp_path, text, message):
@@ -97,3 +109,11 @@ def test_configs_sim_toml_spells_out_the_built_in_defaults():
     for section in ("mission", "target", "swarm", "track", "yaw", "safety"):
         assert getattr(shipped, section) == getattr(built_in, section), section
     assert shipped.sim.gnss_sigma_h == built_in.sim.gnss_sigma_h
+
+
+def test_every_section_is_declared_and_validated_by_the_one_field_helper():
+    for cls in [*SECTIONS.values(), VehicleConfig]:  # [preflight] included: no validator of its own
+        for f in fields(cls):
+            assert set(f.metadata) == {"check", "choices"}, f"{cls.__name__}.{f.name} is not declared with fields.opt"
+    empty = config_from_mapping(tomllib.loads("[preflight]\ncom_rc_in_mode = []\n"), "test")
+    assert empty.preflight.com_rc_in_mode == ()  # an empty profile list: that parameter is not checked

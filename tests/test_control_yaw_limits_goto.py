@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from fleetctl.control.goto import goto_velocity_ne, swarm_centre_deg
-from fleetctl.control.limits import limit_velocity_command, saturate_norm
+from fleetctl.control.limits import CommandLimits, limit_velocity_command, saturate_norm
 from fleetctl.control.yaw import YawState, desired_heading_deg, wrap_deg, yaw_rate_deg_s, yaw_setpoints_deg
 from fleetctl.geo import LocalFrame
 
@@ -33,9 +33,10 @@ def test_saturation_eq_2_19_to_2_21():
     np.testing.assert_allclose(saturate_norm([3.0, 4.0], 1.0), [0.6, 0.8])
     np.testing.assert_allclose(saturate_norm([0.3, 0.4], 1.0), [0.3, 0.4])
     prev = np.zeros((1, 3))
-    cmd = limit_velocity_command(np.array([[10.0, 0, 0]]), prev, 0.05, 3.0, 5.0, 2.0)
+    cmd = limit_velocity_command(np.array([[10.0, 0, 0]]), prev, 0.05, CommandLimits(5.0, 2.0, 3.0))
     np.testing.assert_allclose(cmd, [[0.15, 0, 0]])  # a_max * dt
-    cmd = limit_velocity_command(np.array([[10.0, 0, -9]]), np.array([[9.9, 0, -9]]), 0.05, 100.0, 5.0, 2.0)
+    fast = CommandLimits(5.0, 2.0, 100.0)
+    cmd = limit_velocity_command(np.array([[10.0, 0, -9]]), np.array([[9.9, 0, -9]]), 0.05, fast)
     np.testing.assert_allclose(cmd, [[5.0, 0, -2.0]])
 
 

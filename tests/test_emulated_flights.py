@@ -13,14 +13,13 @@ from fleetctl.clock import WallClock
 from fleetctl.config import config_from_mapping
 from fleetctl.control.step import Goal
 from fleetctl.drivers.mavsdk.connect import connect_fleet
-from fleetctl.flight.mission import Mission, MissionAborted
+from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission, MissionAborted
 from fleetctl.flight.watchdog import Watchdog
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
 from fleetctl.geo import LocalFrame
 from fleetctl.sensors.base import SensorFrame
 from fleetctl.sensors.fleet_sensors import SerialSensors
-from fleetctl.sim.emulate.emulator import Emulator
-from fleetctl.sim.emulate.mavlink_vehicle import StartupModel, VehicleFaults
+from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults
 from fleetctl.vehicle import FlightMode
 
 
@@ -34,20 +33,20 @@ def emulator(request):
     emu.stop()
 
 
-async def fly(emu, tmp_path, duration_s=8.0, on_tick=None, safety=None, end_action="land"):
+async def fly(emu, tmp_path, duration_s=8.0, on_tick=None, safety=None, end_action="land", connect_timeout_s=15.0):
     raw = tomllib.loads(emu.fleet_toml())
     raw["safety"] = safety or {}
     raw["mission"] = {"end_action": end_action}
     config = config_from_mapping(raw, source="emulated.toml")
     clock = WallClock()
-    vehicles = await connect_fleet(config, clock.now, timeout_s=15.0)
+    vehicles = await connect_fleet(config, clock.now, timeout_s=connect_timeout_s)
     sensors = SerialSensors(config, now=clock.now)  # laser = "mavlink", no UWB: nothing serial
     box = {}
     try:
         with FlightLogWriter(tmp_path / "f.jsonl") as log:
+            handle = FleetHandle(vehicles, sensors, clock, "mavsdk", watchdog=Watchdog(vehicles), connected=True)
             mission = Mission(
-                vehicles, sensors, clock, config, log, Goal("hover"), duration_s, "mavsdk",
-                watchdog=Watchdog(vehicles), connected=True, held_limit_s=1.0,
+                handle, config, FlightPlan(Goal("hover"), duration_s, held_limit_s=1.0), log,
                 on_tick=(lambda r: on_tick(box["m"], r)) if on_tick else None,
             )
             box["m"] = mission
@@ -90,10 +89,11 @@ async def test_a_pilot_takeover_releases_that_vehicle_and_the_others_hold(emulat
 
 
 @pytest.mark.parametrize("emulator", [{2: VehicleFaults(deny_offboard=True)}], indirect=True)
-async def test_an_offboard_denial_leaves_the_fleet_disarmed(emulator, tmp_path):
+async def test_an_offboard_denial_holds_the_fleet_and_disarms_it_on_the_ground(emulator, tmp_path):
     result, log = await fly(emulator, tmp_path)
     assert isinstance(result, MissionAborted)
-    assert str(result).startswith("offboard refused: v2: ") and str(result).endswith("every vehicle disarmed")
+    assert str(result).startswith("offboard refused: v2: ")
+    assert str(result).endswith("every vehicle to Hold, those on the ground disarmed")
     _, armed = modes(emulator)
     assert armed == [False] * 4
 
@@ -193,8 +193,10 @@ async def test_target_lost_over_the_real_uwb_decoders_holds_the_fleet(tmp_path):
             t0 = clock.now()
             try:
                 with FlightLogWriter(tmp_path / "f.jsonl") as log:
-                    mission = Mission(vehicles, TagGoesQuiet(sensors, clock.now, t0 + 9.0), clock, config, log,
-                                      Goal("track"), 30.0, "mavsdk", connected=True, held_limit_s=0.5)
+                    handle = FleetHandle(
+                        vehicles, TagGoesQuiet(sensors, clock.now, t0 + 9.0), clock, "mavsdk", connected=True
+                    )
+                    mission = Mission(handle, config, FlightPlan(Goal("track"), 30.0, held_limit_s=0.5), log)
                     result = await mission.run()
             finally:
                 await sensors.close()
@@ -210,3 +212,23 @@ async def test_target_lost_over_the_real_uwb_decoders_holds_the_fleet(tmp_path):
     tracked = [t for t in log.ticks if t["phase"] == "mission" and t["uwb"]["target"][0] is not None]
     assert tracked and tracked[-1]["target_estimate"] is not None  # the tag was heard before
     assert [ap.mode for ap in emu.world.autopilots] == [FlightMode.HOLD] * 4
+
+
+async def test_the_mission_waits_for_px4_to_become_armable_and_survives_a_denied_first_arm(tmp_path):
+    """Real PX4 has a position long before it is armable (30-40 s after boot) and may deny the
+    first arm: the driver waits for readiness and retries (``ready_timeout_s``). On the commit
+    before this one, the mission cut arming short at 5 s and aborted."""
+    startup = StartupModel(settle_s=12.0, first_arm_denied=True, position_s=0.5)
+    emu = Emulator(4, free_base_port(4), "hover", seed=2, startup=startup)
+    emu.start()
+    try:
+        result, log = await fly(emu, tmp_path, duration_s=3.0)
+    finally:
+        emu.stop()
+    assert not isinstance(result, MissionAborted), result
+    assert result.reason == "duration"
+    texts = [e["text"] for e in log.events]
+    assert "armed and in offboard; climbing" in texts
+    assert log.events[-1]["text"] == "every vehicle landed and disarmed"
+    with emu.lock:
+        assert emu.world.t_s > 12.0  # it did wait for the estimator

@@ -8,7 +8,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from emulator_support import RawGcs, free_base_port
+from emulator_support import RawGcs, emulated_fleet, free_base_port
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -62,7 +62,8 @@ def test_offboard_needs_a_setpoint_stream_and_setpoints_act_only_in_offboard(emu
     offboard = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
     ack = g.command(mavlink.MAV_CMD_DO_SET_MODE, *offboard)
     assert ack.result == REJECTED  # no setpoint in the last 0.5 s
-    assert g.recv("STATUSTEXT", where=lambda m: "offboard" in m.text.lower()) is not None
+    text = g.recv("STATUSTEXT", where=lambda m: "offboard" in m.text.lower())
+    assert text is not None and text.severity == mavlink.MAV_SEVERITY_CRITICAL
     for _ in range(5):  # a setpoint stream, but not in offboard: no motion
         g.velocity(1.0, 0.0, -1.0)
         time.sleep(0.05)
@@ -86,7 +87,7 @@ def test_offboard_loss_does_com_obl_rc_act(emulated):
     g.velocity(0.0, 0.0, -1.0)
     assert g.command(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, 0).result == ACCEPTED
     text = g.recv("STATUSTEXT", where=lambda m: "Offboard lost" in m.text, timeout_s=2.0)
-    assert text is not None
+    assert text is not None and text.severity == mavlink.MAV_SEVERITY_WARNING  # a failsafe of its own
     assert emu.truth().modes[0] is FlightMode.LAND  # COM_OBL_RC_ACT 4 = Land
 
 
@@ -135,9 +136,26 @@ def test_not_armable_until_settled_then_first_arm_denied(emulated):
     status = g.recv("SYS_STATUS")
     assert status.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
     assert g.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == REJECTED
-    assert g.recv("STATUSTEXT", where=lambda m: "unstable" in m.text) is not None
+    text = g.recv("STATUSTEXT", where=lambda m: "unstable" in m.text)
+    assert text is not None and text.severity == mavlink.MAV_SEVERITY_CRITICAL
     assert g.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == ACCEPTED
     assert emu.truth().armed == (True,)
+
+
+def test_an_emulated_fleet_boots_every_vehicle_as_told():
+    boot = StartupModel(settle_s=20.0, first_arm_denied=True)
+    with emulated_fleet(3, startup=boot, mission={"end_action": "hold"}) as (emu, config):
+        assert [v.px4.startup for v in emu.vehicles] == [boot] * 3
+        assert [v.url for v in config.vehicles] == emu.urls() and config.mission.end_action == "hold"
+        g = RawGcs(emu.base_port + 2)
+        try:
+            assert g.recv("HEARTBEAT") is not None
+            assert g.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == REJECTED  # not settled
+            text = g.recv("STATUSTEXT", where=lambda m: "estimator not ready" in m.text)
+            assert text is not None and text.severity == mavlink.MAV_SEVERITY_CRITICAL
+        finally:
+            g.close()
+    assert not emu.running
 
 
 def test_faults_silent_vehicle_and_rc_takeover(emulated):

@@ -8,11 +8,11 @@ import pytest
 
 from fleetctl.config import default_config
 from fleetctl.control.step import Goal
-from fleetctl.flight.mission import Mission, MissionAborted
+from fleetctl.drivers.sim import build_sim_fleet
+from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission, MissionAborted
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
 from fleetctl.geo import LocalFrame
 from fleetctl.sensors.base import SensorFrame
-from fleetctl.sim.fleet import build_sim_fleet
 from fleetctl.vehicle import FlightMode
 
 
@@ -33,9 +33,11 @@ async def fly(tmp_path, config, goal=HOVER, scenario="hover", start="square", du
     fleet = build_sim_fleet(config, scenario, start, seed=5)
     path = tmp_path / "f.jsonl"
     with FlightLogWriter(path) as log:
-        mission = Mission(fleet.vehicles, sensors(fleet) if sensors else fleet.sensors, fleet.clock, config, log,
-                          goal, duration, "sim", truth=fleet.truth, held_limit_s=2.0,
-                          on_tick=(lambda r: on_tick(fleet, r)) if on_tick else None)
+        handle = FleetHandle(
+            fleet.vehicles, sensors(fleet) if sensors else fleet.sensors, fleet.clock, "sim", truth=fleet.truth
+        )
+        plan = FlightPlan(goal, duration, held_limit_s=2.0)
+        mission = Mission(handle, config, plan, log, on_tick=(lambda r: on_tick(fleet, r)) if on_tick else None)
         result = await mission.run()
     return result, fleet, read_flight_log(path)
 
@@ -134,7 +136,7 @@ async def test_gnss_and_uwb_disagreeing_is_a_warning(tmp_path):
     config = config_with(safety={"uwb_gnss_margin_m": 1.0})
     result, fleet, log = await fly(tmp_path, config, duration=30.0,
                                    sensors=lambda f: Scaled(f, after_s=12.0, stretch_pair=2.0))
-    warning = next(e for e in log.events if e["text"].startswith("vehicles 0 and 1: GNSS says"))
+    warning = next(e for e in log.events if e["text"].startswith("v0 and v1: GNSS says"))
     assert warning["level"] == "warning" and "the guard uses the smaller" in warning["text"]
     assert result.reason == "duration"
 

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from fleetctl.config import FleetConfig, SimConfig
+from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.flight.fanout import arm_all, hold_all, start_offboard_all
-from fleetctl.sim.fleet import build_sim_fleet
 from fleetctl.vehicle import CommandRejected, FlightMode
 
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fleetctl.analysis.metrics import flight_arrays
+from fleetctl.analysis.arrays import flight_arrays
 from fleetctl.control.yaw import desired_heading_deg, wrap_deg
 
 SIDE, DIAGONAL = 10.314, 14.586

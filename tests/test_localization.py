@@ -8,14 +8,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fleetctl.analysis.metrics import flight_arrays, localization_error_m, target_track
-from fleetctl.estimation.localization import (
-    LocalizerParams,
-    LocalizerState,
-    estimate_record,
-    estimate_target,
-    multilaterate,
-)
+from fleetctl.analysis.arrays import flight_arrays
+from fleetctl.analysis.target_estimates import localization_error_m, target_track
+from fleetctl.estimation.localization import LocalizerParams, LocalizerState, estimate_record, estimate_target
+from fleetctl.estimation.multilateration import multilaterate
 from fleetctl.geo import LocalFrame
 
 # the equilibrium square of table 5.1 (side 10.314 m) at h_des = 5 m, centred on (2, -1)

@@ -6,6 +6,7 @@ import asyncio
 import math
 import time
 import tomllib
+from dataclasses import astuple
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from fleetctl.config import config_from_mapping
 from fleetctl.drivers.mavsdk.connect import FleetConnectError, MavsdkVehicle, connect_fleet
 from fleetctl.geo import LocalFrame
 from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
-from fleetctl.vehicle import CommandRejected, ConnectError, FlightMode, Vehicle
+from fleetctl.vehicle import CommandRejected, ConnectError, FlightMode, Severity, StatusText, Vehicle
 
 FAST = StartupModel(settle_s=0.3, first_arm_denied=True)
 
@@ -70,6 +71,12 @@ async def test_connect_telemetry_matches_world_truth_and_params(emulator):
             assert tel.distance_sensor_m == pytest.approx(0.0, abs=0.05)
             # stream rates raised: GLOBAL_POSITION_INT (position + velocity) at >= 20 Hz
             assert emu.vehicles[i].interval_s[mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT] <= 0.05
+        await until(lambda: not vehicles[1].status().waiting_for, 5, "readiness (global position, home, armable)")
+        status = vehicles[1].status()  # preflight's view, in fleetctl's words (mavsdk's Health translated)
+        assert (status.link, status.system_id, status.autopilot) == (config.vehicles[1].url, 2, "PX4")
+        assert str(status.gnss) == "RTK fixed, 18 satellites" and status.waiting_for == ()
+        assert status.health is not None and astuple(status.health) == (True,) * 7  # calibrated, positions, armable
+        assert status.heartbeat_age_s < 1.5 and status.position_age_s < 0.2 and status.telemetry.is_valid
         assert await vehicles[0].get_param("COM_OBL_RC_ACT") == 0
         assert await vehicles[0].get_param("COM_OF_LOSS_T") == pytest.approx(1.0)
         assert await vehicles[1].get_param("MAV_SYS_ID") == 2
@@ -99,6 +106,34 @@ async def test_offboard_rejected_without_setpoint_or_when_px4_denies(emulator):
     finally:
         for v in vehicles:
             await v.close()
+
+
+async def test_status_texts_drain_once_with_px4_severity_and_stay_for_the_denial_reasons(emulator):
+    emu = emulator(1, faults={0: VehicleFaults(deny_offboard=True)})
+    (vehicle,) = await connect_fleet(fleet_config(1, emu.base_port), time.monotonic, timeout_s=10)
+    vehicle.arm_retry_delay_s = 0.3
+    drained: list[StatusText] = []
+
+    async def flight_log() -> None:  # drains as the mission does, every tick
+        while True:
+            drained.extend(vehicle.drain_status_texts())
+            await asyncio.sleep(0.01)
+
+    reader = asyncio.create_task(flight_log())
+    try:
+        await vehicle.arm()  # the first attempt is denied, and PX4 says why in a STATUSTEXT
+        await vehicle.set_velocity_ned(0.0, 0.0, 0.0, 0.0)
+        with pytest.raises(CommandRejected, match="COMMAND_DENIED.*Offboard is currently not available"):
+            await vehicle.start_offboard()  # the reason is read from the texts the log reader drained too
+        await until(lambda: any("Offboard" in t.text for t in drained), 2, "the offboard denial in the log")
+    finally:
+        reader.cancel()
+        await vehicle.close()
+    texts = [t.text for t in drained]
+    denial = drained[texts.index("Preflight Fail: horizontal velocity unstable")]
+    assert isinstance(denial, StatusText) and denial.severity is Severity.CRITICAL and denial.severity.is_warning
+    assert len(texts) == len(set(texts)) and vehicle.drain_status_texts() == []  # each text drained once
+    assert "Preflight Fail: horizontal velocity unstable" in [t.text for t in vehicle.status().warnings]
 
 
 async def test_flight_arm_offboard_north_hold_land(emulator):

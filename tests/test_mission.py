@@ -8,30 +8,41 @@ import pytest
 
 from fleetctl.config import default_config
 from fleetctl.control.step import Goal
-from fleetctl.flight.mission import Mission, MissionAborted
+from fleetctl.drivers.sim import build_sim_fleet
+from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission, MissionAborted
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
 from fleetctl.sensors.base import SensorFrame
-from fleetctl.sim.fleet import build_sim_fleet
 from fleetctl.vehicle import CommandRejected, FlightMode
 
 
-def make_mission(tmp_path, mode="hover", scenario="hover", duration=30.0, vehicles=None, sensors=None, **kw):
-    config = default_config()
+def make_mission(
+    tmp_path, mode="hover", scenario="hover", duration=30.0, vehicles=None, sensors=None, config=None,
+    on_tick=None, held_limit_s=None,
+):
+    """A simulated flight; ``vehicles`` / ``sensors`` (functions of the fleet) wrap its own."""
+    config = config or default_config()
     fleet = build_sim_fleet(config, scenario, "square", seed=3)
     log = FlightLogWriter(tmp_path / "f.jsonl")
-    mission = Mission(
-        vehicles or fleet.vehicles,
-        sensors or fleet.sensors,
+    handle = FleetHandle(
+        vehicles(fleet) if vehicles else fleet.vehicles,
+        sensors(fleet) if sensors else fleet.sensors,
         fleet.clock,
-        config,
-        log,
-        Goal(mode),
-        duration,
         "sim",
         truth=fleet.truth,
-        **kw,
     )
+    mission = Mission(handle, config, FlightPlan(Goal(mode), duration, held_limit_s), log, on_tick=on_tick)
     return mission, fleet, log
+
+
+def one_failing(index, **failure):
+    """The fleet's vehicles with vehicle ``index`` wrapped in :class:`Failing`."""
+
+    def wrap(fleet):
+        vehicles = list(fleet.vehicles)
+        vehicles[index] = Failing(vehicles[index], fleet.world, **failure)
+        return vehicles
+
+    return wrap
 
 
 async def test_first_interrupt_holds_every_vehicle_second_lands(tmp_path):
@@ -110,12 +121,7 @@ class Failing:
 
 
 async def test_an_exception_holds_every_vehicle_and_the_log_survives(tmp_path):
-    config = default_config()
-    fleet = build_sim_fleet(config, "hover", "square", seed=3)
-    vehicles = list(fleet.vehicles)
-    vehicles[2] = Failing(vehicles[2], fleet.world, after_s=15.0, crash=True)
-    mission, _, log = make_mission(tmp_path, vehicles=vehicles, sensors=fleet.sensors)
-    mission.clock = fleet.clock
+    mission, fleet, log = make_mission(tmp_path, vehicles=one_failing(2, after_s=15.0, crash=True))
     with pytest.raises(RuntimeError, match="simulated bug"):
         await mission.run()
     log.close()
@@ -126,29 +132,33 @@ async def test_an_exception_holds_every_vehicle_and_the_log_survives(tmp_path):
 
 
 async def test_a_vehicle_that_refuses_to_arm_leaves_the_fleet_disarmed(tmp_path):
-    config = default_config()
-    fleet = build_sim_fleet(config, "hover", "square", seed=3)
-    vehicles = list(fleet.vehicles)
-    vehicles[1] = Failing(vehicles[1], fleet.world, arm="arming denied: preflight checks failed")
-    mission = Mission(
-        vehicles, fleet.sensors, fleet.clock, config, FlightLogWriter(tmp_path / "f.jsonl"), Goal("hover"), 10.0, "sim"
+    mission, fleet, _ = make_mission(
+        tmp_path, duration=10.0, vehicles=one_failing(1, arm="arming denied: preflight checks failed")
     )
     with pytest.raises(MissionAborted, match="v1: arming denied: preflight checks failed; every vehicle disarmed"):
         await mission.run()
     assert not any(ap.armed for ap in fleet.world.autopilots)
 
 
-async def test_offboard_refused_leaves_the_fleet_disarmed(tmp_path):
-    config = default_config()
-    fleet = build_sim_fleet(config, "hover", "square", seed=3)
-    vehicles = list(fleet.vehicles)
-    vehicles[3] = Failing(vehicles[3], fleet.world, offboard="offboard rejected: no setpoint stream")
-    mission = Mission(
-        vehicles, fleet.sensors, fleet.clock, config, FlightLogWriter(tmp_path / "f.jsonl"), Goal("hover"), 10.0, "sim"
+async def test_offboard_refused_holds_every_vehicle_and_disarms_them_on_the_ground(tmp_path):
+    """The fan-out's rule (flight/fanout.py), flown by the mission: Hold for all, then disarm on
+    the ground. On the commit before this one the mission disarmed without Hold."""
+    mission, fleet, log = make_mission(
+        tmp_path, duration=10.0, vehicles=one_failing(3, offboard="offboard rejected: no setpoint stream")
     )
-    with pytest.raises(MissionAborted, match="offboard refused: v3"):
+    with pytest.raises(MissionAborted) as aborted:
         await mission.run()
+    log.close()
+    assert str(aborted.value) == (
+        "offboard refused: v3: offboard rejected: no setpoint stream; "
+        "every vehicle to Hold, those on the ground disarmed"
+    )
+    assert [ap.mode for ap in fleet.world.autopilots] == [FlightMode.HOLD] * 4
     assert not any(ap.armed for ap in fleet.world.autopilots)
+    events = read_flight_log(tmp_path / "f.jsonl").events
+    assert [(e["vehicle"], e["text"]) for e in events if e["level"] == "error"] == [
+        ("v3", "start offboard failed: offboard rejected: no setpoint stream")
+    ]
 
 
 async def test_the_simulated_autopilot_refuses_offboard_without_setpoints():
@@ -161,20 +171,8 @@ async def test_the_simulated_autopilot_refuses_offboard_without_setpoints():
 
 
 async def test_a_lost_link_takes_the_vehicle_out_and_by_default_the_rest_hold(tmp_path):
-    config = default_config()
-    fleet = build_sim_fleet(config, "hover", "square", seed=3)
-    vehicles = list(fleet.vehicles)
-    vehicles[0] = Failing(vehicles[0], fleet.world, after_s=10.0, freeze=True)
-    mission = Mission(
-        vehicles,
-        fleet.sensors,
-        fleet.clock,
-        config,
-        FlightLogWriter(tmp_path / "f.jsonl"),
-        Goal("hover"),
-        60.0,
-        "sim",
-        held_limit_s=2.0,
+    mission, fleet, _ = make_mission(
+        tmp_path, duration=60.0, vehicles=one_failing(0, after_s=10.0, freeze=True), held_limit_s=2.0
     )
     result = await mission.run()
     mission.log.close()
@@ -188,19 +186,8 @@ async def test_a_lost_link_takes_the_vehicle_out_and_by_default_the_rest_hold(tm
 async def test_a_lost_link_takes_the_vehicle_out_and_the_rest_reform(tmp_path):
     config = default_config()
     config = replace(config, safety=replace(config.safety, on_link_loss="continue"))
-    fleet = build_sim_fleet(config, "hover", "square", seed=3)
-    vehicles = list(fleet.vehicles)
-    vehicles[0] = Failing(vehicles[0], fleet.world, after_s=10.0, freeze=True)
-    mission = Mission(
-        vehicles,
-        fleet.sensors,
-        fleet.clock,
-        config,
-        FlightLogWriter(tmp_path / "f.jsonl"),
-        Goal("hover"),
-        60.0,
-        "sim",
-        truth=fleet.truth,
+    mission, fleet, _ = make_mission(
+        tmp_path, duration=60.0, vehicles=one_failing(0, after_s=10.0, freeze=True), config=config
     )
     await mission.run()
     mission.log.close()
@@ -229,19 +216,7 @@ class WithoutPair:
 
 
 async def test_a_pair_without_uwb_falls_back_to_gnss_and_says_so(tmp_path):
-    config = default_config()
-    fleet = build_sim_fleet(config, "hover", "square", seed=3)
-    mission = Mission(
-        fleet.vehicles,
-        WithoutPair(fleet.sensors),
-        fleet.clock,
-        config,
-        FlightLogWriter(tmp_path / "f.jsonl"),
-        Goal("hover"),
-        40.0,
-        "sim",
-        truth=fleet.truth,
-    )
+    mission, fleet, _ = make_mission(tmp_path, duration=40.0, sensors=lambda fleet: WithoutPair(fleet.sensors))
     await mission.run()
     mission.log.close()
     flight = read_flight_log(tmp_path / "f.jsonl")
@@ -269,10 +244,7 @@ class LaserGoesFar:
 
 
 async def test_an_invalid_laser_falls_back_to_relative_altitude_and_says_so(tmp_path):
-    config = default_config()
-    fleet = build_sim_fleet(config, "hover", "square", seed=3)
-    mission = Mission(fleet.vehicles, LaserGoesFar(fleet, 15.0), fleet.clock, config,
-                      FlightLogWriter(tmp_path / "f.jsonl"), Goal("hover"), 30.0, "sim", truth=fleet.truth)
+    mission, fleet, _ = make_mission(tmp_path, sensors=lambda fleet: LaserGoesFar(fleet, 15.0))
     await mission.run()
     mission.log.close()
     flight = read_flight_log(tmp_path / "f.jsonl")
@@ -282,3 +254,33 @@ async def test_an_invalid_laser_falls_back_to_relative_altitude_and_says_so(tmp_
     late = [t for t in flight.ticks if t["phase"] == "mission"][-1]
     assert late["vehicles"][2]["laser"] == late["vehicles"][2]["alt"]  # the height the laws used
     assert abs(-late["truth"]["vehicles"][2]["d"] - 5.0) < 0.3  # still holding h_des
+
+
+async def test_the_autopilots_status_texts_reach_the_log_naming_vehicle_and_severity(tmp_path):
+    """PX4's STATUSTEXTs become events (on the commit before this one nothing drained them)."""
+    mission, fleet, log = make_mission(tmp_path, duration=5.0)
+    await mission.run()
+    log.close()
+    events = read_flight_log(tmp_path / "f.jsonl").events
+    landed = [e for e in events if e.get("px4_severity")]
+    assert sorted(e["vehicle"] for e in landed) == ["v0", "v1", "v2", "v3"]
+    assert {(e["level"], e["px4_severity"], e["text"]) for e in landed} == {("info", "INFO", "PX4: Landing detected")}
+
+
+def test_the_console_shows_px4_warnings_but_not_its_info_texts():
+    import io
+
+    from rich.console import Console
+
+    from fleetctl.flight.run import _show
+
+    out = io.StringIO()
+    console = Console(file=out, width=200)
+    base = {"type": "event", "t": 1.0, "vehicle": "v2"}
+    _show(console, {**base, "level": "info", "text": "PX4: Landing detected", "px4_severity": "INFO"})
+    _show(console, {**base, "level": "warning", "text": "PX4: Failsafe: offboard lost", "px4_severity": "WARNING"})
+    _show(console, {**base, "level": "info", "text": "at 5 m; hover begins"})
+    assert out.getvalue().splitlines() == [
+        "[   1.00 s] warning v2: PX4: Failsafe: offboard lost",
+        "[   1.00 s] info    v2: at 5 m; hover begins",
+    ]

@@ -13,9 +13,12 @@ from dataclasses import replace
 import pytest
 from emulator_support import free_base_port
 from rich.console import Console
+from typer.testing import CliRunner
 
+from fleetctl.cli import app
 from fleetctl.config import FleetConfig, SafetyConfig, VehicleConfig, config_from_mapping
 from fleetctl.drivers.mavsdk.connect import MavsdkVehicle
+from fleetctl.preflight.command import run_preflight_command
 from fleetctl.preflight.fleet_checks import formation_check, link_budget_checks, vehicles_check
 from fleetctl.preflight.runner import (
     Check,
@@ -26,14 +29,23 @@ from fleetctl.preflight.runner import (
     preflight_fleet,
     render_checks,
     run_preflight,
-    run_preflight_command,
 )
+from fleetctl.preflight.simulated import preflight_sim, sim_vehicle_configs
 from fleetctl.preflight.vehicle_checks import VehicleSnapshot, gnss_check, health_check, param_checks
 from fleetctl.sensors.serial_port import ReaderOptions
 from fleetctl.sim.autopilot import AutopilotParams
 from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
 from fleetctl.sim.emulate.sensor_emulator import SensorEmulator, SensorEmulatorOptions
-from fleetctl.vehicle import FlightMode, Telemetry
+from fleetctl.vehicle import (
+    FixType,
+    FlightMode,
+    GnssStatus,
+    Health,
+    Severity,
+    StatusText,
+    Telemetry,
+    VehicleStatus,
+)
 from tests.sensors.emulated import closed_port
 
 FAST = StartupModel(settle_s=0.3, first_arm_denied=True)
@@ -234,8 +246,8 @@ async def test_duplicate_system_id_fails_the_second_vehicle(emulator):
     assert by(checks, "v0", "link").status == "pass"
     clash = by(checks, "v1", "link")
     assert clash.status == "fail"
-    assert clash.detail == (
-        f"{config.vehicles[1].url}: system id 1 is also v0's ({config.vehicles[0].url}): "
+    assert clash.detail == (  # the same words as connect_fleet's refusal: one rule, one message
+        f"{config.vehicles[1].url} reports MAVLink system id 1, already taken by v0 ({config.vehicles[0].url}); "
         "give every vehicle its own MAV_SYS_ID"
     )
 
@@ -283,6 +295,53 @@ def test_preflight_command_prints_json_and_exits_0_for_a_healthy_emulated_fleet(
     assert {c["status"] for c in report["checks"]} == {"pass", "warn"}
     assert [(c["vehicle"], c["name"]) for c in report["checks"] if c["status"] == "warn"] == [(None, "uwb")]
     assert {c["vehicle"] for c in report["checks"]} == {"v0", "v1", "v2", "v3", None}
+
+
+# --- on the simulator: the same checks, the sim backend's status ---------------------------------
+
+
+def test_fleetctl_preflight_sim_passes_every_check_on_the_simulated_fleet_and_exits_0():
+    table = CliRunner().invoke(app, ["preflight", "--sim"], prog_name="fleetctl", terminal_width=200)
+    assert table.exit_code == 0, table.output
+    assert "fleetctl preflight: 49 pass, 0 warn, 0 fail" in table.output
+    result = CliRunner().invoke(app, ["preflight", "--sim", "--mode", "track", "--json"], prog_name="fleetctl")
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.output)
+    assert report["ok"] is True and {c["status"] for c in report["checks"]} == {"pass"}, report
+    checks = [Check(**c) for c in report["checks"]]
+    for i in range(4):
+        vid = f"v{i}"
+        assert [c.name for c in checks if c.vehicle == vid] == [*VEHICLE_CHECKS, "uwb", "uwb tag"]
+        assert by(checks, vid, "link").detail.startswith(f"simulated vehicle {i}, system id {i + 1}, heartbeat 0.0 s")
+        assert by(checks, vid, "gnss").detail == "RTK fixed, 18 satellites"  # [sim] gnss = "rtk"
+        assert by(checks, vid, "battery").detail == "100% (minimum 25%)"
+        assert by(checks, vid, "param COM_OBL_RC_ACT").detail.startswith("COM_OBL_RC_ACT = 5 Hold")
+        assert by(checks, vid, "laser").detail == f"sim://laser/{vid}: 20 Hz, reads too close (on the ground)"
+        assert by(checks, vid, "uwb").detail.startswith(f"sim://uwb/{vid}: 20 Hz; ranges to ")
+    assert "6 pairs agree" in by(checks, None, "uwb vs gnss").detail
+    assert [c.name for c in checks if c.vehicle is None] == [
+        "uwb symmetry", "uwb vs gnss", "vehicles", "formation", "start area"  # no radio link to budget
+    ]
+
+
+async def test_preflight_on_the_simulator_fails_what_its_fleet_file_gets_wrong():
+    config = config_of('[sim]\nvehicles = 2\ngnss = "standard"\nbattery_start_pct = 20.0\n')
+    checks = await preflight_sim(config, "track", scenario="line", preflight=LISTEN)
+    assert preflight_exit_code(checks) == 1
+    failed = [("v0", "battery"), ("v1", "battery"), (None, "uwb vs gnss"), (None, "vehicles")]
+    assert statuses(checks, "fail") == failed, problems(checks)
+    assert statuses(checks, "warn") == [("v0", "gnss"), ("v1", "gnss")], problems(checks)
+    assert by(checks, "v0", "battery").detail == "20%, below the minimum 25% ([safety] min_battery_pct)"
+    assert by(checks, "v1", "gnss").detail.startswith("3D fix, 18 satellites: not RTK fixed")
+    assert by(checks, None, "vehicles").detail.startswith("track needs at least 3 vehicles")
+
+
+def test_the_simulated_fleet_keeps_the_fleet_files_ids_and_px4_lasers():
+    config = config_of('[[vehicles]]\nid = "a1"\nurl = "udpin://0.0.0.0:14541"\n'
+                       '[[vehicles]]\nid = "a2"\nurl = "udpin://0.0.0.0:14542"\nlaser = "socket://x:1"\nuwb_node = 7\n')
+    a1, a2 = sim_vehicle_configs(config)
+    assert (a1.id, a1.url, a1.laser, a1.uwb, a1.uwb_node) == ("a1", "sim://a1", "mavlink", "sim://uwb/a1", 1)
+    assert (a2.id, a2.laser, a2.uwb_node) == ("a2", "sim://laser/a2", 7)
 
 
 # --- the rules, on data ------------------------------------------------------------------------
@@ -339,50 +398,39 @@ def test_link_budget_warns_on_a_shared_sik_link_and_fails_beyond_its_capacity():
     assert net.detail == "v1 over UDP/TCP: no SiK budget applies"
 
 
-def snapshot(**kwargs) -> VehicleSnapshot:
+def snapshot(params=None, **kwargs) -> VehicleSnapshot:  # noqa: ANN001
+    """A healthy PX4 vehicle's snapshot; ``kwargs`` replace fields of its VehicleStatus."""
     tel = Telemetry(45.0, 7.0, 0.0, 10.0, (0.0, 0.0, 0.0), False, False, FlightMode.HOLD, 90.0, 100.0)
-    health = {
-        f: True
-        for f in (
-            "is_gyrometer_calibration_ok",
-            "is_accelerometer_calibration_ok",
-            "is_magnetometer_calibration_ok",
-            "is_local_position_ok",
-            "is_global_position_ok",
-            "is_home_position_ok",
-            "is_armable",
-        )
-    }
     values = {
-        "id": "a1",
-        "url": "udpin://0.0.0.0:14541",
+        "telemetry": tel,
+        "link": "udpin://0.0.0.0:14541",
         "system_id": 1,
         "autopilot": "PX4",
-        "telemetry": tel,
         "position_age_s": 0.05,
         "heartbeat_age_s": 1.0,
         "distance_sensor_age_s": 0.05,
-        "health": health,
-        "fix_type": 6,
-        "satellites": 20,
+        "health": Health(True, True, True, True, True, True, True),
+        "gnss": GnssStatus(FixType.RTK_FIXED, 20),
     }
-    return VehicleSnapshot(**(values | kwargs))
+    return VehicleSnapshot("a1", VehicleStatus(**(values | kwargs)), params or {})
 
 
 def test_gnss_health_and_param_profile_rules():
     pf = PreflightConfig()
-    assert gnss_check(snapshot(fix_type=5, satellites=12), pf).status == "warn"
-    assert gnss_check(snapshot(fix_type=5, satellites=12), replace(pf, min_fix="rtk_fixed")).detail == (
+    float_fix = snapshot(gnss=GnssStatus(FixType.RTK_FLOAT, 12))
+    assert gnss_check(float_fix, pf).status == "warn"
+    assert gnss_check(float_fix, replace(pf, min_fix="rtk_fixed")).detail == (
         "RTK float, 12 satellites; needs at least RTK fixed ([preflight] min_fix)"
     )
-    assert gnss_check(snapshot(fix_type=2), pf).status == "fail"
+    assert gnss_check(snapshot(gnss=GnssStatus(FixType.FIX_2D, 12)), pf).status == "fail"
     assert (
-        gnss_check(snapshot(satellites=4), pf).detail == "RTK fixed, 4 satellites; needs at least 6 "
-        "([preflight] min_satellites)"
+        gnss_check(snapshot(gnss=GnssStatus(FixType.RTK_FIXED, 4)), pf).detail == "RTK fixed, 4 satellites; "
+        "needs at least 6 ([preflight] min_satellites)"
     )
+    assert gnss_check(snapshot(gnss=None), pf).detail == "no GPS info received"
     not_armable = snapshot(
-        health=snapshot().health | {"is_armable": False, "is_magnetometer_calibration_ok": False},
-        status_texts=("Preflight Fail: Compass Sensor 0 missing",),
+        health=replace(snapshot().status.health, armable=False, mag_calibrated=False),
+        warnings=(StatusText(Severity.CRITICAL, "Preflight Fail: Compass Sensor 0 missing", 99.0),),
     )
     assert health_check(not_armable).detail == (
         "magnetometer not calibrated; not armable; PX4 says: Preflight Fail: Compass Sensor 0 missing"

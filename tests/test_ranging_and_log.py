@@ -55,7 +55,7 @@ def test_log_round_trip_and_nan_becomes_null(tmp_path):
     with FlightLogWriter(path) as log:
         log.header(mode="hover", backend="sim", config={"a": 1}, origin={"lat": 45.0, "lon": 7.0})
         log.tick({"t": 0.0, "x": float("nan")})
-        log.event(0.05, "warning", "something", "v1")
+        log.event({"t": 0.05, "level": "warning", "vehicle": "v1", "text": "something"})
     back = read_flight_log(path)
     assert back.header["mode"] == "hover" and back.ticks[0]["x"] is None
     assert back.events[0] == {"type": "event", "t": 0.05, "level": "warning", "vehicle": "v1", "text": "something"}

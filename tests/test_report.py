@@ -54,7 +54,7 @@ def circle_report(fly, tmp_path_factory):
 
 
 def raw(log):
-    """The log's ticks as plain arrays, straight from the JSON (not through fleetctl.analysis.metrics)."""
+    """The log's ticks as plain arrays, straight from the JSON (not through fleetctl.analysis.arrays)."""
     ticks = log.ticks
     mission = np.array([t["phase"] == "mission" for t in ticks])
     t = np.array([x["t"] for x in ticks])

@@ -11,10 +11,10 @@ from emulator_support import free_base_port
 
 from fleetctl.config import FleetConfig, SimConfig, config_from_mapping
 from fleetctl.drivers.mavsdk.connect import connect_fleet
+from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.flight.fanout import arm_all, start_offboard_all
 from fleetctl.flight.watchdog import Watchdog
 from fleetctl.sim.emulate.emulator import Emulator, StartupModel, emulated_fleet_toml
-from fleetctl.sim.fleet import build_sim_fleet
 from fleetctl.vehicle import CommandRejected, FlightMode
 
 

@@ -20,8 +20,9 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from fleetctl.analysis.metrics import localization_error_m
-from fleetctl.analysis.report import FlightReport, pair_distances_m
+from fleetctl.analysis.arrays import pair_distances_m
+from fleetctl.analysis.flight_report import FlightReport
+from fleetctl.analysis.target_estimates import localization_error_m
 from fleetctl.control.yaw import desired_heading_deg, wrap_deg
 
 __all__ = ["FIGURES", "heading_error_deg", "write_figures"]

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from fleetctl.analysis.metrics import log_frame
+from fleetctl.analysis.arrays import log_frame
 from fleetctl.flightlog import FlightLog
 
 __all__ = ["CSV_COLUMNS", "write_csv"]

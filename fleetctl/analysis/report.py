@@ -1,11 +1,9 @@
 """``fleetctl report FLIGHT.jsonl``: the numbers, the figures and the CSV of a recorded flight.
 
-The numbers come from :func:`fleetctl.analysis.metrics.summarize` (the same as the end-of-flight summary)
-plus each pair's distance against its equilibrium value. "Steady" is the last ``window_s``
-seconds of the mission phase; positions are the simulator's truth when the log has it, else the
-GNSS fixes. The target localization error needs the truth (simulator logs); when the log has no
-``target_estimate``, the estimate is computed now from the log's GNSS, lasers and UWB ranges with
-:mod:`fleetctl.estimation.localization`, as the mission loop would have, and the table says so.
+The numbers are :func:`fleetctl.analysis.flight_report.analyze`'s. The target localization error
+needs the truth (simulator logs); when the log has no ``target_estimate``, the estimate is computed
+now from the log's GNSS, lasers and UWB ranges with :mod:`fleetctl.estimation.localization`, as the
+mission loop would have, and the table says so.
 
 A log cut short (its last line incomplete) is read to its last complete line and the report says
 so; a file that is not a flight log raises :class:`fleetctl.flightlog.FlightLogError`.
@@ -14,107 +12,17 @@ so; a file that is not a flight log raises :class:`fleetctl.flightlog.FlightLogE
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-from numpy.typing import NDArray
 from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from fleetctl.analysis.metrics import FlightArrays, FlightSummary, TargetTrack, flight_arrays, summarize, target_track
-from fleetctl.flight.status import LEVEL_STYLE
-from fleetctl.flightlog import FlightLog, FlightLogError, read_flight_log
+from fleetctl.analysis.flight_report import LOCALIZATION_SETTLE_S, SETTLE_S, WINDOW_S, FlightReport, analyze
+from fleetctl.analysis.summary import events_table, metric_table
+from fleetctl.flightlog import FlightLogError, read_flight_log
 
-__all__ = ["FlightReport", "PairRow", "analyze", "pair_distances_m", "run_report"]
-
-WINDOW_S = 10.0  # "steady": the last this many seconds of the mission
-SETTLE_S = 15.0  # tracking error maximum: after this much of the mission
-LOCALIZATION_SETTLE_S = 20.0  # localization error: after this much of the mission
-
-
-@dataclass(frozen=True)
-class PairRow:
-    a: str
-    b: str
-    role: str  # "side", "diagonal" ("diagonal 1", "diagonal 2", ... with more than one length)
-    expected_m: float  # eq. 4.10 (N = 4) or the regular N-gon
-    mean_m: float  # steady
-    worst_error_m: float  # steady, max |distance - expected|
-
-
-@dataclass(frozen=True)
-class FlightReport:
-    log: FlightLog
-    summary: FlightSummary
-    mission: FlightArrays  # the mission phase
-    whole: FlightArrays  # every tick
-    in_mission: NDArray[np.bool_]  # per tick of ``whole``
-    pairs: list[PairRow]
-    target: TargetTrack | None  # over every tick; None without ranges or a logged estimate
-    min_separation_pair: tuple[str, str] | None
-
-    @property
-    def ids(self) -> list[str]:
-        return vehicle_ids(self.log)
-
-    @property
-    def expected_m(self) -> NDArray[np.float64]:
-        return self.summary.expected_distances_m
-
-
-def vehicle_ids(log: FlightLog) -> list[str]:
-    ids = log.header.get("vehicles")
-    if isinstance(ids, list) and ids:
-        return [str(i) for i in ids]
-    return [str(v.get("id", k)) for k, v in enumerate(log.ticks[0]["vehicles"])] if log.ticks else []
-
-
-def pair_distances_m(arr: FlightArrays) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64]]:
-    """(i, j, distance T x P): every pair's horizontal distance, pairs in ``triu_indices`` order."""
-    n = arr.pos_ned_m.shape[1]
-    i, j = np.triu_indices(n, 1)
-    return i, j, np.linalg.norm(arr.pos_ned_m[:, i, :2] - arr.pos_ned_m[:, j, :2], axis=-1)
-
-
-def _roles(expected: NDArray[np.float64]) -> list[str]:
-    lengths = np.unique(np.round(expected, 6))
-    names = ["side"] + (["diagonal"] if len(lengths) == 2 else [f"diagonal {k}" for k in range(1, len(lengths))])
-    return [names[int(np.argmin(np.abs(lengths - e)))] for e in expected]
-
-
-def analyze(log: FlightLog, window_s: float = WINDOW_S) -> FlightReport:
-    """Everything the report shows, from a flight log. ``ValueError``: no mission phase."""
-    summary = summarize(log, window_s=window_s, settle_s=SETTLE_S,
-                        localization_settle_s=LOCALIZATION_SETTLE_S, offline_localization=True)
-    mission = flight_arrays(log)
-    whole = flight_arrays(log, phase=None)
-    in_mission = np.array([t.get("phase", "mission") == "mission" for t in log.ticks])
-    ids = vehicle_ids(log)
-    expected = summary.expected_distances_m
-    i, j, dist = pair_distances_m(mission)
-    steady = mission.t_s >= mission.t_s[-1] - window_s
-    pairs: list[PairRow] = []
-    if len(i):
-        mean = dist[steady].mean(axis=0)
-        order = np.argsort(mean, kind="stable")  # the k-th shortest pair is matched to the k-th expected
-        matched = np.empty(len(i))
-        matched[order] = expected
-        roles = np.empty(len(i), dtype=object)
-        roles[order] = _roles(expected)
-        for k in range(len(i)):
-            pairs.append(PairRow(
-                ids[i[k]], ids[j[k]], str(roles[k]), float(matched[k]), float(mean[k]),
-                float(np.abs(dist[steady, k] - matched[k]).max()),
-            ))
-    sep_pair = None
-    wi, wj, wdist = pair_distances_m(whole)
-    if len(wi):
-        k_t = int(np.argmin(wdist.min(axis=1)))
-        k_p = int(np.argmin(wdist[k_t]))
-        sep_pair = (ids[wi[k_p]], ids[wj[k_p]])
-    return FlightReport(log, summary, mission, whole, in_mission, pairs, target_track(log, phase=None), sep_pair)
+__all__ = ["default_out_dir", "metric_rows", "run_report"]
 
 
 # --- the table --------------------------------------------------------------------------------
@@ -188,12 +96,7 @@ def _tables(report: FlightReport) -> list[Table | Text]:
         out.append(Text(f"log truncated: its last line is incomplete (the flight was cut short); "
                         f"read up to its last complete line, t = {log.ticks[-1]['t'] if log.ticks else 0:.2f} s",
                         style="yellow"))
-    metrics = Table(title="flight metrics")
-    metrics.add_column("metric")
-    metrics.add_column("value", justify="right")
-    for name, value in metric_rows(report):
-        metrics.add_row(name, value)
-    out.append(metrics)
+    out.append(metric_table(metric_rows(report), "flight metrics"))
     if report.pairs:
         pairs = Table(title=f"formation, last {WINDOW_S:g} s of the mission")
         for col in ("pair", "role", "expected m", "mean m", "worst |error| m"):
@@ -203,17 +106,6 @@ def _tables(report: FlightReport) -> list[Table | Text]:
         out.append(pairs)
     out.append(events_table(log))
     return out
-
-
-def events_table(log: FlightLog) -> Table:
-    table = Table(title=f"events ({len(log.events)})")
-    for col in ("t s", "level", "vehicle", "text"):
-        table.add_column(col, justify="right" if col == "t s" else "left")
-    for e in log.events:
-        level = str(e.get("level"))
-        table.add_row(f"{e.get('t', math.nan):.2f}", Text(level, style=LEVEL_STYLE.get(level, "")),
-                      e.get("vehicle") or "-", str(e.get("text")))
-    return table
 
 
 # --- the command ----------------------------------------------------------------------------

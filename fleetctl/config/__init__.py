@@ -1,10 +1,15 @@
-"""The fleet file: its sections, and loading them from TOML (see the README for every key)."""
+"""The fleet file: its sections, and loading them from TOML (see the README for every key).
 
+``fields.py`` declares and validates a section's keys, ``schema.py`` holds the sections and
+:class:`FleetConfig` (``preflight.py`` the ``[preflight]`` one), ``loading.py`` reads a file.
+"""
+
+from fleetctl.config.fields import ConfigError
+from fleetctl.config.loading import config_from_mapping, default_config, load_config
+from fleetctl.config.preflight import PreflightConfig
 from fleetctl.config.schema import (
-    ConfigError,
     FleetConfig,
     MissionConfig,
-    PreflightConfig,
     SafetyConfig,
     SimConfig,
     SwarmConfig,
@@ -12,9 +17,6 @@ from fleetctl.config.schema import (
     TrackConfig,
     VehicleConfig,
     YawConfig,
-    config_from_mapping,
-    default_config,
-    load_config,
 )
 
 __all__ = [

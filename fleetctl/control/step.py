@@ -11,16 +11,68 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from fleetctl.config import FleetConfig
 from fleetctl.control.geometry import bearing_matrix_deg, horizontal_distance_m, unit_vectors_ne
 from fleetctl.control.goto import goto_velocity_ne, swarm_centre_deg
-from fleetctl.control.limits import limit_velocity_command
+from fleetctl.control.limits import CommandLimits, limit_velocity_command
 from fleetctl.control.separation import guarded_distance_m, separation_override_ne
 from fleetctl.control.swarm import altitude_velocity_up, swarm_velocity_ned
 from fleetctl.control.tracking import TrackingState, tracking_proportional_ne, tracking_velocity_ne
 from fleetctl.control.yaw import YawState, yaw_rate_deg_s, yaw_setpoints_deg
 
-__all__ = ["ControlOutput", "FleetState", "Goal", "LawState", "climb_step", "control_step"]
+__all__ = [
+    "CommandLimits",
+    "ControlOutput",
+    "ControlParams",
+    "FleetState",
+    "Goal",
+    "LawState",
+    "SwarmGains",
+    "TrackGains",
+    "YawGains",
+    "climb_step",
+    "control_step",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class SwarmGains:
+    """Eq. 4.5-4.7: attraction ``a``, repulsion ``b`` (> a), range ``c`` (m^2), altitude gain
+    ``k_h`` (1/s) toward ``h_des`` (m)."""
+
+    a: float
+    b: float
+    c: float
+    k_h: float
+    h_des: float
+
+
+@dataclass(frozen=True, slots=True)
+class TrackGains:
+    """Eq. 4.13-4.15: goto gain ``k_p``; UWB tracking ``beta``, ``gamma``; limit ``v_max``; and
+    how many fresh tag ranges tracking needs."""
+
+    k_p: float
+    beta: float
+    gamma: float
+    v_max: float
+    min_vehicles: int
+
+
+@dataclass(frozen=True, slots=True)
+class YawGains:
+    """Eq. 4.16-4.18: gain ``rho`` ((deg/s)/deg); below ``v_th`` (m/s) headings are held."""
+
+    rho: float
+    v_th: float
+
+
+@dataclass(frozen=True, slots=True)
+class ControlParams:
+    swarm: SwarmGains
+    track: TrackGains
+    yaw: YawGains
+    limits: CommandLimits
+    min_separation_m: float  # the separation guard pushes closer pairs apart
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,10 +140,10 @@ def pair_distances_m(state: FleetState) -> tuple[NDArray[np.float64], NDArray[np
 
 
 def control_step(
-    state: FleetState, laws: LawState, config: FleetConfig, goal: Goal, dt_s: float
+    state: FleetState, laws: LawState, params: ControlParams, goal: Goal, dt_s: float
 ) -> tuple[ControlOutput, LawState]:
     """v_i = v_swarm,i + v_track (eq. 4.1), saturated (eq. 2.19-2.21), with the yaw law."""
-    sw, tr, yw, sf = config.swarm, config.track, config.yaw, config.safety
+    sw, tr, yw, sf = params.swarm, params.track, params.yaw, params.limits
     active = state.active
     unit = unit_vectors_ne(bearing_matrix_deg(state.lat_deg, state.lon_deg))
     distance, fallback = pair_distances_m(state)
@@ -112,13 +164,11 @@ def control_step(
         track = np.zeros(2)
 
     desired = swarm + np.append(track, 0.0)[None, :]
-    command = limit_velocity_command(
-        desired, laws.command_ned_m_s, dt_s, sf.max_accel_m_s2, sf.max_speed_h_m_s, sf.max_speed_v_m_s
-    )
+    command = limit_velocity_command(desired, laws.command_ned_m_s, dt_s, sf)
     uwb = np.where(fallback, np.nan, distance)
     np.fill_diagonal(uwb, np.nan)
     push, pushed = separation_override_ne(
-        guarded_distance_m(state.gnss_distance_m, uwb), unit, sf.min_separation_m, sf.max_speed_h_m_s, active
+        guarded_distance_m(state.gnss_distance_m, uwb), unit, params.min_separation_m, sf.max_speed_h_m_s, active
     )
     command[pushed, :2] = push[pushed]
     command[~active] = 0.0
@@ -139,13 +189,11 @@ def control_step(
 
 
 def climb_step(
-    state: FleetState, laws: LawState, config: FleetConfig, dt_s: float
+    state: FleetState, laws: LawState, params: ControlParams, dt_s: float
 ) -> tuple[NDArray[np.float64], LawState]:
     """Takeoff: only the altitude law (eq. 4.7), headings held; returns the N x 3 commands."""
-    sf = config.safety
+    sf, sw = params.limits, params.swarm
     desired = np.zeros((len(state.height_m), 3))
-    desired[:, 2] = -altitude_velocity_up(state.height_m, config.swarm.h_des, config.swarm.k_h)
-    command = limit_velocity_command(
-        desired, laws.command_ned_m_s, dt_s, sf.max_accel_m_s2, sf.max_speed_h_m_s, sf.max_speed_v_m_s
-    )
+    desired[:, 2] = -altitude_velocity_up(state.height_m, sw.h_des, sw.k_h)
+    command = limit_velocity_command(desired, laws.command_ned_m_s, dt_s, sf)
     return command, LawState(laws.tracking, laws.yaw, command)

@@ -2,19 +2,38 @@
 
 Commands go to the vehicle's PX4-like autopilot model (``sim/autopilot.py``) exactly as a real
 backend's go to PX4, and its refusals come back as :class:`CommandRejected`, so the mission loop
-cannot tell this backend from a real one.
+cannot tell this backend from a real one. The texts the model would send as PX4 (the reason of
+each refusal, its own failsafes) come out of :meth:`SimVehicle.drain_status_texts`.
+
+:func:`build_sim_fleet` builds a fleet file's simulated world (``sim/fleet.py``) and one
+:class:`SimVehicle` onto each of its vehicles: everything ``--sim`` flies.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass
 
+from fleetctl.config import FleetConfig
 from fleetctl.sim.autopilot import AutopilotRejection
+from fleetctl.sim.fleet import SimWorld, build_sim_world
 from fleetctl.sim.sensors import SimGnss
 from fleetctl.sim.world import World
-from fleetctl.vehicle import CommandRejected, ConnectError, FlightMode, Telemetry
+from fleetctl.vehicle import (
+    RECENT_TEXTS_S,
+    CommandRejected,
+    ConnectError,
+    FixType,
+    FlightMode,
+    GnssStatus,
+    Health,
+    StatusText,
+    Telemetry,
+    VehicleStatus,
+)
 
-__all__ = ["SimVehicle"]
+__all__ = ["SimFleet", "SimVehicle", "build_sim_fleet", "sim_vehicles"]
 
 
 class SimVehicle:
@@ -42,7 +61,6 @@ class SimVehicle:
         lat, lon, alt = self.gnss.fix()
         i, w = self.index, self.world
         vel = w.vel_ned_m_s[i]
-        battery = max(0.0, w.sim.battery_start_pct - w.sim.battery_drain_pct_s * float(w.airborne_s[i]))
         return Telemetry(
             lat_deg=float(lat[i]),
             lon_deg=float(lon[i]),
@@ -52,7 +70,7 @@ class SimVehicle:
             armed=self._autopilot.armed,
             in_air=not w.on_ground(i),
             mode=self._autopilot.mode,
-            battery_pct=battery,
+            battery_pct=w.battery_pct(i),
             stamp_s=w.t_s if self.connected else -math.inf,
             distance_sensor_m=float(-w.pos_ned_m[i, 2]),
         )
@@ -61,7 +79,7 @@ class SimVehicle:
         self._run(lambda ap: ap.arm(self.world.t_s, self.world.pos_ned_m[self.index]))
 
     async def disarm(self) -> None:
-        self._run(lambda ap: ap.disarm(not self.world.on_ground(self.index)))
+        self._run(lambda ap: ap.disarm(self.world.t_s, not self.world.on_ground(self.index)))
 
     async def set_velocity_ned(self, north_m_s: float, east_m_s: float, down_m_s: float, yaw_deg: float) -> None:
         self._autopilot.set_setpoint(self.world.t_s, (north_m_s, east_m_s, down_m_s), yaw_deg)
@@ -81,6 +99,49 @@ class SimVehicle:
     async def close(self) -> None:
         self.connected = False
 
+    def drain_status_texts(self) -> list[StatusText]:
+        """What the autopilot model said since the last call, oldest first, stamped in World time."""
+        return self._autopilot.drain_status_texts()
+
+    def status(self) -> VehicleStatus:
+        """The simulator is healthy: calibrated and armable, its streams fresh while connected, a
+        GNSS fix per ``[sim] gnss`` (RTK fixed, or a 3D fix for "standard"; 18 satellites, as the
+        emulator's GPS_RAW_INT says); warnings: the autopilot model's texts not yet drained."""
+        w, ap, up = self.world, self._autopilot, self.connected
+        age = 0.0 if up else math.inf
+        recent = w.t_s - RECENT_TEXTS_S
+        return VehicleStatus(
+            telemetry=self.telemetry(),
+            link=f"simulated vehicle {self.index}",
+            system_id=self.index + 1,
+            autopilot="PX4",  # the autopilot model follows PX4's rules (sim/autopilot.py)
+            position_age_s=age,
+            heartbeat_age_s=age,
+            distance_sensor_age_s=age,
+            health=Health(True, True, True, True, True, True, armable=True) if up else None,
+            gnss=GnssStatus(FixType.RTK_FIXED if w.sim.gnss == "rtk" else FixType.FIX_3D, 18) if up else None,
+            waiting_for=() if up else ("connection",),
+            warnings=tuple(t for t in ap.status_texts if t.severity.is_warning and t.stamp_s >= recent),
+        )
+
+    async def get_param(self, name: str) -> int | float:
+        """The PX4 parameters preflight reads, with values the default ``[preflight]`` profile accepts:
+        COM_OF_LOSS_T is the autopilot model's own (1 s unless changed: in 0.2-1 s); COM_OBL_RC_ACT
+        says what the model does on offboard loss, 5 Hold for its 0-2 (no pilot to hand over to);
+        NAV_DLL_ACT 0 Disabled and COM_RC_IN_MODE 4 (no sticks) are not modelled: a simulator has
+        no ground-station link to lose and no RC, so these are the stock values fleetctl accepts."""
+        params = self._autopilot.params
+        values: dict[str, int | float] = {
+            "COM_OF_LOSS_T": params.com_of_loss_t_s,
+            "COM_OBL_RC_ACT": 5 if params.com_obl_rc_act <= 2 else params.com_obl_rc_act,
+            "NAV_DLL_ACT": 0,
+            "COM_RC_IN_MODE": 4,
+            "MAV_SYS_ID": self.index + 1,
+        }
+        if name not in values:
+            raise CommandRejected(self._id, f"get parameter {name}: DOES_NOT_EXIST (not simulated)")
+        return values[name]
+
     def emergency_halt(self) -> bool:
         ap = self._autopilot
         if ap.mode is not FlightMode.OFFBOARD:
@@ -94,3 +155,26 @@ class SimVehicle:
             command(self._autopilot)
         except AutopilotRejection as exc:
             raise CommandRejected(self._id, str(exc)) from exc
+
+
+def sim_vehicles(world: SimWorld, ids: Sequence[str]) -> list[SimVehicle]:
+    """One :class:`SimVehicle` onto each vehicle of ``world``, the ``i``-th named ``ids[i]``."""
+    if len(ids) != world.world.n_vehicles:
+        raise ValueError(f"ids: expected {world.world.n_vehicles}, got {len(ids)}")
+    return [SimVehicle(vid, world.world, i, world.gnss) for i, vid in enumerate(ids)]
+
+
+@dataclass
+class SimFleet(SimWorld):
+    """A simulated world and the sim backend's vehicles onto it: what ``--sim`` flies."""
+
+    vehicles: list[SimVehicle]
+
+
+def build_sim_fleet(
+    config: FleetConfig, scenario: str, start: str, seed: int, realtime: bool = False
+) -> SimFleet:
+    """The fleet file's simulated world (:func:`~fleetctl.sim.fleet.build_sim_world`) and its vehicles."""
+    sim = build_sim_world(config, scenario, start, seed, realtime=realtime)
+    vehicles = sim_vehicles(sim, config.vehicle_ids)
+    return SimFleet(sim.world, sim.frame, sim.gnss, sim.sensors, sim.clock, vehicles)

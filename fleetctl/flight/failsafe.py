@@ -57,7 +57,7 @@ class Failsafe:
 @dataclass
 class FailsafeMonitor:
     safety: SafetyConfig
-    n_vehicles: int
+    ids: list[str]  # vehicle ids in formation order: every message names vehicles by id
     _latched: set[tuple[str, int, int]] = field(default_factory=set)
     _target_ok_s: float = math.nan
 
@@ -149,16 +149,17 @@ class FailsafeMonitor:
         s = self.safety
         out = []
         guarded = np.fmin(gnss, uwb)
-        for ii, jj in zip(*np.triu_indices(self.n_vehicles, 1), strict=True):
+        for ii, jj in zip(*np.triu_indices(len(self.ids), 1), strict=True):
             i, j = int(ii), int(jj)
             if not (active[i] and active[j]):
                 continue
             d = guarded[i, j]
+            pair = f"{self.ids[i]} and {self.ids[j]}"
             if d < s.separation_floor_m and self._once("floor", i, j):
                 out.append(
                     Failsafe(
                         "separation_floor",
-                        f"vehicles {i} and {j} are {d:.2f} m apart, below the floor "
+                        f"{pair} are {d:.2f} m apart, below the floor "
                         f"of {s.separation_floor_m:g} m: every vehicle holds",
                         fleet_action="hold",
                     )
@@ -167,7 +168,7 @@ class FailsafeMonitor:
                 out.append(
                     Failsafe(
                         "separation",
-                        f"vehicles {i} and {j} are {d:.2f} m apart (min {s.min_separation_m:g} m): pushing them apart",
+                        f"{pair} are {d:.2f} m apart (min {s.min_separation_m:g} m): pushing them apart",
                         level="warning",
                     )
                 )
@@ -178,7 +179,7 @@ class FailsafeMonitor:
                     out.append(
                         Failsafe(
                             "sensor_disagreement",
-                            f"vehicles {i} and {j}: GNSS says {gnss[i, j]:.2f} m, "
+                            f"{pair}: GNSS says {gnss[i, j]:.2f} m, "
                             f"UWB {uwb[i, j]:.2f} m (margin {s.uwb_gnss_margin_m:g} m); the guard uses "
                             "the smaller",
                             level="warning",

@@ -1,18 +1,21 @@
-"""Fleet actions: one command fanned out to every vehicle, a result per vehicle, errors included.
+"""Fleet actions: one command fanned out to every vehicle at once, a result per vehicle.
 
-Written against the :class:`~fleetctl.vehicle.Vehicle` protocol only, so every backend
-shares them (skybrush-server's fleet commands do the same, model/uav.py). One rule for partial
-failure, pinned by tests:
+Written against the :class:`~fleetctl.vehicle.Vehicle` protocol only, so every backend shares
+them (skybrush-server's fleet commands do the same, model/uav.py), and the mission flies exactly
+these. One rule per action for partial failure:
 
 - :func:`arm_all`: if any vehicle fails to arm, every vehicle that did arm is disarmed again;
   each of those results says which vehicle failed and why.
 - :func:`start_offboard_all`: each vehicle first gets a zero-velocity setpoint at its current
   heading (PX4 refuses offboard without a setpoint stream), then offboard is started; if any
-  vehicle fails, every vehicle is sent to Hold, again with the reason.
-- :func:`hold_all`, :func:`land_all`, :func:`disarm_all`, :func:`stop_offboard_all`: no undo,
-  a result per vehicle.
+  vehicle fails, every vehicle is sent to Hold (in the air that stops it where it is), and every
+  vehicle still on the ground is then disarmed (no spinning propellers left beside the operator).
+- :func:`connect_all`, :func:`hold_all`, :func:`land_all`, :func:`disarm_all`,
+  :func:`stop_offboard_all`, :func:`close_all`: no undo, a result per vehicle.
 
-Every per-vehicle call is bounded by ``timeout_s`` (a :class:`CommandTimeout` if it runs out).
+Timeouts belong to the driver: a backend bounds each of its commands (``MavsdkVehicle.arm`` waits
+up to ``ready_timeout_s`` for PX4's readiness and retries a denied first arm), so a fan-out adds
+no bound of its own unless a caller asks for one with ``timeout_s``.
 """
 
 from __future__ import annotations
@@ -28,7 +31,10 @@ __all__ = [
     "FleetResult",
     "VehicleResult",
     "arm_all",
+    "close_all",
+    "connect_all",
     "disarm_all",
+    "fan_out",
     "hold_all",
     "land_all",
     "start_offboard_all",
@@ -61,6 +67,7 @@ class FleetResult:
 
     action: str
     results: tuple[VehicleResult, ...]
+    consequence: str = ""  # what the rule did to the fleet after a failure
 
     @property
     def ok(self) -> bool:
@@ -70,20 +77,29 @@ class FleetResult:
     def failed(self) -> tuple[VehicleResult, ...]:
         return tuple(r for r in self.results if not r.ok)
 
+    def blame(self) -> str:
+        """Which vehicles failed and why, in one line."""
+        return "; ".join(f"{r.vehicle_id}: {r.error.reason if r.error else '?'}" for r in self.failed)
+
     def summary(self) -> str:
         """One line per vehicle, for the screen and the flight log."""
         return "\n".join(r.text for r in self.results)
 
 
-async def _each(
+async def fan_out(
     vehicles: Sequence[Vehicle],
     action: str,
     call: Callable[[Vehicle], Awaitable[None]],
-    timeout_s: float,
-) -> list[VehicleResult]:
+    timeout_s: float | None = None,
+) -> FleetResult:
+    """``call`` on every vehicle at once; a :class:`VehicleError` becomes that vehicle's result."""
+
     async def one(v: Vehicle) -> VehicleResult:
         try:
-            await asyncio.wait_for(call(v), timeout_s)
+            if timeout_s is None:
+                await call(v)
+            else:
+                await asyncio.wait_for(call(v), timeout_s)
         except TimeoutError:
             error = CommandTimeout(v.id, f"{action}: no result within {timeout_s:g} s")
             return VehicleResult(v.id, action, False, error)
@@ -91,68 +107,73 @@ async def _each(
             return VehicleResult(v.id, action, False, exc)
         return VehicleResult(v.id, action, True)
 
-    return list(await asyncio.gather(*(one(v) for v in vehicles)))
+    return FleetResult(action, tuple(await asyncio.gather(*(one(v) for v in vehicles))))
 
 
-def _blame(failed: Sequence[VehicleResult]) -> str:
-    return "; ".join(f"{r.vehicle_id}: {r.error.reason if r.error else '?'}" for r in failed)
-
-
-async def arm_all(vehicles: Sequence[Vehicle], timeout_s: float = 90.0) -> FleetResult:
+async def arm_all(vehicles: Sequence[Vehicle], timeout_s: float | None = None) -> FleetResult:
     """Arm every vehicle; if one fails, disarm the ones that armed (see module docstring)."""
-    results = await _each(vehicles, "arm", lambda v: v.arm(), timeout_s)
-    failed = [r for r in results if not r.ok]
-    if not failed:
-        return FleetResult("arm", tuple(results))
-    why = f"{', '.join(r.vehicle_id for r in failed)} failed to arm ({_blame(failed)})"
-    armed = [v for v, r in zip(vehicles, results, strict=True) if r.ok]
-    undo = {r.vehicle_id: r for r in await _each(armed, "disarm", lambda v: v.disarm(), 10.0)}
+    armed = await fan_out(vehicles, "arm", lambda v: v.arm(), timeout_s)
+    if armed.ok:
+        return armed
+    why = f"{', '.join(r.vehicle_id for r in armed.failed)} failed to arm ({armed.blame()})"
+    ok = [v for v, r in zip(vehicles, armed.results, strict=True) if r.ok]
+    undo = {r.vehicle_id: r for r in (await disarm_all(ok)).results}
     out = []
-    for r in results:
+    for r in armed.results:
         if r.ok:
             u = undo[r.vehicle_id]
-            note = f"disarmed because {why}" if u.ok else f"disarm FAILED ({_blame([u])}) after {why}"
-            out.append(VehicleResult(r.vehicle_id, "arm", True, None, note))
-        else:
-            out.append(r)
-    return FleetResult("arm", tuple(out))
+            note = f"disarmed because {why}" if u.ok else f"disarm FAILED ({u.text}) after {why}"
+            r = VehicleResult(r.vehicle_id, r.action, True, None, note)
+        out.append(r)
+    return FleetResult("arm", tuple(out), "every vehicle disarmed")
 
 
-async def start_offboard_all(vehicles: Sequence[Vehicle], timeout_s: float = 10.0) -> FleetResult:
-    """Zero setpoint then offboard for every vehicle; if one fails, Hold for all."""
+async def start_offboard_all(vehicles: Sequence[Vehicle], timeout_s: float | None = None) -> FleetResult:
+    """Zero setpoint then offboard for every vehicle; if one fails, Hold for all, and those on
+    the ground disarmed."""
 
     async def start(v: Vehicle) -> None:
         heading = v.telemetry().heading_deg
         await v.set_velocity_ned(0.0, 0.0, 0.0, heading if math.isfinite(heading) else 0.0)
         await v.start_offboard()
 
-    results = await _each(vehicles, "start offboard", start, timeout_s)
-    failed = [r for r in results if not r.ok]
-    if not failed:
-        return FleetResult("start offboard", tuple(results))
-    why = f"{', '.join(r.vehicle_id for r in failed)} did not enter offboard ({_blame(failed)})"
-    held = {r.vehicle_id: r for r in await _each(vehicles, "hold", lambda v: v.hold(), 10.0)}
+    started = await fan_out(vehicles, "start offboard", start, timeout_s)
+    if started.ok:
+        return started
+    why = f"{', '.join(r.vehicle_id for r in started.failed)} did not enter offboard ({started.blame()})"
+    held = {r.vehicle_id: r for r in (await hold_all(vehicles)).results}
+    grounded = [v for v in vehicles if not v.telemetry().in_air]
+    disarmed = {r.vehicle_id: r for r in (await disarm_all(grounded)).results}
     out = []
-    for r in results:
+    for r in started.results:
         h = held[r.vehicle_id]
-        note = f"Hold because {why}" if h.ok else f"Hold FAILED ({_blame([h])}) after {why}"
+        note = f"Hold because {why}" if h.ok else f"Hold FAILED ({h.text}) after {why}"
+        if (d := disarmed.get(r.vehicle_id)) is not None:
+            note += ", then disarmed on the ground" if d.ok else f", then disarm FAILED ({d.text})"
         out.append(VehicleResult(r.vehicle_id, r.action, r.ok, r.error, note))
-    return FleetResult("start offboard", tuple(out))
+    return FleetResult("start offboard", tuple(out), "every vehicle to Hold, those on the ground disarmed")
 
 
-async def hold_all(vehicles: Sequence[Vehicle], timeout_s: float = 10.0) -> FleetResult:
-    return FleetResult("hold", tuple(await _each(vehicles, "hold", lambda v: v.hold(), timeout_s)))
+async def connect_all(vehicles: Sequence[Vehicle], timeout_s: float) -> FleetResult:
+    """Connect every vehicle; ``timeout_s`` is the driver's wait for valid telemetry."""
+    return await fan_out(vehicles, "connect", lambda v: v.connect(timeout_s))
 
 
-async def land_all(vehicles: Sequence[Vehicle], timeout_s: float = 10.0) -> FleetResult:
-    return FleetResult("land", tuple(await _each(vehicles, "land", lambda v: v.land(), timeout_s)))
+async def hold_all(vehicles: Sequence[Vehicle], timeout_s: float | None = None) -> FleetResult:
+    return await fan_out(vehicles, "hold", lambda v: v.hold(), timeout_s)
 
 
-async def disarm_all(vehicles: Sequence[Vehicle], timeout_s: float = 10.0) -> FleetResult:
-    results = await _each(vehicles, "disarm", lambda v: v.disarm(), timeout_s)
-    return FleetResult("disarm", tuple(results))
+async def land_all(vehicles: Sequence[Vehicle], timeout_s: float | None = None) -> FleetResult:
+    return await fan_out(vehicles, "land", lambda v: v.land(), timeout_s)
 
 
-async def stop_offboard_all(vehicles: Sequence[Vehicle], timeout_s: float = 10.0) -> FleetResult:
-    results = await _each(vehicles, "stop offboard", lambda v: v.stop_offboard(), timeout_s)
-    return FleetResult("stop offboard", tuple(results))
+async def disarm_all(vehicles: Sequence[Vehicle], timeout_s: float | None = None) -> FleetResult:
+    return await fan_out(vehicles, "disarm", lambda v: v.disarm(), timeout_s)
+
+
+async def stop_offboard_all(vehicles: Sequence[Vehicle], timeout_s: float | None = None) -> FleetResult:
+    return await fan_out(vehicles, "stop offboard", lambda v: v.stop_offboard(), timeout_s)
+
+
+async def close_all(vehicles: Sequence[Vehicle]) -> FleetResult:
+    return await fan_out(vehicles, "close", lambda v: v.close())

@@ -11,22 +11,75 @@ import asyncio
 import contextlib
 import signal
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 
 from fleetctl.analysis.metrics import summarize
-from fleetctl.config import ConfigError, FleetConfig
+from fleetctl.config import ConfigError, FleetConfig, default_config, load_config
+from fleetctl.control.goto import distance_to_goal_m
 from fleetctl.control.step import Goal
 from fleetctl.control.swarm import equilibrium_polygon_distances
-from fleetctl.flight.mission import Mission, MissionAborted
+from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission, MissionAborted
 from fleetctl.flight.status import LiveStatus, print_event, summary_table
 from fleetctl.flightlog import FlightLogWriter, default_log_path, read_flight_log
 
-__all__ = ["fly_real", "fly_sim", "run_mission"]
+__all__ = ["fly_command", "fly_real", "fly_sim", "run_mission"]
 
 SIM_HELD_LIMIT_S = 10.0  # simulator: after one Ctrl-C, hold this long, then end holding
+
+
+def fly_command(
+    goal: Goal,
+    *,
+    config: Path | None,
+    sim: bool,
+    duration: float | None,
+    log: Path | None,
+    yes: bool,
+    scenario: str,
+    start: str,
+    seed: int,
+    realtime: bool,
+    end_action: str | None,
+    skip_preflight: bool,
+) -> int:
+    """``fleetctl hover | goto | track``: check the request against the fleet file, then fly it."""
+    fleet = load_config(config) if config else default_config()
+    if end_action is not None:
+        fleet = replace(fleet, mission=replace(fleet.mission, end_action=end_action))
+    _check_request(fleet, goal, scenario, sim)
+    duration_s = duration if duration is not None else (600.0 if goal.mode == "goto" else 60.0)
+    if not sim:
+        if not fleet.vehicles:
+            raise ConfigError(f"{fleet.source}: no [[vehicles]] to fly; give a fleet file with --config, or use --sim")
+        return asyncio.run(fly_real(fleet, goal, duration_s, log, yes, skip_preflight))
+    return asyncio.run(fly_sim(fleet, goal, duration_s, log, scenario, start, seed, realtime))
+
+
+def _check_request(config: FleetConfig, goal: Goal, scenario: str, sim: bool) -> None:
+    """What can be refused before anything connects: too few vehicles to track, no body to
+    track, a simulator goal outside the geofence."""
+    n = len(config.vehicle_ids)
+    if goal.mode == "track":
+        if n < config.track.min_vehicles:
+            raise ConfigError(
+                f"{config.source}: track needs at least {config.track.min_vehicles} vehicles, the fleet has {n}"
+            )
+        if sim and scenario == "hover":
+            raise ConfigError("--scenario hover has no reference body to track; use line, broken, random or circle")
+    if goal.mode == "goto" and sim:
+        origin = config.sim
+        s12 = distance_to_goal_m(origin.origin_lat, origin.origin_lon, goal.lat_deg, goal.lon_deg)
+        fence = config.safety.geofence_radius_m
+        if s12 > fence:
+            raise ConfigError(
+                f"goal {goal.lat_deg:.6f}, {goal.lon_deg:.6f} is {s12:.0f} m from the start, outside the "
+                f"geofence radius of {fence:.0f} m ([safety] geofence_radius_m); the simulator's origin "
+                f"is {origin.origin_lat:.6f}, {origin.origin_lon:.6f}"
+            )
 
 
 async def fly_sim(
@@ -39,26 +92,14 @@ async def fly_sim(
     seed: int,
     realtime: bool,
 ) -> int:
-    from fleetctl.sim.fleet import build_sim_fleet
+    from fleetctl.drivers.sim import build_sim_fleet
 
     fleet = build_sim_fleet(config, scenario, start, seed, realtime=realtime)
     origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
-    extra = {"sim": {"scenario": scenario, "start": start, "seed": seed, "realtime": realtime}}
-    return await run_mission(
-        config,
-        goal,
-        duration_s,
-        log_path,
-        fleet.vehicles,
-        fleet.sensors,
-        fleet.clock,
-        "sim",
-        origin,
-        fleet.truth,
-        extra,
-        live=realtime,
-        held_limit_s=SIM_HELD_LIMIT_S,
-    )
+    handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", origin=origin, truth=fleet.truth)
+    header = {"sim": {"scenario": scenario, "start": start, "seed": seed, "realtime": realtime}}
+    plan = FlightPlan(goal, duration_s, held_limit_s=SIM_HELD_LIMIT_S, header=header)
+    return await run_mission(config, handle, plan, log_path, live=realtime)
 
 
 async def fly_real(
@@ -103,10 +144,8 @@ async def fly_real(
             err.print("not armed.", markup=False)
             return 1
         watchdog = Watchdog(links.vehicles, timeout_s=config.safety.watchdog_timeout_s)
-        return await run_mission(
-            config, goal, duration_s, log_path, links.vehicles, links.sensors, clock, "mavsdk", None, None, extra,
-            live=True, held_limit_s=None, watchdog=watchdog, connected=True,
-        )
+        handle = FleetHandle(links.vehicles, links.sensors, clock, "mavsdk", watchdog=watchdog, connected=True)
+        return await run_mission(config, handle, FlightPlan(goal, duration_s, header=extra), log_path, live=True)
 
 
 async def _confirm_arming(err: Console, ids: list[str], goal: Goal, preflight: str) -> bool:
@@ -121,24 +160,12 @@ async def _confirm_arming(err: Console, ids: list[str], goal: Goal, preflight: s
 
 
 async def run_mission(
-    config: FleetConfig,
-    goal: Goal,
-    duration_s: float,
-    log_path: Path | None,
-    vehicles: list[Any],
-    sensors: Any,
-    clock: Any,
-    backend: str,
-    origin: dict[str, float] | None,
-    truth: Any,
-    header_extra: dict[str, Any],
-    live: bool,
-    held_limit_s: float | None,
-    watchdog: Any = None,
-    connected: bool = False,
+    config: FleetConfig, fleet: FleetHandle, plan: FlightPlan, log_path: Path | None, live: bool
 ) -> int:
+    """Fly ``plan`` with ``fleet``: the flight log, the live status, Ctrl-C and SIGTERM, the exit code."""
     err = Console(stderr=True, highlight=False)
     out = Console(highlight=False)
+    goal = plan.goal
     path = log_path or default_log_path(goal.mode)
     try:
         writer = FlightLogWriter(path)
@@ -146,24 +173,11 @@ async def run_mission(
         raise ConfigError(f"{path}: the flight log already exists; choose another --log") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot write the flight log: {exc.strerror}") from None
-    n = len(vehicles)
+    n = len(fleet.vehicles)
     expected = equilibrium_polygon_distances(n, config.swarm.a, config.swarm.b, config.swarm.c)
     status = LiveStatus(err, expected) if (live and err.is_terminal) else None
     mission = Mission(
-        vehicles,
-        sensors,
-        clock,
-        config,
-        writer,
-        goal,
-        duration_s,
-        backend,
-        origin=origin,
-        truth=truth,
-        on_event=lambda e: print_event(err, e),
-        on_tick=status.update if status else None,
-        header_extra=header_extra,
-        held_limit_s=held_limit_s, watchdog=watchdog, connected=connected,
+        fleet, config, plan, writer, on_tick=status.update if status else None, on_event=lambda e: _show(err, e)
     )
     loop = asyncio.get_running_loop()
     with contextlib.suppress(NotImplementedError, RuntimeError):
@@ -186,6 +200,12 @@ async def run_mission(
             loop.remove_signal_handler(signal.SIGTERM)
     _print_summary(out, err, path, goal)
     return code
+
+
+def _show(err: Console, event: dict[str, Any]) -> None:
+    """Every event of fleetctl's own; of the autopilots' texts, warnings and worse."""
+    if event["level"] != "info" or "px4_severity" not in event:
+        print_event(err, event)
 
 
 def _print_summary(out: Console, err: Console, path: Path, goal: Goal) -> None:

@@ -1,4 +1,5 @@
-"""What the operator sees while a flight runs and when it ends (rich, on stderr).
+"""What the operator sees while a flight runs (rich, on stderr); the table at its end is
+:func:`fleetctl.analysis.summary.summary_table`.
 
 The live table shows, per vehicle, its mode, height, speed and command, and for the fleet the
 formation error (worst |pair distance - equilibrium|, from the ranges the laws used) and, in the
@@ -18,11 +19,9 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from fleetctl.analysis.metrics import FlightSummary
+from fleetctl.analysis.summary import LEVEL_STYLE, summary_table
 
-__all__ = ["LiveStatus", "print_event", "summary_table"]
-
-LEVEL_STYLE = {"info": "cyan", "warning": "yellow", "error": "bold red"}
+__all__ = ["LiveStatus", "print_event", "summary_table"]  # summary_table: analysis's, for flight/run.py
 
 
 def print_event(console: Console, record: dict[str, Any]) -> None:
@@ -85,12 +84,3 @@ class LiveStatus:
 
 def _num(x: float | None, digits: int) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
-
-
-def summary_table(summary: FlightSummary, title: str) -> Table:
-    table = Table(title=title)
-    table.add_column("metric")
-    table.add_column("value", justify="right")
-    for name, value in summary.as_rows():
-        table.add_row(name, value)
-    return table

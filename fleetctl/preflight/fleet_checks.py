@@ -43,6 +43,7 @@ TELEM1_CAP_B_S = 1200.0  # PX4's default telemetry cap on TELEM1
 SIK_BUDGET_B_S = 7000.0  # a default SiK 433 MHz pair, both directions together
 SIK_MAX_BAUD = 115200
 SERIAL_SCHEMES = ("serial", "serial_flowcontrol")
+NETWORK_SCHEMES = ("udp", "tcp")  # MAVSDK's udpin://, udpout://, tcpin://, tcpout:// (and udp://, tcp://)
 
 
 def fleet_checks(
@@ -187,10 +188,10 @@ def link_budget_checks(config: FleetConfig) -> list[Check]:
     network = []
     for v in config.vehicles:
         link = serial_link(v.url)
-        if link is None:
-            network.append(v.id)
-        else:
+        if link is not None:
             groups.setdefault(link[0], []).append((v.id, link[1]))
+        elif v.url.startswith(NETWORK_SCHEMES):  # the simulator's vehicles (sim://) have no link to budget
+            network.append(v.id)
     out = []
     for device, members in groups.items():
         bauds = [b for _, b in members if b is not None]

@@ -17,8 +17,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from fleetctl.config import FleetConfig
-from fleetctl.config.preflight import PreflightConfig
+from fleetctl.config import FleetConfig, PreflightConfig
 from fleetctl.preflight.sampling import SensorSampler
 from fleetctl.preflight.vehicle_checks import Check, Status, VehicleSnapshot, worst
 from fleetctl.sensors.base import LaserReading, LaserStatus
@@ -112,7 +111,7 @@ def _serial_laser_check(
 
 
 def _px4_laser_check(snap: VehicleSnapshot, timeout_s: float, pf: PreflightConfig) -> Check:
-    age, value = snap.distance_sensor_age_s, snap.telemetry.distance_sensor_m
+    age, value = snap.status.distance_sensor_age_s, snap.telemetry.distance_sensor_m
     if age > timeout_s:
         seen = "never received" if math.isinf(age) else f"{age:.1f} s old at worst"
         return Check(

@@ -1,7 +1,8 @@
 """Preflight checks of one vehicle: pure functions of what was read from it (a :class:`VehicleSnapshot`).
 
-``fleetctl/preflight/runner.py`` reads the snapshots (I/O); these functions judge them, so every rule is
-testable without a vehicle. Each returns :class:`Check` objects: ``pass``, ``warn`` (fly only if the
+``fleetctl/preflight/listening.py`` reads the snapshots (I/O) from any backend's
+:meth:`~fleetctl.vehicle.Vehicle.status` and ``get_param``; these functions judge them, so every
+rule is testable without a vehicle. Each returns :class:`Check` objects: ``pass``, ``warn`` (fly only if the
 operator agrees) or ``fail`` (fleetctl refuses to arm).
 """
 
@@ -12,25 +13,23 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
-from fleetctl.config import FleetConfig
-from fleetctl.config.preflight import (
-    COM_OBL_RC_ACT_NAMES,
-    COM_RC_IN_MODE_NAMES,
-    FIX_NAMES,
-    NAV_DLL_ACT_NAMES,
-    PreflightConfig,
-)
-from fleetctl.vehicle import Telemetry
+from fleetctl.config import FleetConfig, PreflightConfig
+from fleetctl.preflight.params import MIN_FIX, PARAMS, VALUE_NAMES
+from fleetctl.vehicle import FixType, Telemetry, VehicleStatus
 
-__all__ = ["PARAMS", "Check", "Status", "VehicleSnapshot", "system_id_clashes", "vehicle_checks", "worst"]
+__all__ = ["PARAMS", "Check", "Status", "VehicleSnapshot", "vehicle_checks", "worst"]
 
 Status = Literal["pass", "warn", "fail"]
-PARAMS = ("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT", "COM_RC_IN_MODE")
 _RANK = {"pass": 0, "warn": 1, "fail": 2}
-_HEALTH_FLAGS = (  # mavsdk Health field -> what it means when false
-    ("is_gyrometer_calibration_ok", "gyroscope not calibrated"),
-    ("is_accelerometer_calibration_ok", "accelerometer not calibrated"),
-    ("is_magnetometer_calibration_ok", "magnetometer not calibrated"),
+_CALIBRATION = (  # Health field -> what it means when false
+    ("gyro_calibrated", "gyroscope not calibrated"),
+    ("accel_calibrated", "accelerometer not calibrated"),
+    ("mag_calibrated", "magnetometer not calibrated"),
+)
+_POSITION = (
+    ("global_position_ok", "global position not valid"),
+    ("local_position_ok", "local position not valid"),
+    ("home_position_set", "home position not set"),
 )
 
 
@@ -52,24 +51,18 @@ def worst(checks: Sequence[Check]) -> Status:
 class VehicleSnapshot:
     """What preflight read from one connected vehicle over its listening window.
 
-    Ages are the largest seen while listening (a stream that paused shows its gap), ``inf`` if the
-    stream never arrived. ``params`` holds a value, or the error text when it could not be read.
+    ``status`` is the last one taken, with each age replaced by the largest seen while listening
+    (a stream that paused shows its gap). ``params`` holds a value, or the error text when it
+    could not be read.
     """
 
     id: str
-    url: str
-    system_id: int | None
-    autopilot: str | None  # "PX4", "ARDUPILOT", "GENERIC", "UNKNOWN"; None if not known
-    telemetry: Telemetry
-    position_age_s: float
-    heartbeat_age_s: float
-    distance_sensor_age_s: float
-    health: Mapping[str, bool] | None  # mavsdk Health fields; None if never received
-    fix_type: int | None  # MAVLink GPS_FIX_TYPE; None if GPS info never received
-    satellites: int | None
-    readiness: tuple[str, ...] = ()  # what the vehicle still waits for before it can arm
-    status_texts: tuple[str, ...] = ()  # the autopilot's warnings while listening, oldest first
+    status: VehicleStatus
     params: Mapping[str, int | float | str] = field(default_factory=dict)
+
+    @property
+    def telemetry(self) -> Telemetry:
+        return self.status.telemetry
 
 
 def vehicle_checks(
@@ -77,7 +70,8 @@ def vehicle_checks(
 ) -> list[Check]:
     """Every per-vehicle check except the sensors': link, GNSS, position, health, battery, parameters.
 
-    ``clash``: another vehicle reports the same MAVLink system id (:func:`system_id_clashes`).
+    ``clash``: why its system id clashes with another vehicle's
+    (:func:`~fleetctl.drivers.system_ids.system_id_clashes`).
     """
     return [
         link_check(snap, config, pf, clash),
@@ -89,40 +83,26 @@ def vehicle_checks(
     ]
 
 
-def system_id_clashes(snaps: Sequence[VehicleSnapshot]) -> dict[str, str]:
-    """Vehicle id -> what it clashes with, for every vehicle whose system id an earlier one reported."""
-    first: dict[int, VehicleSnapshot] = {}
-    clashes = {}
-    for s in snaps:
-        if s.system_id is None:
-            continue
-        if s.system_id in first:
-            other = first[s.system_id]
-            clashes[s.id] = f"system id {s.system_id} is also {other.id}'s ({other.url})"
-        else:
-            first[s.system_id] = s
-    return clashes
-
-
 def link_check(snap: VehicleSnapshot, config: FleetConfig, pf: PreflightConfig, clash: str | None = None) -> Check:
     def check(status: Status, detail: str) -> Check:
         return Check(snap.id, "link", status, detail)
 
-    where = f"{snap.url}, system id {snap.system_id}"
+    st = snap.status
+    where = f"{st.link}, system id {st.system_id}"
     if clash:
-        return check("fail", f"{snap.url}: {clash}: give every vehicle its own MAV_SYS_ID")
-    if snap.autopilot is not None and snap.autopilot != "PX4":
-        return check("fail", f"{where}: the autopilot is {snap.autopilot}, not PX4 (fleetctl speaks PX4's modes)")
+        return check("fail", clash)
+    if st.autopilot is not None and st.autopilot != "PX4":
+        return check("fail", f"{where}: the autopilot is {st.autopilot}, not PX4 (fleetctl speaks PX4's modes)")
     timeout = config.safety.link_timeout_s
-    if snap.position_age_s > timeout:
+    if st.position_age_s > timeout:
         return check(
-            "fail", f"{where}: position telemetry {_age(snap.position_age_s, timeout)} ([safety] link_timeout_s)"
+            "fail", f"{where}: position telemetry {_age(st.position_age_s, timeout)} ([safety] link_timeout_s)"
         )
-    beat = snap.heartbeat_age_s
+    beat = st.heartbeat_age_s
     if beat > pf.heartbeat_timeout_s:
         return check("fail", f"{where}: heartbeat {_age(beat, pf.heartbeat_timeout_s)}")
-    detail = f"{where}, heartbeat {beat:.1f} s, position {snap.position_age_s:.2f} s old at worst"
-    if snap.autopilot is None:
+    detail = f"{where}, heartbeat {beat:.1f} s, position {st.position_age_s:.2f} s old at worst"
+    if st.autopilot is None:
         return check("warn", f"{detail}; autopilot type not reported")
     if beat > pf.heartbeat_timeout_s / 2:
         return check("warn", f"{detail}: heartbeats irregular (PX4 sends 1 Hz), a lossy link?")
@@ -133,37 +113,29 @@ def gnss_check(snap: VehicleSnapshot, pf: PreflightConfig) -> Check:
     def check(status: Status, detail: str) -> Check:
         return Check(snap.id, "gnss", status, detail)
 
-    if snap.fix_type is None:
+    gnss = snap.status.gnss
+    if gnss is None:
         return check("fail", "no GPS info received")
-    fix = FIX_NAMES.get(snap.fix_type, f"fix type {snap.fix_type}")
-    sats = snap.satellites or 0
-    detail = f"{fix}, {sats} satellites"
-    if snap.fix_type < pf.min_fix_type:
-        return check("fail", f"{detail}; needs at least {FIX_NAMES[pf.min_fix_type]} ([preflight] min_fix)")
-    if sats < pf.min_satellites:
+    detail = str(gnss)  # "RTK fixed, 18 satellites"
+    needed = MIN_FIX[pf.min_fix]
+    if gnss.fix < needed:
+        return check("fail", f"{detail}; needs at least {needed.label} ([preflight] min_fix)")
+    if gnss.satellites < pf.min_satellites:
         return check("fail", f"{detail}; needs at least {pf.min_satellites} ([preflight] min_satellites)")
-    if snap.fix_type < 6:
+    if gnss.fix < FixType.RTK_FIXED:
         return check("warn", f"{detail}: not RTK fixed; GNSS distances are good to a metre or so, not centimetres")
     return check("pass", detail)
 
 
 def position_check(snap: VehicleSnapshot) -> Check:
-    tel, health = snap.telemetry, snap.health
+    tel, health = snap.telemetry, snap.status.health
     problems = []
     if not tel.is_valid:
         problems.append("no valid position/velocity/heading telemetry")
     if health is None:
         problems.append("no health report")
     else:
-        problems += [
-            text
-            for attr, text in (
-                ("is_global_position_ok", "global position not valid"),
-                ("is_local_position_ok", "local position not valid"),
-                ("is_home_position_ok", "home position not set"),
-            )
-            if not health.get(attr, False)
-        ]
+        problems += [text for attr, text in _POSITION if not getattr(health, attr)]
     if problems:
         return Check(snap.id, "position", "fail", "; ".join(problems))
     return Check(
@@ -175,15 +147,16 @@ def position_check(snap: VehicleSnapshot) -> Check:
 
 
 def health_check(snap: VehicleSnapshot) -> Check:
-    health = snap.health
-    if health is None:
+    st = snap.status
+    if st.health is None:
         return Check(snap.id, "health", "fail", "no health report (SYS_STATUS) received")
-    problems = [text for attr, text in _HEALTH_FLAGS if not health.get(attr, False)]
-    if not health.get("is_armable", False):
-        waiting = [w for w in snap.readiness if not w.startswith("armable")]
+    problems = [text for attr, text in _CALIBRATION if not getattr(st.health, attr)]
+    if not st.health.armable:
+        waiting = [w for w in st.waiting_for if not w.startswith("armable")]
         problems.append("not armable" + (f" (waiting for {', '.join(waiting)})" if waiting else ""))
     if problems:
-        reasons = f"; PX4 says: {' | '.join(snap.status_texts[-3:])}" if snap.status_texts else ""
+        said = [t.text for t in st.warnings[-3:]]
+        reasons = f"; PX4 says: {' | '.join(said)}" if said else ""
         return Check(snap.id, "health", "fail", "; ".join(problems) + reasons)
     return Check(snap.id, "health", "pass", "sensors calibrated, armable")
 
@@ -208,13 +181,9 @@ def battery_check(snap: VehicleSnapshot, min_pct: float, margin_pct: float) -> C
 
 def param_checks(snap: VehicleSnapshot, pf: PreflightConfig) -> list[Check]:
     out = []
-    enums = {
-        "COM_OBL_RC_ACT": (pf.com_obl_rc_act, COM_OBL_RC_ACT_NAMES, "com_obl_rc_act"),
-        "NAV_DLL_ACT": (pf.nav_dll_act, NAV_DLL_ACT_NAMES, "nav_dll_act"),
-        "COM_RC_IN_MODE": (pf.com_rc_in_mode, COM_RC_IN_MODE_NAMES, "com_rc_in_mode"),
-    }
     for name in PARAMS:
-        if name in enums and not enums[name][0]:
+        key = name.lower()  # the [preflight] key of an enumerated parameter's accepted values
+        if name in VALUE_NAMES and not getattr(pf, key):
             continue  # an empty list in the profile: not checked
         value = snap.params.get(name, "not read")
         if isinstance(value, str):
@@ -222,8 +191,7 @@ def param_checks(snap: VehicleSnapshot, pf: PreflightConfig) -> list[Check]:
         elif name == "COM_OF_LOSS_T":
             out.append(_loss_time_check(snap.id, float(value), pf))
         else:
-            allowed, names, key = enums[name]
-            out.append(_enum_check(snap.id, name, int(value), allowed, names, key))
+            out.append(_enum_check(snap.id, name, int(value), getattr(pf, key), VALUE_NAMES[name], key))
     return out
 
 

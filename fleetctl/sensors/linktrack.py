@@ -30,8 +30,7 @@ __all__ = [
     "LinkTrackRole",
     "NodeFrame",
     "NodeRange",
-    "encode_nodeframe2",
-    "encode_nodeframe3",
+    "encode_nodeframe",
     "to_uwb_ranges",
 ]
 
@@ -239,15 +238,18 @@ def _rssi(dbm: float) -> int:
     return _byte(round(dbm * -2.0), f"RSSI {dbm} dBm as raw / -2")
 
 
-def _encode(
-    frame_id: int,
+def encode_nodeframe(
     local_id: int,
     ranges: Sequence[NodeRange],
-    role: int,
-    system_time_ms: int,
-    local_time_ms: int,
-    voltage_v: float,
+    *,
+    frame_id: int = NODEFRAME3_ID,
+    role: int = LinkTrackRole.NODE,
+    system_time_ms: int = 0,
+    local_time_ms: int = 0,
+    voltage_v: float = 5.0,
 ) -> bytes:
+    """A NodeFrame3 (0x05, the default) or NodeFrame2 (0x04) as the module sends it: distances
+    rounded to whole millimetres; NodeFrame2's position, velocity, IMU and quaternion fields zero."""
     layout = _LAYOUTS[frame_id]
     if len(ranges) > _MAX_NODES:
         raise ValueError(f"at most {_MAX_NODES} nodes a frame, got {len(ranges)}")
@@ -269,29 +271,3 @@ def _encode(
         out += node
     out.append(sum(out) & 0xFF)
     return bytes(out)
-
-
-def encode_nodeframe3(
-    local_id: int,
-    ranges: Sequence[NodeRange],
-    *,
-    role: int = LinkTrackRole.NODE,
-    system_time_ms: int = 0,
-    local_time_ms: int = 0,
-    voltage_v: float = 5.0,
-) -> bytes:
-    """A NodeFrame3 (0x05) as the module sends it: distances rounded to whole millimetres."""
-    return _encode(NODEFRAME3_ID, local_id, ranges, role, system_time_ms, local_time_ms, voltage_v)
-
-
-def encode_nodeframe2(
-    local_id: int,
-    ranges: Sequence[NodeRange],
-    *,
-    role: int = LinkTrackRole.NODE,
-    system_time_ms: int = 0,
-    local_time_ms: int = 0,
-    voltage_v: float = 5.0,
-) -> bytes:
-    """A NodeFrame2 (0x04); position, velocity, IMU and quaternion fields are sent as zeros."""
-    return _encode(NODEFRAME2_ID, local_id, ranges, role, system_time_ms, local_time_ms, voltage_v)

@@ -12,6 +12,11 @@ applies that fleetctl must live with:
 - a vehicle armed but not taken off is disarmed after ``COM_DISARM_PRFLT`` seconds (default 10);
 - Land descends at ``MPC_LAND_SPEED`` (default 0.7 m/s) and disarms on touchdown.
 
+It also keeps the status texts PX4's commander would send (STATUSTEXT, MAVLink ``MAV_SEVERITY``):
+the reason of every refusal at CRITICAL (as ``mavlink_log_critical`` does for a denied arm or mode
+switch), a mode or arming change it makes on its own (a failsafe) at WARNING, and landing at INFO,
+each stamped with the World's time; the backend that owns the vehicle drains them.
+
 The same model serves the in-process sim backend and the MAVLink emulator, so the two cannot
 behave differently.
 """
@@ -24,9 +29,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from fleetctl.vehicle import FlightMode
+from fleetctl.vehicle import FlightMode, Severity, StatusText
 
 __all__ = ["AutopilotParams", "AutopilotRejection", "SimAutopilot"]
+
+MAX_STATUS_TEXTS = 100  # kept until drained; older ones are dropped, as a full link would
 
 
 class AutopilotRejection(Exception):
@@ -59,13 +66,30 @@ class SimAutopilot:
     home_ned_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     armed_at_s: float = -math.inf
     has_taken_off: bool = False
-    events: list[str] = field(default_factory=list)  # status texts, oldest first
+    status_texts: list[StatusText] = field(default_factory=list)  # not yet drained, oldest first
+
+    # --- status texts ---------------------------------------------------------------------
+
+    def say(self, t_s: float, severity: Severity, text: str) -> None:
+        """Keep a status text, as PX4 sends one, stamped with the World's time ``t_s``."""
+        self.status_texts.append(StatusText(severity, text, t_s))
+        del self.status_texts[:-MAX_STATUS_TEXTS]
+
+    def refuse(self, t_s: float, text: str) -> AutopilotRejection:
+        """Keep ``text`` as a CRITICAL status text and return the rejection to raise."""
+        self.say(t_s, Severity.CRITICAL, text)
+        return AutopilotRejection(text)
+
+    def drain_status_texts(self) -> list[StatusText]:
+        """The status texts kept since the last call, oldest first."""
+        texts, self.status_texts = self.status_texts, []
+        return texts
 
     # --- commands -------------------------------------------------------------------------
 
     def arm(self, t_s: float, pos_ned_m: NDArray[np.float64]) -> None:
         if self.mode is FlightMode.LAND:
-            raise AutopilotRejection("arming denied: landing")
+            raise self.refuse(t_s, "arming denied: landing")
         if not self.armed:
             self.armed = True
             self.armed_at_s = t_s
@@ -74,9 +98,9 @@ class SimAutopilot:
             self.hold_pos_ned_m = pos_ned_m.copy()
             self.mode = FlightMode.HOLD
 
-    def disarm(self, in_air: bool) -> None:
+    def disarm(self, t_s: float, in_air: bool) -> None:
         if in_air:
-            raise AutopilotRejection("disarming denied: vehicle in air")
+            raise self.refuse(t_s, "disarming denied: vehicle in air")
         self._disarm()
 
     def set_setpoint(self, t_s: float, vel_ned_m_s: tuple[float, float, float], yaw_deg: float) -> None:
@@ -86,7 +110,7 @@ class SimAutopilot:
 
     def start_offboard(self, t_s: float) -> None:
         if t_s - self.setpoint_stamp_s > self.params.offboard_accept_window_s:
-            raise AutopilotRejection("offboard rejected: no setpoint stream")
+            raise self.refuse(t_s, "offboard rejected: no setpoint stream")
         self.mode = FlightMode.OFFBOARD
 
     def hold(self, pos_ned_m: NDArray[np.float64]) -> None:
@@ -114,14 +138,14 @@ class SimAutopilot:
             and self.mode is not FlightMode.OFFBOARD
             and t_s - self.armed_at_s > self.params.com_disarm_prflt_s
         ):
-            self.events.append("Disarmed: no takeoff (COM_DISARM_PRFLT)")
+            self.say(t_s, Severity.WARNING, "Disarmed: no takeoff (COM_DISARM_PRFLT)")
             self._disarm()
             return
         if self.mode is FlightMode.OFFBOARD and t_s - self.setpoint_stamp_s > self.params.com_of_loss_t_s:
-            self.events.append("Offboard lost: failsafe (COM_OBL_RC_ACT)")
+            self.say(t_s, Severity.WARNING, "Offboard lost: failsafe (COM_OBL_RC_ACT)")
             self._offboard_loss_action(pos_ned_m)
         if self.mode in (FlightMode.LAND, FlightMode.RETURN) and on_ground and self.has_taken_off:
-            self.events.append("Landing detected")
+            self.say(t_s, Severity.INFO, "Landing detected")
             self._disarm()
 
     def velocity_target(self, pos_ned_m: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:

@@ -1,4 +1,7 @@
-"""Build a whole simulated fleet from a fleet file: World, vehicles, sensors and clock.
+"""Build the simulated world of a fleet from a fleet file: World, frame, GNSS, sensors and clock.
+
+The vehicles a mission flies are not made here: ``drivers/sim.py`` puts its backend onto this
+world (``build_sim_fleet``), and the MAVLink emulator puts its PX4-like peers onto it.
 
 Randomness: one seed gives one flight. The seed's ``SeedSequence`` is split into independent
 streams for the start layout, the body's motion, GNSS, and the laser/UWB models, so changing a
@@ -12,24 +15,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from fleetctl.config import FleetConfig
-from fleetctl.drivers.sim import SimVehicle
 from fleetctl.geo import LocalFrame
 from fleetctl.sim.clock import SimClock
 from fleetctl.sim.scenarios import make_body_motion, start_positions
 from fleetctl.sim.sensors import SimGnss, SimSensors
 from fleetctl.sim.world import World
 
-__all__ = ["SimFleet", "build_sim_fleet"]
+__all__ = ["SimWorld", "build_sim_world"]
 
 
 @dataclass
-class SimFleet:
+class SimWorld:
+    """One simulated flight's world: vehicle ``i`` of the World is the fleet file's ``i``-th."""
+
     world: World
     frame: LocalFrame
     gnss: SimGnss
     sensors: SimSensors
     clock: SimClock
-    vehicles: list[SimVehicle]
 
     def truth(self) -> dict:
         """Ground truth for the flight log: metres from the origin, NED."""
@@ -45,25 +48,22 @@ def _ned(p: np.ndarray) -> dict[str, float]:
     return {"n": round(float(p[0]), 4), "e": round(float(p[1]), 4), "d": round(float(p[2]), 4)}
 
 
-def build_sim_fleet(
+def build_sim_world(
     config: FleetConfig, scenario: str, start: str, seed: int, realtime: bool = False
-) -> SimFleet:
+) -> SimWorld:
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
     start_rng, body_rng, gnss_rng, sensor_rng = streams
-    ids = config.vehicle_ids
-    pos = start_positions(start, len(ids), start_rng)
-    headings = start_rng.uniform(0.0, 360.0, size=len(ids))
+    n = len(config.vehicle_ids)
+    pos = start_positions(start, n, start_rng)
+    headings = start_rng.uniform(0.0, 360.0, size=n)
     body = make_body_motion(scenario, body_rng, tick_s=1.0 / config.mission.rate_hz)
     world = World(config.sim, pos, headings, body, body_altitude_m=config.target.altitude_m)
     sim = config.sim
     frame = LocalFrame(sim.origin_lat, sim.origin_lon, sim.origin_alt_m)
-    gnss = SimGnss(world, frame, gnss_rng)
-    vehicles = [SimVehicle(vid, world, i, gnss) for i, vid in enumerate(ids)]
-    return SimFleet(
+    return SimWorld(
         world=world,
         frame=frame,
-        gnss=gnss,
+        gnss=SimGnss(world, frame, gnss_rng),
         sensors=SimSensors(world, sensor_rng),
         clock=SimClock(world, realtime=realtime),
-        vehicles=vehicles,
     )

@@ -56,6 +56,13 @@ class World:
     def on_ground(self, index: int) -> bool:
         return bool(-self.pos_ned_m[index, 2] < GROUND_EPS_M)
 
+    def battery_pct(self, index: int) -> float:
+        """Vehicle ``index``'s battery in percent: ``[sim] battery_start_pct``, drained at
+        ``battery_drain_pct_s`` per second airborne, never below 0. The one battery model of the
+        simulator: the sim backend and the MAVLink emulator both read it here."""
+        drained = self.sim.battery_drain_pct_s * float(self.airborne_s[index])
+        return max(0.0, self.sim.battery_start_pct - drained)
+
     def step_to(self, t_s: float) -> None:
         """Integrate the World forward to time ``t_s`` (never backward)."""
         while self.t_s < t_s - 1e-12:

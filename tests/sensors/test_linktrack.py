@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable
+from functools import partial
 
 import pytest
 from hypothesis import given
@@ -16,8 +17,7 @@ from fleetctl.sensors.linktrack import (
     LinkTrackDecoder,
     LinkTrackRole,
     NodeRange,
-    encode_nodeframe2,
-    encode_nodeframe3,
+    encode_nodeframe,
     to_uwb_ranges,
 )
 
@@ -108,7 +108,7 @@ def test_to_uwb_ranges() -> None:
 def test_encoders_reproduce_the_hand_packed_frames() -> None:
     (f3,) = LinkTrackDecoder().feed(hand_nodeframe3(), 0.0)
     assert (
-        encode_nodeframe3(7, f3.ranges, system_time_ms=987654, local_time_ms=123456, voltage_v=4.98)
+        encode_nodeframe(7, f3.ranges, system_time_ms=987654, local_time_ms=123456, voltage_v=4.98)
         == hand_nodeframe3()
     )
 
@@ -126,7 +126,7 @@ ranges_strategy = st.lists(
 )
 
 
-@pytest.mark.parametrize("encode", [encode_nodeframe2, encode_nodeframe3])
+@pytest.mark.parametrize("encode", [partial(encode_nodeframe, frame_id=f) for f in (NODEFRAME2_ID, NODEFRAME3_ID)])
 @given(local_id=st.integers(0, 255), ranges=ranges_strategy, system_time_ms=st.integers(0, 2**32 - 1))
 def test_round_trip_within_1_mm(
     encode: Callable[..., bytes], local_id: int, ranges: list[NodeRange], system_time_ms: int
@@ -147,7 +147,7 @@ def counters(d: LinkTrackDecoder) -> tuple[int, int, int, int]:
 
 
 def a(local_id: int, *distances_m: float) -> bytes:
-    return encode_nodeframe3(local_id, [NodeRange(k, x) for k, x in enumerate(distances_m)])
+    return encode_nodeframe(local_id, [NodeRange(k, x) for k, x in enumerate(distances_m)])
 
 
 def bad_checksum(frame: bytes) -> bytes:
@@ -236,11 +236,11 @@ def test_buffer_stays_bounded_under_junk() -> None:
 @pytest.mark.parametrize(
     "call",
     [
-        lambda: encode_nodeframe3(1, [NodeRange(2, 9000.0)]),  # beyond int24 mm
-        lambda: encode_nodeframe3(1, [NodeRange(2, float("nan"))]),
-        lambda: encode_nodeframe3(256, []),
-        lambda: encode_nodeframe3(1, [NodeRange(2, 1.0, fp_rssi_dbm=-130.0)]),
-        lambda: encode_nodeframe2(1, [NodeRange(k % 256, 1.0) for k in range(256)]),
+        lambda: encode_nodeframe(1, [NodeRange(2, 9000.0)]),  # beyond int24 mm
+        lambda: encode_nodeframe(1, [NodeRange(2, float("nan"))]),
+        lambda: encode_nodeframe(256, []),
+        lambda: encode_nodeframe(1, [NodeRange(2, 1.0, fp_rssi_dbm=-130.0)]),
+        lambda: encode_nodeframe(1, [NodeRange(k % 256, 1.0) for k in range(256)], frame_id=NODEFRAME2_ID),
     ],
 )
 def test_encoders_refuse_unencodable_values(call: Callable[[], bytes]) -> None:

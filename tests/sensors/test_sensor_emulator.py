@@ -13,12 +13,8 @@ from fleetctl.sensors.base import LaserStatus
 from fleetctl.sensors.linktrack import LinkTrackDecoder, LinkTrackRole
 from fleetctl.sensors.serial_port import ReaderOptions, SerialReader, evo_reader, linktrack_reader
 from fleetctl.sensors.teraranger import CMD_STOP_STREAMING, CMD_TEXT_MODE, EvoDecoder, EvoMode
-from fleetctl.sim.emulate.sensor_emulator import (
-    SensorEmulator,
-    SensorEmulatorOptions,
-    default_node_ids,
-    run_sensor_emulator,
-)
+from fleetctl.sim.emulate.sensor_emulator import SensorEmulator, SensorEmulatorOptions, run_sensor_emulator
+from fleetctl.sim.emulate.uwb_stream import default_node_ids
 from tests.sensors.emulated import (
     BODY_NED_M,
     config_of,

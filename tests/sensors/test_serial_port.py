@@ -9,7 +9,7 @@ import time
 from collections.abc import Callable
 
 from fleetctl.sensors.base import LaserStatus
-from fleetctl.sensors.linktrack import NodeRange, encode_nodeframe3
+from fleetctl.sensors.linktrack import NodeRange, encode_nodeframe
 from fleetctl.sensors.serial_port import ReaderOptions, evo_reader, linktrack_reader
 from fleetctl.sensors.teraranger import EVO_INIT_SEQUENCE, encode_binary
 
@@ -105,8 +105,8 @@ async def test_evo_reader_reads_a_tcp_server_and_sends_init() -> None:
 async def test_reader_reconnects_after_the_server_goes_away_and_returns() -> None:
     # The first server dies in the middle of a frame: the reader must not glue that partial
     # frame to the next connection's bytes (which would cost a checksum error and a resync).
-    partial = encode_nodeframe3(1, [NodeRange(2, 9.0)])[:10]
-    first = await Server(encode_nodeframe3(1, [NodeRange(2, 3.25)]) + partial).start()
+    partial = encode_nodeframe(1, [NodeRange(2, 9.0)])[:10]
+    first = await Server(encode_nodeframe(1, [NodeRange(2, 3.25)]) + partial).start()
     reader = linktrack_reader(first.url, now=fixed_clock(1.0), options=FAST)
     await reader.start()
     try:
@@ -117,7 +117,7 @@ async def test_reader_reconnects_after_the_server_goes_away_and_returns() -> Non
         assert reader.last_error is not None and first.url in reader.last_error
         assert reader.counters.reconnects == 0
 
-        second = await Server(encode_nodeframe3(1, [NodeRange(2, 4.5)]), port=first.port).start()
+        second = await Server(encode_nodeframe(1, [NodeRange(2, 4.5)]), port=first.port).start()
         await wait_until(lambda: reader.counters.frames == 2)
         assert reader.latest is not None and reader.latest.ranges[0].distance_m == 4.5
         assert [f.ranges[0].distance_m for f in reader.drain()] == [3.25, 4.5]

@@ -13,14 +13,13 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 from mavsdk.plugins.telemetry import FlightMode as MavsdkMode
 
-from fleetctl.vehicle import FlightMode, Telemetry
+from fleetctl.vehicle import FlightMode, Severity, StatusText, Telemetry
 
-__all__ = ["ESSENTIAL", "StatusText", "TelemetryCache", "fleet_mode"]
+__all__ = ["ESSENTIAL", "TelemetryCache", "fleet_mode", "severity"]
 
 # The streams a control law needs before a vehicle counts as ready to fly.
 ESSENTIAL = ("position", "velocity_ned", "heading", "armed", "flight_mode", "in_air")
@@ -46,32 +45,41 @@ def fleet_mode(mode: Any) -> FlightMode:
     return _MODES.get(mode, FlightMode.OTHER)
 
 
-@dataclass(frozen=True, slots=True)
-class StatusText:
-    """A STATUSTEXT from the autopilot: severity name (``WARNING``, ...), text, arrival time."""
-
-    severity: str
-    text: str
-    stamp_s: float
+def severity(text_type: Any) -> Severity:
+    """mavsdk's ``StatusTextType`` as a MAVLink :class:`Severity` (the names are MAV_SEVERITY's)."""
+    return Severity.__members__.get(getattr(text_type, "name", ""), Severity.INFO)
 
 
 class TelemetryCache:
-    """Latest value and arrival time of each telemetry stream of one vehicle."""
+    """Latest value and arrival time of each telemetry stream of one vehicle.
 
-    MAX_TEXTS = 200  # status texts kept for the log; older ones are dropped
+    Status texts are kept, newest last, in :attr:`status_texts` (the last :attr:`MAX_TEXTS`);
+    :attr:`texts_received` counts every one ever put, so a reader keeps its own cursor
+    (:meth:`texts_after`) and nobody's reading takes a text away from another.
+    """
+
+    MAX_TEXTS = 200
 
     def __init__(self, now: Callable[[], float]) -> None:
         self._now = now
         self._values: dict[str, Any] = {}
         self._stamps: dict[str, float] = {}
         self.status_texts: deque[StatusText] = deque(maxlen=self.MAX_TEXTS)
+        self.texts_received = 0
 
     def put(self, stream: str, value: Any) -> None:
         if stream == "status_text":
-            self.status_texts.append(StatusText(value.type.name, value.text, self._now()))
+            self.status_texts.append(StatusText(severity(value.type), value.text, self._now()))
+            self.texts_received += 1
             return
         self._values[stream] = value
         self._stamps[stream] = self._now()
+
+    def texts_after(self, cursor: int) -> tuple[list[StatusText], int]:
+        """The texts put after the first ``cursor`` ever received (those still kept), and the new cursor."""
+        new = min(self.texts_received - cursor, len(self.status_texts))
+        texts = list(self.status_texts)[len(self.status_texts) - new :] if new > 0 else []
+        return texts, self.texts_received
 
     def get(self, stream: str, default: Any = None) -> Any:
         return self._values.get(stream, default)
@@ -89,15 +97,20 @@ class TelemetryCache:
             missing.append("heading (unknown)")
         return missing
 
+    def warnings(self, since_s: float) -> list[StatusText]:
+        """The texts of warning severity or worse that arrived at or after clock time ``since_s``, oldest first."""
+        recent = []
+        for st in reversed(self.status_texts):
+            if st.stamp_s < since_s:
+                break
+            if st.severity.is_warning:
+                recent.append(st)
+        return recent[::-1]
+
     def last_text(self, within_s: float) -> str:
         """The newest status text of warning severity or worse from the last ``within_s``."""
-        now = self._now()
-        for st in reversed(self.status_texts):
-            if now - st.stamp_s > within_s:
-                break
-            if st.severity in ("WARNING", "ERROR", "CRITICAL", "ALERT", "EMERGENCY"):
-                return st.text
-        return ""
+        recent = self.warnings(self._now() - within_s)
+        return recent[-1].text if recent else ""
 
     def snapshot(self) -> Telemetry:
         pos = self._values.get("position")

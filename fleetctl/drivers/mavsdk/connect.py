@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from fleetctl.config import FleetConfig
 from fleetctl.drivers.mavsdk.log_routing import route_mavsdk_logs
 from fleetctl.drivers.mavsdk.vehicle import MavsdkVehicle
+from fleetctl.drivers.system_ids import system_id_clashes
 from fleetctl.vehicle import ConnectError, VehicleError
 
 __all__ = ["FleetConnectError", "MavsdkVehicle", "connect_fleet"]
@@ -83,28 +84,11 @@ async def connect_fleet(
                 raise result
             else:
                 connected.append(vehicle)
-        errors += _duplicate_ids(connected)
+        clashes = system_id_clashes((v.id, v.url, v.system_id) for v in connected)
+        errors += [ConnectError(vid, reason) for vid, reason in clashes.items()]
         if errors:
             raise FleetConnectError(errors, len(vehicles))
     except BaseException:
         await asyncio.gather(*(v.close() for v in vehicles), return_exceptions=True)
         raise
     return vehicles
-
-
-def _duplicate_ids(vehicles: Sequence[MavsdkVehicle]) -> list[ConnectError]:
-    first: dict[int, MavsdkVehicle] = {}
-    errors = []
-    for v in vehicles:
-        if v.system_id is None:
-            continue
-        if v.system_id in first:
-            other = first[v.system_id]
-            errors.append(ConnectError(
-                v.id,
-                f"{v.url} reports MAVLink system id {v.system_id}, already taken by {other.id} "
-                f"({other.url}); give every vehicle its own MAV_SYS_ID",
-            ))
-        else:
-            first[v.system_id] = v
-    return errors

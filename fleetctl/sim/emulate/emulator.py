@@ -5,7 +5,7 @@ sends its offboard-API link to UDP 14540 + i (SENSORS.md), with MAV_SYS_ID i + 1
 station listens on that port (MAVSDK ``udpin://127.0.0.1:<port>``) and is answered from
 wherever it replies from, as PX4 does. The emulator binds to 127.0.0.1 only.
 
-The World is the one ``--sim`` uses (``build_sim_fleet``), stepped to the wall clock by one
+The World is the one ``--sim`` uses (``build_sim_world``), stepped to the wall clock by one
 thread that also serves every vehicle's socket, so the emulator keeps running while the caller's
 asyncio loop is blocked (the watchdog test relies on it). Start it in-process with
 ``Emulator(...).start()`` (or ``with Emulator(...) as emu:``), stop it with ``stop()``; the
@@ -27,8 +27,9 @@ import numpy as np
 
 from fleetctl.config import FleetConfig, SimConfig
 from fleetctl.sim.autopilot import AutopilotParams
-from fleetctl.sim.emulate.mavlink_vehicle import MavlinkVehicle, StartupModel, VehicleFaults
-from fleetctl.sim.fleet import SimFleet, build_sim_fleet
+from fleetctl.sim.emulate.mavlink_vehicle import MavlinkVehicle
+from fleetctl.sim.emulate.px4_state import StartupModel, VehicleFaults
+from fleetctl.sim.fleet import SimWorld, build_sim_world
 from fleetctl.vehicle import FlightMode
 
 __all__ = [
@@ -81,7 +82,7 @@ class Emulator:
         config = config or FleetConfig()
         config = replace(config, vehicles=(), sim=replace(config.sim, vehicles=vehicles))
         self.base_port = base_port
-        self.fleet: SimFleet = build_sim_fleet(config, scenario, start, seed)
+        self.fleet: SimWorld = build_sim_world(config, scenario, start, seed)
         if autopilot is not None:
             for ap in self.fleet.world.autopilots:
                 ap.params = autopilot
@@ -164,7 +165,7 @@ class Emulator:
                 lon_deg=np.asarray(lon, float),
             )
 
-    def with_world(self, action: Callable[[SimFleet], object]) -> object:
+    def with_world(self, action: Callable[[SimWorld], object]) -> object:
         """Run ``action(fleet)`` with the World held still (fault injection from a test)."""
         with self.lock:
             return action(self.fleet)

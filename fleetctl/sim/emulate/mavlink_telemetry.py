@@ -6,24 +6,24 @@ ATTITUDE in rad; HOME_POSITION like GLOBAL_POSITION_INT plus local x/y/z; BATTER
 voltages in mV (UINT16_MAX = no cell), remaining in %; DISTANCE_SENSOR in cm.
 Positions come from the simulated GNSS (its noise is what PX4's estimator would show);
 velocities, heading and height above ground are the World's truth.
+
+Which message goes out when is the :class:`StreamSchedule`: PX4's default rates
+(``px4_link.DEFAULT_RATES_HZ``) until MAV_CMD_SET_MESSAGE_INTERVAL changes one.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from fleetctl.sim.emulate import px4_link
-from fleetctl.sim.sensors import EVO_MAX_M, EVO_MIN_M, SimGnss
+from fleetctl.sim.emulate.px4_state import Px4State
+from fleetctl.sim.sensors import EVO_MAX_M, EVO_MIN_M
 from fleetctl.vehicle import FlightMode
 
-if TYPE_CHECKING:
-    from fleetctl.sim.emulate.mavlink_vehicle import MavlinkVehicle
-
-__all__ = ["TelemetryBuilder"]
+__all__ = ["StreamSchedule", "TelemetryBuilder"]
 
 UINT16_MAX = 65535
 SENSORS = (
@@ -51,9 +51,9 @@ PX4_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # v1.15.0 release (major.
 class TelemetryBuilder:
     """Builds each telemetry message of one vehicle on demand; ``None`` when PX4 would not send it."""
 
-    def __init__(self, vehicle: MavlinkVehicle, gnss: SimGnss) -> None:
-        self.v = vehicle
-        self.gnss = gnss
+    def __init__(self, state: Px4State) -> None:
+        self.px4 = state
+        self.gnss = state.gnss
         self._builders = {
             mavlink.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             mavlink.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
@@ -80,23 +80,16 @@ class TelemetryBuilder:
 
     def _fix(self) -> tuple[float, float, float]:
         lat, lon, alt = self.gnss.fix()
-        i = self.v.index
+        i = self.px4.index
         return float(lat[i]), float(lon[i]), float(alt[i])
 
-    def battery_pct(self) -> float:
-        fixed = self.v.faults.battery_pct
-        if fixed is not None:
-            return fixed
-        w = self.v.world  # the same battery model as the sim backend (drivers/sim.py)
-        return max(0.0, w.sim.battery_start_pct - w.sim.battery_drain_pct_s * float(w.airborne_s[self.v.index]))
-
     def _home_alt_m(self) -> float:
-        return float(-self.v.home_ned_m()[2])
+        return float(-self.px4.home_ned_m()[2])
 
     # --- messages ------------------------------------------------------------------------
 
     def heartbeat(self, t_s: float) -> mavlink.MAVLink_message:
-        ap = self.v.autopilot
+        ap = self.px4.autopilot
         state = mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY
         return mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_QUADROTOR,
@@ -108,17 +101,17 @@ class TelemetryBuilder:
         )
 
     def sys_status(self, t_s: float) -> mavlink.MAVLink_message:
-        ok = self.v.settled(t_s)
+        ok = self.px4.settled(t_s)
         present = SENSORS | GPS | PREARM
         health = SENSORS | ((GPS | PREARM) if ok else 0)
-        pct = self.battery_pct()
+        pct = self.px4.battery_pct()
         return mavlink.MAVLink_sys_status_message(
             present, present, health, 200, round(self._voltage_v(pct) * 1000), -1, round(pct),
             0, 0, 0, 0, 0, 0,
         )
 
     def extended_sys_state(self, t_s: float) -> mavlink.MAVLink_message:
-        v = self.v
+        v = self.px4
         ap = v.autopilot
         if v.world.on_ground(v.index):
             state = mavlink.MAV_LANDED_STATE_ON_GROUND
@@ -131,10 +124,10 @@ class TelemetryBuilder:
         return mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_UNDEFINED, state)
 
     def global_position_int(self, t_s: float) -> mavlink.MAVLink_message | None:
-        if not self.v.settled(t_s):
+        if not self.px4.has_position(t_s):
             return None  # PX4 publishes a global position only once its estimator has one
         lat, lon, alt = self._fix()
-        w, i = self.v.world, self.v.index
+        w, i = self.px4.world, self.px4.index
         vel = w.vel_ned_m_s[i]
         return mavlink.MAVLink_global_position_int_message(
             round(t_s * 1000),
@@ -149,21 +142,21 @@ class TelemetryBuilder:
         )
 
     def local_position_ned(self, t_s: float) -> mavlink.MAVLink_message:
-        w, i = self.v.world, self.v.index
-        p = w.pos_ned_m[i] - self.v.origin_ned_m  # PX4's local frame starts where it booted
+        w, i = self.px4.world, self.px4.index
+        p = w.pos_ned_m[i] - self.px4.origin_ned_m  # PX4's local frame starts where it booted
         vel = w.vel_ned_m_s[i]
         return mavlink.MAVLink_local_position_ned_message(
             round(t_s * 1000), *(float(x) for x in p), *(float(x) for x in vel)
         )
 
     def attitude(self, t_s: float) -> mavlink.MAVLink_message:
-        yaw = math.radians(float(self.v.world.heading_deg[self.v.index]))
+        yaw = math.radians(float(self.px4.world.heading_deg[self.px4.index]))
         yaw = math.atan2(math.sin(yaw), math.cos(yaw))  # (-pi, pi] as PX4 sends it
         return mavlink.MAVLink_attitude_message(round(t_s * 1000), 0.0, 0.0, yaw, 0.0, 0.0, 0.0)
 
     def gps_raw_int(self, t_s: float) -> mavlink.MAVLink_message:
         lat, lon, alt = self._fix()
-        w, i = self.v.world, self.v.index
+        w, i = self.px4.world, self.px4.index
         vel = w.vel_ned_m_s[i]
         rtk = w.sim.gnss == "rtk"
         fix = mavlink.GPS_FIX_TYPE_RTK_FIXED if rtk else mavlink.GPS_FIX_TYPE_3D_FIX
@@ -176,7 +169,7 @@ class TelemetryBuilder:
         )
 
     def battery_status(self, t_s: float) -> mavlink.MAVLink_message:
-        pct = self.battery_pct()
+        pct = self.px4.battery_pct()
         cell_mv = round(self._voltage_v(pct) / CELLS * 1000)
         cells = [cell_mv] * CELLS + [UINT16_MAX] * (10 - CELLS)
         return mavlink.MAVLink_battery_status_message(
@@ -185,19 +178,19 @@ class TelemetryBuilder:
         )
 
     def home_position(self, t_s: float) -> mavlink.MAVLink_message | None:
-        if not self.v.settled(t_s):
+        if not self.px4.has_position(t_s):
             return None  # PX4 sets home once it has a global position
         frame = self.gnss.frame
-        home = self.v.home_ned_m()
+        home = self.px4.home_ned_m()
         lat, lon, h = frame.to_geodetic(home[0], home[1], home[2])
-        local = home - self.v.origin_ned_m
+        local = home - self.px4.origin_ned_m
         return mavlink.MAVLink_home_position_message(
             round(float(lat) * 1e7), round(float(lon) * 1e7), round(float(h) * 1000),
             float(local[0]), float(local[1]), float(local[2]), [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
         )
 
     def distance_sensor(self, t_s: float) -> mavlink.MAVLink_message:
-        w, i = self.v.world, self.v.index
+        w, i = self.px4.world, self.px4.index
         height_m = float(-w.pos_ned_m[i, 2])
         return mavlink.MAVLink_distance_sensor_message(
             round(t_s * 1000), round(EVO_MIN_M * 100), round(EVO_MAX_M * 100),
@@ -207,9 +200,47 @@ class TelemetryBuilder:
 
     def autopilot_version(self, t_s: float) -> mavlink.MAVLink_message:
         return mavlink.MAVLink_autopilot_version_message(
-            CAPABILITIES, PX4_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.v.sys_id,
+            CAPABILITIES, PX4_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.px4.sys_id,
         )
 
     @staticmethod
     def _voltage_v(pct: float) -> float:
         return CELLS * (CELL_EMPTY_V + (CELL_FULL_V - CELL_EMPTY_V) * pct / 100.0)
+
+
+class StreamSchedule:
+    """When each telemetry stream is next due; intervals in seconds, ``inf`` = stopped."""
+
+    def __init__(self) -> None:
+        self.interval_s = {mid: 1.0 / hz for mid, hz in px4_link.DEFAULT_RATES_HZ.items()}
+        self.next_s = dict.fromkeys(self.interval_s, 0.0)
+
+    def due(self, t_s: float) -> list[int]:
+        """The streams due at ``t_s``, each then scheduled one interval on (never behind ``t_s``)."""
+        due = [mid for mid in self.interval_s if t_s >= self.next_s[mid]]
+        for mid in due:
+            self.next_s[mid] = max(self.next_s[mid] + self.interval_s[mid], t_s)
+        return due
+
+    def next_due_s(self) -> float:
+        return min(self.next_s.values(), default=math.inf)
+
+    def interval_us(self, mid: int) -> int:
+        """MESSAGE_INTERVAL.interval_us: -1 stopped, 0 not a stream of this vehicle."""
+        if mid not in self.interval_s:
+            return 0
+        interval = self.interval_s[mid]
+        return round(interval * 1e6) if math.isfinite(interval) else -1
+
+    def set_interval(self, mid: int, interval_us: float, t_s: float) -> bool:
+        """Apply MAV_CMD_SET_MESSAGE_INTERVAL; False for a message that is not streamed."""
+        if mid not in self.interval_s:
+            return False
+        if interval_us < 0:  # -1: stop the stream (common.xml MAV_CMD_SET_MESSAGE_INTERVAL)
+            self.interval_s[mid] = math.inf
+        elif interval_us == 0:  # 0: back to the default rate
+            self.interval_s[mid] = 1.0 / px4_link.DEFAULT_RATES_HZ[mid]
+        else:
+            self.interval_s[mid] = interval_us * 1e-6
+        self.next_s[mid] = t_s if math.isfinite(self.interval_s[mid]) else math.inf
+        return True

@@ -1,0 +1,103 @@
+"""Everything ``fleetctl report`` shows, computed from a flight log: :func:`analyze`.
+
+The numbers come from :func:`fleetctl.analysis.metrics.summarize` (the same as the end-of-flight
+summary) plus each pair's distance against its equilibrium value. "Steady" is the last
+``window_s`` seconds of the mission phase; positions are the simulator's truth when the log has
+it, else the GNSS fixes. The body's track is the logged one, or recomputed from the log's ranges
+(:mod:`fleetctl.analysis.target_estimates`). :mod:`fleetctl.analysis.report` prints it,
+:mod:`fleetctl.analysis.figures` draws it, ``bench/scenarios.py`` tabulates it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fleetctl.analysis.arrays import FlightArrays, flight_arrays, pair_distances_m
+from fleetctl.analysis.metrics import FlightSummary, summarize
+from fleetctl.analysis.target_estimates import TargetTrack, target_track
+from fleetctl.flightlog import FlightLog
+
+__all__ = ["LOCALIZATION_SETTLE_S", "SETTLE_S", "WINDOW_S", "FlightReport", "PairRow", "analyze", "vehicle_ids"]
+
+WINDOW_S = 10.0  # "steady": the last this many seconds of the mission
+SETTLE_S = 15.0  # tracking error maximum: after this much of the mission
+LOCALIZATION_SETTLE_S = 20.0  # localization error: after this much of the mission
+
+
+@dataclass(frozen=True)
+class PairRow:
+    a: str
+    b: str
+    role: str  # "side", "diagonal" ("diagonal 1", "diagonal 2", ... with more than one length)
+    expected_m: float  # eq. 4.10 (N = 4) or the regular N-gon
+    mean_m: float  # steady
+    worst_error_m: float  # steady, max |distance - expected|
+
+
+@dataclass(frozen=True)
+class FlightReport:
+    log: FlightLog
+    summary: FlightSummary
+    mission: FlightArrays  # the mission phase
+    whole: FlightArrays  # every tick
+    in_mission: NDArray[np.bool_]  # per tick of ``whole``
+    pairs: list[PairRow]
+    target: TargetTrack | None  # over every tick; None without ranges or a logged estimate
+    min_separation_pair: tuple[str, str] | None
+
+    @property
+    def ids(self) -> list[str]:
+        return vehicle_ids(self.log)
+
+    @property
+    def expected_m(self) -> NDArray[np.float64]:
+        return self.summary.expected_distances_m
+
+
+def vehicle_ids(log: FlightLog) -> list[str]:
+    ids = log.header.get("vehicles")
+    if isinstance(ids, list) and ids:
+        return [str(i) for i in ids]
+    return [str(v.get("id", k)) for k, v in enumerate(log.ticks[0]["vehicles"])] if log.ticks else []
+
+
+def _roles(expected: NDArray[np.float64]) -> list[str]:
+    lengths = np.unique(np.round(expected, 6))
+    names = ["side"] + (["diagonal"] if len(lengths) == 2 else [f"diagonal {k}" for k in range(1, len(lengths))])
+    return [names[int(np.argmin(np.abs(lengths - e)))] for e in expected]
+
+
+def analyze(log: FlightLog, window_s: float = WINDOW_S) -> FlightReport:
+    """Everything the report shows, from a flight log. ``ValueError``: no mission phase."""
+    summary = summarize(log, window_s=window_s, settle_s=SETTLE_S,
+                        localization_settle_s=LOCALIZATION_SETTLE_S, offline_localization=True)
+    mission = flight_arrays(log)
+    whole = flight_arrays(log, phase=None)
+    in_mission = np.array([t.get("phase", "mission") == "mission" for t in log.ticks])
+    ids = vehicle_ids(log)
+    expected = summary.expected_distances_m
+    i, j, dist = pair_distances_m(mission)
+    steady = mission.t_s >= mission.t_s[-1] - window_s
+    pairs: list[PairRow] = []
+    if len(i):
+        mean = dist[steady].mean(axis=0)
+        order = np.argsort(mean, kind="stable")  # the k-th shortest pair is matched to the k-th expected
+        matched = np.empty(len(i))
+        matched[order] = expected
+        roles = np.empty(len(i), dtype=object)
+        roles[order] = _roles(expected)
+        for k in range(len(i)):
+            pairs.append(PairRow(
+                ids[i[k]], ids[j[k]], str(roles[k]), float(matched[k]), float(mean[k]),
+                float(np.abs(dist[steady, k] - matched[k]).max()),
+            ))
+    sep_pair = None
+    wi, wj, wdist = pair_distances_m(whole)
+    if len(wi):
+        k_t = int(np.argmin(wdist.min(axis=1)))
+        k_p = int(np.argmin(wdist[k_t]))
+        sep_pair = (ids[wi[k_p]], ids[wj[k_p]])
+    return FlightReport(log, summary, mission, whole, in_mission, pairs, target_track(log, phase=None), sep_pair)

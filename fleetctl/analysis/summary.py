@@ -1,0 +1,88 @@
+"""The tables a person reads after a flight (rich): the end-of-flight summary and the events.
+
+``fleetctl track`` / ``hover`` print :func:`summary_table` when the flight ends; ``fleetctl report``
+prints its longer metrics table with :func:`metric_table` and the log's events with
+:func:`events_table`. :data:`LEVEL_STYLE` is the colour of an event's level, here and on the live
+console (:mod:`fleetctl.flight.status`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from rich.table import Table
+from rich.text import Text
+
+from fleetctl.analysis.metrics import FlightSummary
+from fleetctl.flightlog import FlightLog
+
+__all__ = ["LEVEL_STYLE", "events_table", "metric_table", "summary_rows", "summary_table"]
+
+LEVEL_STYLE = {"info": "cyan", "warning": "yellow", "error": "bold red"}
+
+
+def metric_table(rows: list[tuple[str, str]], title: str) -> Table:
+    """A two-column table, metric and value."""
+    table = Table(title=title)
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for name, value in rows:
+        table.add_row(name, value)
+    return table
+
+
+def summary_table(summary: FlightSummary, title: str) -> Table:
+    """The end-of-flight table."""
+    return metric_table(summary_rows(summary), title)
+
+
+def summary_rows(s: FlightSummary) -> list[tuple[str, str]]:
+    """(metric, value) rows for the end-of-flight table."""
+    exp = s.expected_distances_m
+    rows = [
+        ("mission time", f"{s.mission_s:.1f} s"),
+        ("equilibrium side / diagonal", f"{exp[0]:.3f} m / {exp[-1]:.3f} m" if len(exp) else "-"),
+        ("pair distance error (steady)", f"mean {s.distance_error_mean_m:.3f} m, worst {s.distance_error_max_m:.3f} m"),
+        ("sides (steady)", f"{s.side_range_m[0]:.3f} .. {s.side_range_m[1]:.3f} m"),
+        ("min separation", f"{s.min_separation_m:.2f} m at t={s.min_separation_t_s:.1f} s"),
+        ("altitude error (steady, max)", f"{s.altitude_error_max_m:.3f} m"),
+    ]
+    if math.isfinite(s.tracking_error_mean_m):
+        rows += [
+            ("tracking error (steady, mean)", f"{s.tracking_error_mean_m:.3f} m"),
+            ("tracking error (max after settling)", _m(s.tracking_error_max_after_m)),
+            ("tracking error (final)", f"{s.tracking_error_final_m:.3f} m"),
+        ]
+    if math.isfinite(s.heading_error_mean_deg):
+        rows.append(("heading error (steady, mean)", f"{s.heading_error_mean_deg:.1f} deg"))
+    if s.localization_source:
+        rows.append(
+            (
+                "target localization error",
+                f"mean {s.localization_error_mean_m:.3f} m, p95 {s.localization_error_p95_m:.3f} m, "
+                f"max {s.localization_error_max_m:.3f} m; {s.localization_within_05_pct:.1f} % within 0.5 m",
+            )
+        )
+    rows.append(("loop late p50 / p99 / max", f"{s.late_ms_p50:.2f} / {s.late_ms_p99:.2f} / {s.late_ms_max:.2f} ms"))
+    rows.append(("compute p99", f"{s.compute_ms_p99:.2f} ms"))
+    return rows
+
+
+def events_table(log: FlightLog) -> Table:
+    """Every event of the log: time, level, vehicle, text."""
+    table = Table(title=f"events ({len(log.events)})")
+    for col in ("t s", "level", "vehicle", "text"):
+        table.add_column(col, justify="right" if col == "t s" else "left")
+    for e in log.events:
+        level = str(e.get("level"))
+        table.add_row(
+            f"{e.get('t', math.nan):.2f}",
+            Text(level, style=LEVEL_STYLE.get(level, "")),
+            e.get("vehicle") or "-",
+            str(e.get("text")),
+        )
+    return table
+
+
+def _m(x: float) -> str:
+    return f"{x:.3f} m" if math.isfinite(x) else "-"

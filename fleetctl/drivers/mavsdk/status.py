@@ -1,0 +1,73 @@
+"""A MAVSDK vehicle's readiness in fleetctl's words: mavsdk's ``Health`` and ``GpsInfo`` (from the
+telemetry cache) become a backend-neutral :class:`~fleetctl.vehicle.VehicleStatus`.
+
+mavsdk >= 4 ``telemetry.Health`` fields (from SYS_STATUS and HOME_POSITION) and their names here:
+``is_gyrometer_calibration_ok`` -> ``gyro_calibrated``, ``is_accelerometer_calibration_ok`` ->
+``accel_calibrated``, ``is_magnetometer_calibration_ok`` -> ``mag_calibrated``,
+``is_local_position_ok`` / ``is_global_position_ok`` -> ``local_/global_position_ok``,
+``is_home_position_ok`` -> ``home_position_set``, ``is_armable`` -> ``armable``. mavsdk's
+``FixType`` uses MAVLink's GPS_FIX_TYPE numbers.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fleetctl.drivers.mavsdk.cache import TelemetryCache
+from fleetctl.vehicle import RECENT_TEXTS_S, FixType, GnssStatus, Health, VehicleStatus
+
+__all__ = ["READY_CHECKS", "gnss_status", "health", "readiness", "vehicle_status"]
+
+READY_CHECKS = (  # Health field -> what the vehicle is waiting for
+    ("global_position_ok", "global position"),
+    ("home_position_set", "home position"),
+    ("armable", "armable (pre-arm checks)"),
+)
+
+
+def health(report: Any) -> Health:
+    """mavsdk's ``Health`` as fleetctl's (a field mavsdk left unset counts as not ok)."""
+    return Health(
+        gyro_calibrated=bool(report.is_gyrometer_calibration_ok),
+        accel_calibrated=bool(report.is_accelerometer_calibration_ok),
+        mag_calibrated=bool(report.is_magnetometer_calibration_ok),
+        local_position_ok=bool(report.is_local_position_ok),
+        global_position_ok=bool(report.is_global_position_ok),
+        home_position_set=bool(report.is_home_position_ok),
+        armable=bool(report.is_armable),
+    )
+
+
+def gnss_status(info: Any) -> GnssStatus:
+    """mavsdk's ``GpsInfo``; a fix type beyond RTK fixed (none in mavsdk 4) would count as no fix."""
+    value = int(info.fix_type)
+    fix = FixType(value) if value in FixType._value2member_map_ else FixType.NO_FIX
+    return GnssStatus(fix, int(info.num_satellites))
+
+
+def readiness(cache: TelemetryCache) -> list[str]:
+    """What the vehicle still waits for before it can arm (empty when ready)."""
+    waiting = cache.missing()
+    report = cache.get("health")
+    if report is None:
+        return [*waiting, "health report"]
+    flags = health(report)
+    return waiting + [text for attr, text in READY_CHECKS if not getattr(flags, attr)]
+
+
+def vehicle_status(cache: TelemetryCache, link: str, system_id: int | None, autopilot: str | None) -> VehicleStatus:
+    tel = cache.snapshot()
+    report, info = cache.get("health"), cache.get("gps_info")
+    return VehicleStatus(
+        telemetry=tel,
+        link=link,
+        system_id=system_id,
+        autopilot=autopilot,
+        position_age_s=cache.age_s("position"),
+        heartbeat_age_s=cache.age_s("armed"),  # ``armed`` comes from HEARTBEAT alone, one per heartbeat
+        distance_sensor_age_s=cache.age_s("distance_sensor"),
+        health=None if report is None else health(report),
+        gnss=None if info is None else gnss_status(info),
+        waiting_for=tuple(readiness(cache)),
+        warnings=tuple(cache.warnings(tel.stamp_s - RECENT_TEXTS_S)),
+    )

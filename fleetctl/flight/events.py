@@ -1,0 +1,50 @@
+"""A flight's events: each one goes to the flight log at once, to the operator, and stays in a list
+for the caller (tests, the summary).
+
+Event lines are DESIGN.md's ``{"type": "event", "t", "level", "vehicle", "text"}``; an autopilot's
+own status text adds ``"px4_severity"`` (MAVLink's severity name).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from fleetctl.clock import Clock
+from fleetctl.flightlog import FlightLogWriter
+from fleetctl.vehicle import StatusText, VehicleError
+
+__all__ = ["EventLog", "describe"]
+
+
+class EventLog:
+    def __init__(
+        self, clock: Clock, log: FlightLogWriter, on_event: Callable[[dict[str, Any]], None] | None = None
+    ) -> None:
+        self.clock = clock
+        self.log = log
+        self.on_event = on_event
+        self.t_start = clock.now()
+        self.events: list[dict[str, Any]] = []
+
+    def __call__(self, level: str, text: str, vehicle: str | None = None, **fields: Any) -> None:
+        t = self.clock.now() - self.t_start
+        record = {"t": round(t, 3), "level": level, "vehicle": vehicle, "text": text, **fields}
+        self.log.event(record)
+        record = {"type": "event", **record}
+        self.events.append(record)
+        if self.on_event is not None:
+            self.on_event(record)
+
+    def status_text(self, vehicle_id: str, text: StatusText) -> None:
+        """One of the autopilot's own texts, at the event level its severity maps to."""
+        self(text.severity.log_level, f"PX4: {text.text}", vehicle_id, px4_severity=text.severity.name)
+
+
+def describe(exc: BaseException) -> str:
+    """An exception as one line for a person: a vehicle error's reason, or the message."""
+    if isinstance(exc, VehicleError):
+        return exc.reason
+    if isinstance(exc, TimeoutError):
+        return "timed out"
+    return str(exc) or type(exc).__name__

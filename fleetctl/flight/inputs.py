@@ -1,0 +1,88 @@
+"""One tick's inputs: every vehicle's telemetry and the sensor frame, turned into the
+:class:`~fleetctl.control.step.FleetState` the laws see.
+
+Heights come from each vehicle's laser (its serial TeraRanger, or PX4's DISTANCE_SENSOR where the
+fleet file says ``laser = "mavlink"``) and fall back to the autopilot's relative altitude where
+the laser has no fresh valid reading. UWB ranges pass the outlier gate
+(``estimation/ranging.py``), pairs are fused from both directions, and a vehicle takes part in
+the laws while its telemetry is fresh and it has not been released.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fleetctl.config import FleetConfig
+from fleetctl.control.geometry import gnss_distance_matrix_m
+from fleetctl.control.step import FleetState
+from fleetctl.estimation.ranging import RangeGate, fused_pair_ranges
+from fleetctl.sensors.base import SensorSource
+from fleetctl.vehicle import Telemetry, Vehicle
+
+__all__ = ["FleetInputs", "TickInputs", "mean_position_deg"]
+
+
+@dataclass(frozen=True, slots=True)
+class TickInputs:
+    state: FleetState
+    telemetry: list[Telemetry]
+    linked: NDArray[np.bool_]  # telemetry valid and fresher than link_timeout_s
+    laser_fallback: NDArray[np.bool_]  # height from the autopilot's altitude this tick
+
+
+class FleetInputs:
+    def __init__(self, vehicles: list[Vehicle], sensors: SensorSource, config: FleetConfig) -> None:
+        n = len(vehicles)
+        self.vehicles = vehicles
+        self.sensors = sensors
+        self.safety = config.safety
+        self.gate = RangeGate((n, n + 1), gate_m=config.safety.uwb_gate_m)
+        self._laser_from_px4 = (
+            np.array([v.laser == "mavlink" for v in config.vehicles]) if config.vehicles else np.zeros(n, bool)
+        )
+
+    def gather(self, now: float, released: NDArray[np.bool_]) -> TickInputs:
+        tel = [v.telemetry() for v in self.vehicles]
+        n = len(tel)
+        sf = self.safety
+        frame = self.sensors.frame()
+        laser = self._laser_heights(tel, frame.laser_m, frame.laser_stamp_s, now)
+        fallback = ~np.isfinite(laser)
+        height = np.where(fallback, np.array([t.alt_rel_m for t in tel]), laser)
+        self.gate.update(frame.uwb_m, frame.uwb_stamp_s)
+        fresh = self.gate.fresh(now, sf.sensor_timeout_s)
+        linked = np.array([t.is_valid and now - t.stamp_s <= sf.link_timeout_s for t in tel])
+        lat = np.array([t.lat_deg for t in tel])
+        lon = np.array([t.lon_deg for t in tel])
+        state = FleetState(
+            lat_deg=lat,
+            lon_deg=lon,
+            height_m=np.nan_to_num(height),
+            heading_deg=np.array([t.heading_deg for t in tel]),
+            pair_range_m=fused_pair_ranges(fresh[:, :n]),
+            gnss_distance_m=gnss_distance_matrix_m(np.nan_to_num(lat), np.nan_to_num(lon)),
+            target_range_m=fresh[:, n],
+            active=linked & ~released,
+        )
+        return TickInputs(state, tel, linked, fallback)
+
+    def _laser_heights(
+        self, tel: list[Telemetry], laser_m: np.ndarray, stamp_s: np.ndarray, now: float
+    ) -> NDArray[np.float64]:
+        """Each vehicle's laser height; NaN when stale or invalid (the caller falls back)."""
+        serial = np.where(now - stamp_s <= self.safety.sensor_timeout_s, laser_m, np.nan)
+        px4 = np.array([t.distance_sensor_m for t in tel])
+        return np.where(self._laser_from_px4, px4, serial)
+
+
+def mean_position_deg(telemetry: Sequence[Telemetry]) -> tuple[float, float]:
+    """Mean latitude and longitude of the vehicles whose telemetry is valid; NaN if none is."""
+    valid = [t for t in telemetry if t.is_valid]
+    if not valid:
+        return math.nan, math.nan
+    return float(np.mean([t.lat_deg for t in valid])), float(np.mean([t.lon_deg for t in valid]))

@@ -1,0 +1,78 @@
+"""What changed this tick, said once: sensors falling back and coming back, tracking pausing,
+the autopilots' own status texts and the watchdog's trips. State changes, not states: a fallback
+that lasts a minute is one event when it starts and one when it ends."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fleetctl.flight.events import EventLog
+from fleetctl.flight.watchdog import Watchdog
+from fleetctl.vehicle import Vehicle
+
+__all__ = ["Narrator"]
+
+
+class Narrator:
+    def __init__(self, events: EventLog, vehicles: Sequence[Vehicle]) -> None:
+        n = len(vehicles)
+        self.events = events
+        self.vehicles = list(vehicles)
+        self._pair_fallback = np.zeros((n, n), bool)
+        self._laser_fallback = np.zeros(n, bool)
+        self._tracking_ok = True
+
+    def pair_fallbacks(self, fallback: NDArray[np.bool_]) -> None:
+        """One event a tick for the pairs that started (or stopped) using the GNSS distance.
+
+        One line for all of them: a fleet without UWB has N (N - 1) / 2 such pairs, and an event
+        per pair at N = 32 made the first mission tick overrun the watchdog (bench/RESULTS.md)."""
+        lost = np.argwhere(np.triu(fallback & ~self._pair_fallback, 1))
+        back = np.argwhere(np.triu(~fallback & self._pair_fallback, 1))
+        if len(lost):
+            self.events("warning", f"{self._pairs(lost)}: no fresh UWB range, using the GNSS distance")
+        if len(back):
+            self.events("info", f"{self._pairs(back)}: UWB range back")
+        self._pair_fallback = fallback
+
+    def laser_fallbacks(self, fallback: NDArray[np.bool_], airborne: bool) -> None:
+        """Say when a vehicle's height starts or stops coming from PX4's relative altitude.
+
+        Silent until ``airborne`` (the mission): on the ground and in the climb's first metre the
+        laser reads "too close"."""
+        if airborne:
+            for i in np.flatnonzero(fallback != self._laser_fallback):
+                vid = self.vehicles[i].id
+                if fallback[i]:
+                    self.events("warning", "laser stale or invalid: height from PX4's relative altitude", vid)
+                else:
+                    self.events("info", "laser readings back", vid)
+        self._laser_fallback = fallback
+
+    def tracking(self, ok: bool) -> None:
+        if ok != self._tracking_ok:
+            if ok:
+                self.events("info", "target ranges back: tracking resumed")
+            else:
+                self.events("warning", "too few fresh target ranges: tracking velocity zero, integral frozen")
+            self._tracking_ok = ok
+
+    def status_texts(self) -> None:
+        """Every autopilot's texts since the last call, each an event naming its vehicle."""
+        for v in self.vehicles:
+            for text in v.drain_status_texts():
+                self.events.status_text(v.id, text)
+
+    def watchdog_trips(self, watchdog: Watchdog | None) -> None:
+        if watchdog is None:
+            return
+        for trip in watchdog.drain():
+            self.events(trip.level, f"watchdog: {trip.text}", trip.vehicle_id)
+
+    def _pairs(self, pairs: np.ndarray, shown: int = 6) -> str:
+        names = [f"{self.vehicles[i].id}-{self.vehicles[j].id}" for i, j in pairs]
+        more = f" and {len(names) - shown} more" if len(names) > shown else ""
+        return ("pair " if len(names) == 1 else "pairs ") + ", ".join(names[:shown]) + more

@@ -1,0 +1,122 @@
+"""Listening to a connected fleet before judging it, whatever its backend.
+
+:func:`listen` samples every vehicle's :meth:`~fleetctl.vehicle.Vehicle.status` and the sensors'
+frame every :data:`SAMPLE_PERIOD_S` on the given clock for ``[preflight] listen_s`` (up to twice
+as long while a vehicle still reports what it waits for), and reads the PX4 parameters meanwhile
+(``get_param``). On the wall clock that is real listening; on the simulator's clock each sleep
+steps the World, so the simulated fleet is heard as it would be, at the CPU's pace.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from fleetctl.clock import Clock
+from fleetctl.config import FleetConfig, PreflightConfig
+from fleetctl.preflight.frame_ports import frame_ports
+from fleetctl.preflight.params import PARAMS
+from fleetctl.preflight.sampling import SensorSampler
+from fleetctl.preflight.vehicle_checks import VehicleSnapshot
+from fleetctl.sensors.base import SensorSource
+from fleetctl.sensors.fleet_sensors import PortStatus, SerialSensors
+from fleetctl.vehicle import Vehicle, VehicleError, VehicleStatus
+
+__all__ = ["SAMPLE_PERIOD_S", "Heard", "listen", "read_params"]
+
+SAMPLE_PERIOD_S = 0.05
+
+
+@dataclass
+class Heard:
+    """What :func:`listen` heard: a snapshot of every vehicle, the sensors' samples and port rows.
+
+    ``ports`` is None when there was no sensor source at all.
+    """
+
+    snaps: dict[str, VehicleSnapshot]
+    sampler: SensorSampler
+    ports: list[PortStatus] | None
+
+
+async def listen(
+    config: FleetConfig,
+    vehicles: Sequence[Vehicle],
+    sensors: SensorSource | None,
+    clock: Clock,
+    pf: PreflightConfig,
+) -> Heard:
+    """Listen to ``vehicles`` (a subset of ``config.vehicles``) and ``sensors``; see the module docstring."""
+    params_task = asyncio.ensure_future(asyncio.gather(*(read_params(v) for v in vehicles)))
+    try:
+        if isinstance(sensors, SerialSensors):  # the readers (re)connect in the background: give them a moment
+            serial = sensors
+            await _until(clock, lambda: all(p.connected for p in serial.ports()), clock.now() + pf.listen_s)
+        sampler = SensorSampler(len(config.vehicles))
+        heard: dict[str, VehicleStatus] = {}
+        start = clock.now()
+        while True:
+            t = clock.now()
+            _sample(t, config, vehicles, sensors, sampler, heard)
+            settling = any(s.waiting_for for s in heard.values())  # a health report may be on its way
+            if t >= start + pf.listen_s and (not settling or t >= start + 2 * pf.listen_s):
+                break
+            await clock.sleep_until(t + SAMPLE_PERIOD_S)
+        params = await params_task
+    finally:
+        params_task.cancel()
+    snaps = {v.id: VehicleSnapshot(v.id, heard[v.id], p) for v, p in zip(vehicles, params, strict=True)}
+    if sensors is None:
+        ports = None
+    elif isinstance(sensors, SerialSensors):
+        ports = sensors.ports()
+    else:
+        ports = frame_ports(config, sampler, {vid: not s.telemetry.in_air for vid, s in snaps.items()})
+    return Heard(snaps, sampler, ports)
+
+
+async def read_params(vehicle: Vehicle) -> dict[str, int | float | str]:
+    """Every parameter of :data:`~fleetctl.preflight.params.PARAMS`: its value, or why it could not be read."""
+    values: dict[str, int | float | str] = {}
+    for name in PARAMS:
+        try:
+            values[name] = await vehicle.get_param(name)
+        except VehicleError as exc:
+            values[name] = exc.reason
+    return values
+
+
+async def _until(clock: Clock, condition: Callable[[], bool], deadline: float) -> None:
+    while not condition() and clock.now() < deadline:
+        await clock.sleep_until(clock.now() + SAMPLE_PERIOD_S)
+
+
+def _sample(
+    t: float,
+    config: FleetConfig,
+    vehicles: Sequence[Vehicle],
+    sensors: SensorSource | None,
+    sampler: SensorSampler,
+    heard: dict[str, VehicleStatus],
+) -> None:
+    """One sample: each vehicle's status (keeping the worst age of each stream) and the sensors' frame."""
+    lat = [math.nan] * len(config.vehicles)
+    lon = list(lat)
+    index = {v.id: k for k, v in enumerate(config.vehicles)}
+    for v in vehicles:
+        status = v.status()
+        if (before := heard.get(v.id)) is not None:
+            status = replace(
+                status,
+                position_age_s=max(before.position_age_s, status.position_age_s),
+                heartbeat_age_s=max(before.heartbeat_age_s, status.heartbeat_age_s),
+                distance_sensor_age_s=max(before.distance_sensor_age_s, status.distance_sensor_age_s),
+            )
+        heard[v.id] = status
+        if status.telemetry.is_valid:
+            lat[index[v.id]], lon[index[v.id]] = status.telemetry.lat_deg, status.telemetry.lon_deg
+    sampler.add(t, sensors.frame() if sensors is not None else None, np.array(lat), np.array(lon))
