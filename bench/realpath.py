@@ -29,6 +29,7 @@ import math
 import re
 import shutil
 import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -62,11 +63,21 @@ def fleet_file(n: int, base_port: int, path: Path) -> Path:
     return path
 
 
-def fleetctl_argv(config: Path, duration_s: float, log: Path) -> list[str]:
+def _fleetctl() -> list[str]:
     exe = shutil.which("fleetctl")
-    head = [exe] if exe else [sys.executable, "-m", "fleetctl"]
-    return [*head, "hover", "--config", str(config), "--yes", "--duration", f"{duration_s:g}",
+    return [exe] if exe else [sys.executable, "-m", "fleetctl"]
+
+
+def fleetctl_argv(config: Path, duration_s: float, log: Path) -> list[str]:
+    return [*_fleetctl(), "hover", "--config", str(config), "--yes", "--duration", f"{duration_s:g}",
             "--log", str(log), "--end-action", "hold"]
+
+
+def apply_profile(config: Path) -> None:
+    """``fleetctl params apply``: the emulator boots with stock PX4's failsafe params, which
+    preflight refuses (COM_OBL_RC_ACT = 0 with no RC), as a user's first step would be."""
+    subprocess.run([*_fleetctl(), "params", "apply", "-c", str(config), "--yes"], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=120)
 
 
 class LogTail:
@@ -160,6 +171,7 @@ def fly(n: int, duration_s: float, directory: Path, sensors: bool = False) -> Fl
         wait_for_line(emu, "ready", 30.0)
         if sensors and n >= RELAXED_FROM_N:
             config.write_text(config.read_text() + RELAXED_SAFETY)
+        apply_profile(config)
         tail = LogTail(log)
         start = time.monotonic()
         why = ""
@@ -370,6 +382,7 @@ def profile(n: int, duration_s: float, directory: Path, sensors: bool = False) -
     log = directory / f"hover-{tag}.jsonl"
     with emulator(n, base, directory / f"arrivals-{tag}.npz", directory) as emu:
         wait_for_line(emu, "ready", 30.0)
+        apply_profile(config)
         tail = LogTail(log)
         with started(f"fleetctl-{tag}", fleetctl_argv(config, duration_s, log), directory, signal.SIGINT) as fc:
             start = time.monotonic()

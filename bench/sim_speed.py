@@ -34,8 +34,6 @@ from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
 
-HELD_LIMIT_S = 10.0  # as the CLI: a flight held by a failsafe ends after this long
-
 
 @dataclass(frozen=True)
 class Case:
@@ -82,7 +80,7 @@ def fly_once(case: Case, duration_s: float, seed: int, directory: Path) -> Fligh
     start = time.perf_counter()
     with FlightLogWriter(path) as log:
         handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", truth=fleet.truth)
-        mission = Mission(handle, config, FlightPlan(Goal(case.mode), duration_s, HELD_LIMIT_S), log)
+        mission = Mission(handle, config, FlightPlan(Goal(case.mode), duration_s), log)
         result = asyncio.run(mission.run())
     wall = time.perf_counter() - start
     summary = summarize(read_flight_log(path))

@@ -7,14 +7,11 @@ operator interrupted it.
 
 from __future__ import annotations
 
-import asyncio
-import contextlib
 import inspect
-import signal
 import sys
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import typer
 from rich.console import Console
@@ -26,15 +23,35 @@ except ImportError:  # pragma: no cover
     from click import exceptions as click_exceptions  # type: ignore[no-redef]
 
 from fleetctl import __version__
-from fleetctl.config import ConfigError, default_config, load_config
+from fleetctl.config import ConfigError
 from fleetctl.control.step import Goal
 from fleetctl.flight.run import fly_command
 from fleetctl.flightlog import FlightLogError
+from fleetctl.sitl import options as sitl_options
 
 __all__ = ["app", "main"]
 
 
-class OneLineErrors(TyperGroup):
+class QuietFlags(TyperGroup):
+    """Its commands' flags (``--sim``, ``--help``, ...) show no ``<bool>`` type in the help."""
+
+    def get_params(self, ctx: Any) -> Any:
+        return _quiet_flags(super().get_params(ctx))
+
+    def get_command(self, ctx: Any, cmd_name: str) -> Any:
+        command = super().get_command(ctx, cmd_name)
+        _quiet_flags(command.get_params(ctx) if command is not None else ())
+        return command
+
+
+def _quiet_flags(params: Any) -> Any:
+    for param in params:
+        if getattr(param, "is_flag", False) and param.metavar is None:
+            param.metavar = ""
+    return params
+
+
+class OneLineErrors(QuietFlags):
     """Usage errors and bad fleet files as one line and exit code 2, never a traceback."""
 
     def main(self, *args: Any, **kwargs: Any) -> Any:
@@ -59,45 +76,46 @@ def _fail(message: str, code: int, hint: str | None = None) -> None:
     sys.exit(code)
 
 
-app = typer.Typer(
-    cls=OneLineErrors,
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    help="Fly a small fleet of PX4 quadcopters as one formation (thesis: UWB swarm tracking).",
-)
+app = typer.Typer(cls=OneLineErrors, no_args_is_help=True, pretty_exceptions_enable=False)
+config_app = typer.Typer(cls=QuietFlags, no_args_is_help=True, help="The fleet file, without vehicles.")
+app.add_typer(config_app, name="config")
+app.add_typer(params_app := typer.Typer(cls=QuietFlags, no_args_is_help=True, help="PX4 parameters."), name="params")
 
 
-class Scenario(StrEnum):
-    hover = "hover"
-    line = "line"
-    broken = "broken"
-    random = "random"
-    circle = "circle"
+def _print_version(value: bool) -> None:
+    if value:
+        typer.echo(__version__)
+        raise typer.Exit()
 
 
-class Start(StrEnum):
-    square = "square"
-    line = "line"
-    far = "far"
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_print_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+) -> None:
+    """Fly a small fleet of PX4 quadcopters as one formation (thesis: UWB swarm tracking)."""
 
 
-class EndAction(StrEnum):
-    land = "land"
-    hold = "hold"
+Scenario = StrEnum("Scenario", "hover line broken random circle")
+Start = StrEnum("Start", "square line far")
+EndAction = StrEnum("EndAction", "land hold")
 
 
-ConfigOpt = Annotated[Path | None, typer.Option("--config", "-c", help="Fleet file (TOML).", dir_okay=False)]
+ConfigOpt = Annotated[
+    Path | None,
+    typer.Option("--config", "-c", help="Fleet file (TOML).", dir_okay=False, show_default="the built-in defaults"),
+]
 SimOpt = Annotated[bool, typer.Option("--sim", help="Fly the built-in simulator, no hardware.")]
 DurationOpt = Annotated[
     float | None,
     typer.Option(
-        "--duration", min=0.1, help="Mission time in seconds, after the climb [default: 60; goto: 600, a limit]."
+        "--duration", min=0.1, help="Mission time in seconds, after the climb.", show_default="60; goto: 600, a limit"
     ),
 ]
 LogOpt = Annotated[
     Path | None,
-    typer.Option("--log", help="Flight log path [default: flights/<UTC time>-<mode>.jsonl].", dir_okay=False),
+    typer.Option("--log", help="Flight log path.", dir_okay=False, show_default="flights/<UTC time>-<mode>.jsonl"),
 ]
 YesOpt = Annotated[bool, typer.Option("--yes", "-y", help="Arm real vehicles without asking.")]
 StartOpt = Annotated[Start, typer.Option("--start", help="Simulator: where the vehicles start.")]
@@ -113,7 +131,7 @@ SkipPreflightOpt = Annotated[
 ]
 EndOpt = Annotated[
     EndAction | None,
-    typer.Option("--end-action", help="What the fleet does at the end [default: the fleet file's, land]."),
+    typer.Option("--end-action", help="What the fleet does at the end.", show_default="the fleet file's, land"),
 ]
 
 
@@ -167,7 +185,8 @@ def _flight_command(mode: str, default_scenario: Scenario, doc: str) -> Any:
 
 
 app.command("hover")(_flight_command("hover", Scenario.hover, "Take off, form the swarm at h_des and hold it."))
-app.command("goto")(
+# a negative latitude or longitude ("goto 45.46 -73.75") is not an option: click then passes it on
+app.command("goto", context_settings={"ignore_unknown_options": True})(
     _flight_command("goto", Scenario.hover, "Fly the formation's centre to a GNSS point, then the end action.")
 )
 app.command("track")(
@@ -183,7 +202,7 @@ def preflight(
     as_json: Annotated[bool, typer.Option("--json", help="JSON instead of a table.")] = False,
     scenario: Annotated[
         Scenario | None,
-        typer.Option("--scenario", help="Simulator: the body's motion (default: line for track, else hover)."),
+        typer.Option("--scenario", help="Simulator: the body's motion.", show_default="line for track, else hover"),
     ] = None,
     start: StartOpt = Start.square,
     seed: SeedOpt = 1,
@@ -199,14 +218,17 @@ def preflight(
 def report(
     flight: Annotated[Path, typer.Argument(help="A flight log (JSON Lines).", dir_okay=False)],
     out: Annotated[
-        Path | None, typer.Option("--out", file_okay=False, help="Figures/CSV directory [default: <log>-report/].")
+        Path | None, typer.Option("--out", file_okay=False, help="Figures/CSV directory.", show_default="<log>-report/")
     ] = None,
     csv: Annotated[bool, typer.Option("--csv", help="Also write one CSV row per tick and vehicle.")] = False,
+    fmt: Annotated[Literal["png", "pdf", "svg"], typer.Option("--format", help="The figures' file format.")] = "png",
+    dpi: Annotated[int, typer.Option("--dpi", min=50, max=1200, help="Raster resolution, dots per inch.")] = 200,
+    whole: Annotated[bool, typer.Option("--whole-flight", help="Time axes over every phase, not the mission.")] = False,
 ) -> int:
-    """Metrics, thesis-style figures and CSV of a recorded flight."""
+    """Metrics, paper-ready figures and CSV of a recorded flight."""
     from fleetctl.analysis.report import run_report
 
-    return run_report(flight, out, csv)
+    return run_report(flight, out, csv, fmt=fmt, dpi=dpi, whole_flight=whole)
 
 
 @app.command()
@@ -216,9 +238,27 @@ def sensors(
     as_json: Annotated[bool, typer.Option("--json", help="JSON instead of a table.")] = False,
 ) -> int:
     """Live readings of every laser and UWB link (is my hardware talking?)."""
-    from fleetctl.monitor import run_sensors_command
+    from fleetctl.monitor import sensors_command
 
-    return run_sensors_command(load_config(config) if config else default_config(), once, as_json)
+    return sensors_command(config, once, as_json)
+
+
+@config_app.command("check")
+def config_check(
+    path: Annotated[Path, typer.Argument(help="The fleet file (TOML).", dir_okay=False)],
+    as_json: Annotated[bool, typer.Option("--json", help="JSON instead of TOML.")] = False,
+) -> int:
+    """Load a fleet file as every command does, without vehicles; print every key as a flight uses it."""
+    from fleetctl.config.check import run_config_check
+
+    return run_config_check(path, as_json)
+
+
+@params_app.command("apply")
+def params_apply(config: ConfigOpt = None, yes: Annotated[bool, typer.Option("--yes", "-y")] = False) -> int:
+    """Set the fleet file's PX4 parameter profile on every vehicle (old -> new shown; asks unless --yes)."""
+    from fleetctl.preflight.params_apply import params_apply_command
+    return params_apply_command(config, yes)
 
 
 @app.command()
@@ -239,43 +279,14 @@ def emulate(
     ] = None,
 ) -> int:
     """N PX4-like vehicles and their sensors on loopback, for rehearsal; Ctrl-C stops them."""
-    from fleetctl.sim.emulate.rehearsal import run_rehearsal
+    from fleetctl.sim.emulate.rehearsal import run_emulate_command
 
-    if no_sensors and sensors_only:
-        raise ConfigError("--no-sensors and --sensors-only exclude each other")
-    out = Console(highlight=False)
-
-    def started(toml: str) -> None:
-        if write_config is not None:
-            write_config.write_text(toml + "\n")
-        out.print(toml, markup=False)
-        Console(stderr=True).print(
-            f"emulating {vehicles} vehicles; fly them with `fleetctl hover --config FILE --yes`. Ctrl-C stops.",
-            markup=False,
-        )
-
-    async def serve() -> None:
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        with contextlib.suppress(NotImplementedError, RuntimeError):
-            loop.add_signal_handler(signal.SIGINT, stop.set)
-            loop.add_signal_handler(signal.SIGTERM, stop.set)
-        await run_rehearsal(
-            vehicles, base_port, sensor_port, scenario.value, seed, stop, started,
-            sensors=not no_sensors, sensors_only=sensors_only,
-        )
-
-    try:
-        asyncio.run(serve())
-    except OSError as exc:
-        raise ConfigError(f"emulate: {exc}") from None
-    return 0
+    return run_emulate_command(vehicles, base_port, sensor_port, scenario.value, seed, no_sensors=no_sensors,
+                               sensors_only=sensors_only, write_config=write_config)
 
 
-@app.command()
-def version() -> None:
-    """Print fleetctl's version."""
-    typer.echo(__version__)
+app.command("sitl")(sitl_options.sitl)  # N real PX4 SITL vehicles; options in fleetctl/sitl/options.py
+app.command("version", help="Print fleetctl's version.")(lambda: typer.echo(__version__))
 
 
 def main() -> None:

@@ -3,6 +3,9 @@
 Line 1 is the header; then ``tick`` lines (one per control tick) and ``event`` lines (failsafes,
 mode changes, warnings). A flight cut short by a crash or a power loss leaves a file whose last
 line may be incomplete: :func:`read_flight_log` reads up to the last complete line and says so.
+A line in the middle that is not a well-formed record (not JSON, an unknown type, a tick without
+its time, vehicles or loop timing) is skipped and counted (``FlightLog.skipped``), not fatal: the
+rest of the flight is still worth reading. Only a file whose first line is not a header is refused.
 """
 
 from __future__ import annotations
@@ -113,6 +116,7 @@ class FlightLog:
     ticks: list[dict[str, Any]] = field(default_factory=list)
     events: list[dict[str, Any]] = field(default_factory=list)
     truncated: bool = False  # the last line was incomplete (the flight was cut short)
+    skipped: list[tuple[int, str]] = field(default_factory=list)  # (line number, why) of lines not read
 
 
 def read_flight_log(path: str | Path) -> FlightLog:
@@ -139,18 +143,44 @@ def read_flight_log(path: str | Path) -> FlightLog:
             f"{path}: flight log version {header.get('version')!r}; this fleetctl reads {FLIGHT_LOG_VERSION}"
         )
     log = FlightLog(path=path, header=header, truncated=truncated)
+    width = len(header["vehicles"]) if isinstance(header.get("vehicles"), list) else None
     for number, line in enumerate(complete[1:], start=2):
         if not line.strip():
             continue
         try:
             record = json.loads(line)
         except json.JSONDecodeError:
-            raise FlightLogError(f"{path}: line {number} is not JSON") from None
+            log.skipped.append((number, "not JSON"))
+            continue
         kind = record.get("type") if isinstance(record, dict) else None
-        if kind == "tick":
+        if kind == "tick" and (why := _bad_tick(record, width)) is None:
+            if width is None and "vehicles" in record:
+                width = len(record["vehicles"])
             log.ticks.append(record)
-        elif kind == "event":
+        elif kind == "tick":
+            log.skipped.append((number, why or ""))
+        elif kind == "event" and _is_number(record.get("t")):
             log.events.append(record)
         else:
-            raise FlightLogError(f"{path}: line {number}: unknown record type {kind!r}")
+            log.skipped.append((number, f"not a tick or an event: type {kind!r}" if kind != "event" else "no time"))
     return log
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
+def _bad_tick(record: dict[str, Any], width: int | None) -> str | None:
+    """Why a tick line cannot be read as one (or ``None``): its time, and the fields every reader
+    relies on when the line has them (a vehicle per column, the loop's timing)."""
+    if not _is_number(record.get("t")):
+        return "a tick without its time"
+    vehicles = record.get("vehicles", [])
+    if not isinstance(vehicles, list) or not all(isinstance(v, dict) for v in vehicles):
+        return "a tick whose vehicles are not a list of objects"
+    if width is not None and "vehicles" in record and len(vehicles) != width:
+        return f"a tick with {len(vehicles)} vehicles, not {width}"
+    loop = record.get("loop", {})
+    if not isinstance(loop, dict) or not all(_is_number(v) or v is None for v in loop.values()):
+        return "a tick whose loop timing is not numbers"
+    return None

@@ -26,6 +26,7 @@ import json
 import math
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from rich.console import Console, Group
@@ -33,7 +34,7 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
-from fleetctl.config import FleetConfig
+from fleetctl.config import ConfigError, FleetConfig, default_config, load_config
 from fleetctl.sensors.fleet_sensors import MAVLINK_LASER, PortStatus, SerialSensors
 
 __all__ = [
@@ -43,6 +44,7 @@ __all__ = [
     "build_snapshot",
     "render_table",
     "run_sensors_command",
+    "sensors_command",
     "sensor_snapshot",
     "watch_sensors",
 ]
@@ -224,6 +226,18 @@ async def watch_sensors(
             on_snapshot(build_snapshot(config, sensors, time.monotonic() - start_s))
 
 
+def sensors_command(config_path: Path | None, once: bool, as_json: bool) -> int:
+    """``fleetctl sensors [--config F]``: a fleet file without ``[[vehicles]]`` (or none: the built-in
+    defaults) has no sensor to read, a :class:`ConfigError` (exit code 2); else :func:`run_sensors_command`."""
+    config = load_config(config_path) if config_path else default_config()
+    if not config.vehicles:
+        raise ConfigError(
+            f"{config.source}: no [[vehicles]], so no laser or UWB module to read; give a fleet file with "
+            "--config (`fleetctl emulate --write-config F` writes one to rehearse with)"
+        )
+    return run_sensors_command(config, once, as_json)
+
+
 def run_sensors_command(
     config: FleetConfig,
     once: bool,
@@ -238,7 +252,8 @@ def run_sensors_command(
     Otherwise a live table refreshed about 4 Hz (with ``as_json``: one JSON snapshot a line each
     second) until Ctrl-C. JSON goes to stdout, the table to ``console``.
     """
-    console = console or Console()
+    # not a terminal: no width to fit, so no line broken mid-sentence (rich would wrap at 80)
+    console = console or (Console() if Console().is_terminal else Console(width=10_000))
     if once:
         snapshot = asyncio.run(sensor_snapshot(config, seconds))
         if as_json:

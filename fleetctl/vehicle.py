@@ -39,6 +39,7 @@ __all__ = [
     "Vehicle",
     "VehicleError",
     "VehicleStatus",
+    "Vibration",
 ]
 
 
@@ -183,6 +184,17 @@ class Health:
     armable: bool  # PX4's pre-arm checks pass
 
 
+@dataclass(frozen=True, slots=True)
+class Vibration:
+    """PX4's VIBRATION (mavlink/streams/VIBRATION.hpp; not common.xml's per-axis levels): gyro coning (rad^2),
+    gyro (rad/s) and accelerometer (m/s^2) high-frequency vibration, clipping of accels 0-2 since boot."""
+
+    gyro_coning: float
+    gyro_rad_s: float
+    accel_m_s2: float
+    clipping: tuple[int, int, int]
+
+
 RECENT_TEXTS_S = 30.0  # VehicleStatus.warnings: texts this recent (before the newest position)
 
 
@@ -208,6 +220,9 @@ class VehicleStatus:
     gnss: GnssStatus | None
     waiting_for: tuple[str, ...] = ()
     warnings: tuple[StatusText, ...] = ()
+    sensors: tuple[int, int, int] | None = None  # SYS_STATUS sensor bitmasks: present, enabled, healthy
+    vibration: Vibration | None = None  # the latest VIBRATION; None (here and around): not reported
+    remote_id: tuple[int, str] | None = None  # the transmitter's OPEN_DRONE_ID_ARM_STATUS: status, error text
 
 
 @runtime_checkable
@@ -238,6 +253,9 @@ class Vehicle(Protocol):
     async def get_param(self, name: str) -> int | float:
         """An autopilot parameter by name (PX4's: ``COM_OF_LOSS_T``, ...); a VehicleError if it cannot be read."""
         ...
+
+    async def set_param(self, name: str, value: int | float) -> None:
+        """Set a parameter; returns once the autopilot acknowledged it (PX4: PARAM_VALUE), else a VehicleError."""
 
     async def arm(self) -> None:
         """Arm; the backend owns the wait for readiness and its own timeouts."""

@@ -26,6 +26,7 @@ RANKS = {
     "sensors": 1,
     "sim": 2,  # the World; sim/emulate/ speaks the sensors' wire formats
     "drivers": 3,  # drivers/sim.py may use the World
+    "sitl": 3,  # real PX4 SITL for rehearsal, beside sim/emulate: may use sim/ and sensors/, not drivers/ or flight/
     "analysis": 4,
     "preflight": 4,
     "monitor": 4,

@@ -76,3 +76,56 @@ def test_python_dash_m_runs_the_cli():
 
     out = subprocess.run([sys.executable, "-m", "fleetctl", "version"], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "0.1.0"
+
+
+def test_version_is_an_option_too():
+    """Finding 7: ``fleetctl --version`` was an error."""
+    result = run("--version")
+    assert result.exit_code == 0 and result.output.strip() == "0.1.0"
+
+
+@pytest.mark.parametrize(
+    ("command", "shown"),
+    [
+        ("hover", ["[default: (60; goto: 600, a limit)]", "[default: (flights/<UTC time>-<mode>.jsonl)]",
+                   "[default: (the fleet file's, land)]", "[default: (the built-in defaults)]", "[default: square]"]),
+        ("report", ["[default: (<log>-report/)]", "[default: png]", "[default: 200]"]),
+        ("preflight", ["[default: (line for track, else hover)]", "[default: hover]"]),
+        ("emulate", ["[default: 4]", "[default: 14540]", "[default: 7001]"]),
+    ],
+)
+def test_help_shows_every_default_and_no_bool_type_on_flags(command, shown):
+    """Finding 7: ``after the climb .`` where the default should be (rich read it as markup), flags as ``<bool>``."""
+    result = run(command, "--help")
+    assert result.exit_code == 0
+    flat = " ".join(result.output.replace("│", " ").split())  # the panel's cells, wrapped lines joined
+    for text in shown:
+        assert text in flat, (text, result.output)
+    assert "<bool>" not in result.output and " ." not in flat
+
+
+def test_the_root_help_has_no_bool_type_and_offers_completion():
+    result = run("--help")
+    assert result.exit_code == 0
+    assert "<bool>" not in result.output
+    assert "--version" in result.output and "--install-completion" in result.output and "config" in result.output
+
+
+def test_sensors_without_vehicles_is_a_clear_error():
+    """Finding 7: ``fleetctl sensors`` with no fleet file printed an empty table and exit 0."""
+    result = run("sensors", "--once")
+    assert result.exit_code == 2
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert lines == ["fleetctl: error: built-in defaults: no [[vehicles]], so no laser or UWB module to read; give a "
+                     "fleet file with --config (`fleetctl emulate --write-config F` writes one to rehearse with)"]
+
+
+def test_report_output_that_is_not_a_terminal_is_not_wrapped(fly, tmp_path):
+    """Finding 7: output to a pipe or a file wrapped at 80 (or 120) columns, mid-sentence."""
+    log = fly("track", "--scenario", "circle", "--duration", "60")
+    result = run("report", str(log.path), "--out", str(tmp_path))
+    assert result.exit_code == 0, result.output
+    first = result.output.splitlines()[0]
+    assert first.startswith(str(log.path)) and first.endswith(f"; {len(log.ticks)} ticks")
+    for event in log.events:
+        assert any(f"│ {event['text']}" in line for line in result.output.splitlines()), event["text"]

@@ -39,7 +39,7 @@ def test_ctrl_c_once_holds_and_then_sigterm_lands(tmp_path):
     finally:
         proc.kill()
     assert proc.returncode == 130, err
-    assert "every vehicle to Hold" in err and "landing every vehicle" in err
+    assert "operator interrupt: every vehicle holds" in err and "landing every vehicle" in err
     records = [json.loads(line) for line in log.read_text().splitlines()]
     last_tick = [r for r in records if r["type"] == "tick"][-1]
     assert last_tick["phase"] == "land" and all(not v["armed"] for v in last_tick["vehicles"])

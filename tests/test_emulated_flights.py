@@ -35,7 +35,7 @@ def emulator(request):
 
 async def fly(emu, tmp_path, duration_s=8.0, on_tick=None, safety=None, end_action="land", connect_timeout_s=15.0):
     raw = tomllib.loads(emu.fleet_toml())
-    raw["safety"] = safety or {}
+    raw["safety"] = {"held_timeout_s": 1.0, **(safety or {})}  # a fleet-wide hold lands after 1 s
     raw["mission"] = {"end_action": end_action}
     config = config_from_mapping(raw, source="emulated.toml")
     clock = WallClock()
@@ -46,7 +46,7 @@ async def fly(emu, tmp_path, duration_s=8.0, on_tick=None, safety=None, end_acti
         with FlightLogWriter(tmp_path / "f.jsonl") as log:
             handle = FleetHandle(vehicles, sensors, clock, "mavsdk", watchdog=Watchdog(vehicles), connected=True)
             mission = Mission(
-                handle, config, FlightPlan(Goal("hover"), duration_s, held_limit_s=1.0), log,
+                handle, config, FlightPlan(Goal("hover"), duration_s), log,
                 on_tick=(lambda r: on_tick(box["m"], r)) if on_tick else None,
             )
             box["m"] = mission
@@ -105,12 +105,14 @@ async def test_ctrl_c_during_an_emulated_flight_holds_every_vehicle_at_once(emul
 
     result, log = await fly(emulator, tmp_path, duration_s=30.0, on_tick=interrupt)
     assert result.reason == "interrupted"
-    mode, armed = modes(emulator)
-    assert mode == [FlightMode.HOLD] * 4 and armed == [True] * 4
     held = [t for t in log.ticks if t["phase"] == "held"]
     assert held and all(v["cmd"] is None for t in held for v in t["vehicles"])
-    assert not log.truncated and log.events[-1]["text"].startswith("operator interrupt")
-    assert math.isfinite(log.ticks[-1]["t"])
+    assert all(v["mode"] == "hold" and v["armed"] for v in held[-1]["vehicles"])
+    texts = [e["text"] for e in log.events if "px4_severity" not in e]  # fleetctl's own
+    assert "operator interrupt: every vehicle holds; Ctrl-C lands them now, or they land in 1 s" in texts
+    assert texts[-2:] == ["held for 1 s: landing every vehicle", "every vehicle landed and disarmed"]
+    assert modes(emulator)[1] == [False] * 4  # PX4's own word: disarmed
+    assert not log.truncated and math.isfinite(log.ticks[-1]["t"])
 
 
 @pytest.mark.parametrize("emulator", [{2: VehicleFaults(battery_pct=12.0)}], indirect=True)
@@ -123,20 +125,33 @@ async def test_low_battery_lands_that_vehicle_the_rest_fly_on(emulator, tmp_path
     assert landed["active"] == [True, True, False, True]
 
 
-async def test_the_geofence_holds_an_emulated_fleet(emulator, tmp_path):
-    # the equilibrium square's corners are 7.3 m from its centre: a 6 m fence is crossed at once
-    result, log = await fly(emulator, tmp_path, duration_s=20.0, safety={"geofence_radius_m": 6.0})
+def started(start):
+    """An emulated fleet that starts ``start`` (sim/scenarios.py), booted fast."""
+    return Emulator(4, free_base_port(4), "hover", seed=2, start=start,
+                    startup=StartupModel(settle_s=0.5, first_arm_denied=False))
+
+
+async def test_the_geofence_holds_an_emulated_fleet_already_in_the_climb(tmp_path):
+    # scattered ("far", seed 2): v0 starts 12.3 m from the fleet's centre, outside a 10 m fence
+    # (which the 7.3 m equilibrium square fits in); the climb is fenced like the mission
+    with started("far") as emu:
+        result, log = await fly(emu, tmp_path, duration_s=20.0, safety={"geofence_radius_m": 10.0})
     assert result.reason == "failsafe: geofence"
-    assert any(e["text"].startswith("outside the geofence") for e in log.events)
-    mode, _ = modes(emulator)
-    assert mode == [FlightMode.HOLD] * 4
+    climbing = next(e for e in log.events if e["text"] == "armed and in offboard; climbing")
+    fence = next(e for e in log.events if e["text"].startswith("outside the geofence"))
+    assert fence["vehicle"] == "v0" and fence["t"] - climbing["t"] < 1.0
+    assert "mission" not in {t["phase"] for t in log.ticks}
+    assert log.events[-1]["text"] == "every vehicle landed and disarmed"
 
 
-async def test_the_separation_guard_warns_and_pushes_an_emulated_fleet(emulator, tmp_path):
-    result, log = await fly(emulator, tmp_path, duration_s=3.0, safety={"min_separation_m": 11.0}, end_action="hold")
+async def test_the_separation_guard_warns_and_pushes_an_emulated_fleet(tmp_path):
+    # a row 4 m apart ("line"): the three neighbouring pairs are inside min_separation_m = 6
+    with started("line") as emu:
+        result, log = await fly(emu, tmp_path, duration_s=3.0, safety={"min_separation_m": 6.0}, end_action="hold")
     assert result.reason == "duration"
     warnings = [e for e in log.events if "pushing them apart" in e["text"]]
-    assert len(warnings) >= 4 and all(e["level"] == "warning" for e in warnings)  # the four sides
+    assert {e["text"].split(" are ")[0] for e in warnings} == {"v0 and v1", "v1 and v2", "v2 and v3"}
+    assert all(e["level"] == "warning" for e in warnings)
 
 
 async def test_hover_with_px4_lasers_and_no_uwb_forms_the_square_then_lands(emulator, tmp_path):
@@ -183,7 +198,7 @@ async def test_target_lost_over_the_real_uwb_decoders_holds_the_fleet(tmp_path):
     try:
         async with SensorEmulator(emu.fleet.sensors, laser_base_port=0, lock=emu.lock) as serving:
             raw = tomllib.loads(serving.fleet_toml(emu.base_port))
-            raw["safety"] = {"target_lost_timeout_s": 2.0}
+            raw["safety"] = {"target_lost_timeout_s": 2.0, "held_timeout_s": 1.0}
             raw["mission"] = {"end_action": "hold"}
             config = config_from_mapping(raw, source="emulated.toml")
             clock = WallClock()
@@ -196,7 +211,7 @@ async def test_target_lost_over_the_real_uwb_decoders_holds_the_fleet(tmp_path):
                     handle = FleetHandle(
                         vehicles, TagGoesQuiet(sensors, clock.now, t0 + 9.0), clock, "mavsdk", connected=True
                     )
-                    mission = Mission(handle, config, FlightPlan(Goal("track"), 30.0, held_limit_s=0.5), log)
+                    mission = Mission(handle, config, FlightPlan(Goal("track"), 30.0), log)
                     result = await mission.run()
             finally:
                 await sensors.close()

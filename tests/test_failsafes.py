@@ -17,9 +17,9 @@ from fleetctl.vehicle import FlightMode
 
 
 def config_with(safety=None, sim=None):
+    """The defaults, with a short fleet-wide hold (2 s, then land) unless ``safety`` says otherwise."""
     c = default_config()
-    if safety:
-        c = replace(c, safety=replace(c.safety, **safety))
+    c = replace(c, safety=replace(c.safety, **{"held_timeout_s": 2.0, **(safety or {})}))
     if sim:
         c = replace(c, sim=replace(c.sim, **sim))
     return c
@@ -36,7 +36,7 @@ async def fly(tmp_path, config, goal=HOVER, scenario="hover", start="square", du
         handle = FleetHandle(
             fleet.vehicles, sensors(fleet) if sensors else fleet.sensors, fleet.clock, "sim", truth=fleet.truth
         )
-        plan = FlightPlan(goal, duration, held_limit_s=2.0)
+        plan = FlightPlan(goal, duration)
         mission = Mission(handle, config, plan, log, on_tick=(lambda r: on_tick(fleet, r)) if on_tick else None)
         result = await mission.run()
     return result, fleet, read_flight_log(path)

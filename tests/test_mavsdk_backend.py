@@ -17,7 +17,7 @@ from fleetctl.config import config_from_mapping
 from fleetctl.drivers.mavsdk.connect import FleetConnectError, MavsdkVehicle, connect_fleet
 from fleetctl.geo import LocalFrame
 from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
-from fleetctl.vehicle import CommandRejected, ConnectError, FlightMode, Severity, StatusText, Vehicle
+from fleetctl.vehicle import CommandRejected, ConnectError, FlightMode, Severity, StatusText, Vehicle, Vibration
 
 FAST = StartupModel(settle_s=0.3, first_arm_denied=True)
 
@@ -83,6 +83,33 @@ async def test_connect_telemetry_matches_world_truth_and_params(emulator):
     finally:
         for v in vehicles:
             await v.close()
+
+
+async def test_params_set_through_mavsdk_and_the_raw_messages_preflight_reads(emulator):
+    emu = emulator(1)
+    (vehicle,) = await connect_fleet(fleet_config(1, emu.base_port), time.monotonic, timeout_s=10)
+    try:
+        await vehicle.set_param("COM_OBL_RC_ACT", 4)  # INT32: PARAM_SET, then PX4's PARAM_VALUE
+        await vehicle.set_param("COM_OF_LOSS_T", 0.5)  # REAL32
+        await vehicle.set_param("NAV_DLL_ACT", 3.0)  # a whole float for an INT32 parameter
+        await vehicle.set_param("MPC_LAND_SPEED", 1)  # an int for a REAL32 one: WRONG_TYPE, then as a float
+        assert [await vehicle.get_param(n) for n in ("COM_OBL_RC_ACT", "NAV_DLL_ACT")] == [4, 3]
+        assert await vehicle.get_param("COM_OF_LOSS_T") == pytest.approx(0.5)
+        ap = emu.world.autopilots[0].params  # what emulated PX4 itself now holds
+        assert (ap.com_obl_rc_act, ap.com_of_loss_t_s, ap.land_speed_m_s) == (4, pytest.approx(0.5), 1.0)
+        assert emu.vehicles[0].params_extra["NAV_DLL_ACT"] == 3
+        # VIBRATION asked for at 1 Hz; SYS_STATUS's sensor bits and VIBRATION through mavlink_direct
+        assert emu.vehicles[0].interval_s[mavlink.MAVLINK_MSG_ID_VIBRATION] == pytest.approx(1.0)
+        await until(lambda: vehicle.status().vibration is not None, 3, "VIBRATION")
+        status = vehicle.status()
+        assert status.vibration == Vibration(pytest.approx(1e-6), pytest.approx(0.003), pytest.approx(0.2), (0, 0, 0))
+        assert status.sensors is not None
+        present, enabled, healthy = status.sensors
+        assert present & enabled & healthy & mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+        assert not present & mavlink.MAV_SYS_STATUS_SENSOR_RC_RECEIVER  # no RC, as PX4 SITL
+        assert status.remote_id is None and vehicle.warnings == []
+    finally:
+        await vehicle.close()
 
 
 async def test_telemetry_is_invalid_before_connect():

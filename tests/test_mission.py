@@ -17,10 +17,12 @@ from fleetctl.vehicle import CommandRejected, FlightMode
 
 def make_mission(
     tmp_path, mode="hover", scenario="hover", duration=30.0, vehicles=None, sensors=None, config=None,
-    on_tick=None, held_limit_s=None,
+    on_tick=None, held_timeout_s=None,
 ):
     """A simulated flight; ``vehicles`` / ``sensors`` (functions of the fleet) wrap its own."""
     config = config or default_config()
+    if held_timeout_s is not None:
+        config = replace(config, safety=replace(config.safety, held_timeout_s=held_timeout_s))
     fleet = build_sim_fleet(config, scenario, "square", seed=3)
     log = FlightLogWriter(tmp_path / "f.jsonl")
     handle = FleetHandle(
@@ -30,7 +32,7 @@ def make_mission(
         "sim",
         truth=fleet.truth,
     )
-    mission = Mission(handle, config, FlightPlan(Goal(mode), duration, held_limit_s), log, on_tick=on_tick)
+    mission = Mission(handle, config, FlightPlan(Goal(mode), duration), log, on_tick=on_tick)
     return mission, fleet, log
 
 
@@ -69,17 +71,27 @@ async def test_first_interrupt_holds_every_vehicle_second_lands(tmp_path):
     assert np.all(fleet.world.pos_ned_m[:, 2] == 0.0)
 
 
-async def test_one_interrupt_in_the_simulator_ends_holding_after_the_held_limit(tmp_path):
+async def test_one_interrupt_holds_then_lands_after_the_held_timeout_and_says_so(tmp_path):
+    """On the commit before this one, the simulator ended the flight 10 s later with every
+    vehicle armed in Hold in the air, and nothing said so (issue 15, finding 2)."""
     box = {}
 
     def on_tick(record):
         if record["phase"] == "mission" and box["m"].interrupts == 0:
             box["m"].interrupt()
 
-    mission, fleet, log = make_mission(tmp_path, on_tick=on_tick, held_limit_s=2.0)
+    mission, fleet, log = make_mission(tmp_path, on_tick=on_tick, held_timeout_s=4.0)
     box["m"] = mission
     assert (await mission.run()).reason == "interrupted"
-    assert all(ap.mode is FlightMode.HOLD and ap.armed for ap in fleet.world.autopilots)
+    log.close()
+    assert not any(ap.armed for ap in fleet.world.autopilots)
+    flight = read_flight_log(tmp_path / "f.jsonl")
+    texts = [e["text"] for e in flight.events]
+    held = texts.index("operator interrupt: every vehicle holds; Ctrl-C lands them now, or they land in 4 s")
+    assert texts[held + 1] == "held for 4 s: landing every vehicle"
+    assert texts[-1] == "every vehicle landed and disarmed"
+    held_ticks = [t["t"] for t in flight.ticks if t["phase"] == "held"]
+    assert 3.9 <= held_ticks[-1] - held_ticks[0] <= 4.1
 
 
 class Failing:
@@ -172,15 +184,20 @@ async def test_the_simulated_autopilot_refuses_offboard_without_setpoints():
 
 async def test_a_lost_link_takes_the_vehicle_out_and_by_default_the_rest_hold(tmp_path):
     mission, fleet, _ = make_mission(
-        tmp_path, duration=60.0, vehicles=one_failing(0, after_s=10.0, freeze=True), held_limit_s=2.0
+        tmp_path, duration=60.0, vehicles=one_failing(0, after_s=10.0, freeze=True), held_timeout_s=2.0
     )
     result = await mission.run()
     mission.log.close()
     assert result.reason == "failsafe: link_lost"
-    assert [ap.mode for ap in fleet.world.autopilots[1:]] == [FlightMode.HOLD] * 3
     flight = read_flight_log(tmp_path / "f.jsonl")
-    lost = [e for e in flight.events if e["vehicle"] == "v0"]
-    assert lost[0]["text"].startswith("link lost (no telemetry for 1 s): left the formation; fleet: hold")
+    held = [t for t in flight.ticks if t["phase"] == "held"]
+    assert held and all([v["mode"] for v in t["vehicles"][1:]] == ["hold"] * 3 for t in held[5:])
+    assert not any(ap.armed for ap in fleet.world.autopilots[1:])  # then they landed
+    lost = [e["text"] for e in flight.events if e["vehicle"] == "v0"]
+    assert lost[0].startswith("link lost (no telemetry for 1 s): left the formation; fleet: hold")
+    # the end says the truth about the vehicle fleetctl lost, not "every vehicle landed"
+    assert lost[-1].startswith("at the end: no link (last seen ") and lost[-1].endswith("check it and land it")
+    assert "every vehicle landed and disarmed" not in [e["text"] for e in flight.events]
 
 
 async def test_a_lost_link_takes_the_vehicle_out_and_the_rest_reform(tmp_path):
@@ -284,3 +301,59 @@ def test_the_console_shows_px4_warnings_but_not_its_info_texts():
         "[   1.00 s] warning v2: PX4: Failsafe: offboard lost",
         "[   1.00 s] info    v2: at 5 m; hover begins",
     ]
+
+
+class FrozenLink:
+    """A vehicle whose link freezes from ``at_s`` to ``until_s`` (PX4 SIGSTOPped, then SIGCONT)
+    while, as MAVSDK does, the last offboard setpoint keeps reaching its autopilot."""
+
+    def __init__(self, inner, world, at_s, until_s):
+        self.inner, self.world, self.at_s, self.until_s = inner, world, at_s, until_s
+        self.setpoints = []  # (time, setpoint) of every setpoint fleetctl sent
+        self._frozen = None
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    @property
+    def id(self):
+        return self.inner.id
+
+    async def set_velocity_ned(self, *setpoint):
+        self.setpoints.append((self.world.t_s, setpoint))
+        await self.inner.set_velocity_ned(*setpoint)
+
+    def telemetry(self):
+        if self.setpoints and self.inner.telemetry().mode is FlightMode.OFFBOARD:  # MAVSDK's resend
+            vn, ve, vd, yaw = self.setpoints[-1][1]
+            self.world.autopilots[self.inner.index].set_setpoint(self.world.t_s, (vn, ve, vd), yaw)
+        t = self.inner.telemetry()
+        if self.at_s < self.world.t_s < self.until_s:
+            self._frozen = self._frozen or t
+            return self._frozen
+        return t
+
+
+async def test_a_vehicle_back_from_a_frozen_link_in_offboard_is_held_then_landed_with_the_fleet(tmp_path):
+    """Issue 11: after SIGCONT a frozen PX4 flew MAVSDK's resent setpoint on, unsupervised, and
+    fleetctl said "every vehicle landed and disarmed". Now it gets a zero setpoint when released,
+    Hold when its link returns, and lands with the fleet."""
+    frozen = {}
+
+    def freeze(fleet):
+        vehicles = list(fleet.vehicles)
+        vehicles[2] = frozen["v2"] = FrozenLink(vehicles[2], fleet.world, at_s=12.0, until_s=16.0)
+        return vehicles
+
+    mission, fleet, log = make_mission(tmp_path, duration=60.0, vehicles=freeze, held_timeout_s=10.0)
+    result = await mission.run()
+    log.close()
+    assert result.reason == "failsafe: link_lost"
+    released_at = next(e["t"] for e in mission.events if e["text"].startswith("link lost"))
+    after = [sp for t, sp in frozen["v2"].setpoints if t >= released_at - 0.05]
+    assert after and all(sp[:3] == (0.0, 0.0, 0.0) for sp in after)  # what MAVSDK resends is harmless
+    texts = [(e["vehicle"], e["text"]) for e in read_flight_log(tmp_path / "f.jsonl").events]
+    assert ("v2", "link back, in Offboard without fleetctl's setpoints: commanding Hold") in texts
+    assert texts[-1] == (None, "every vehicle landed and disarmed")
+    assert not any(ap.armed for ap in fleet.world.autopilots)
+    assert np.all(fleet.world.pos_ned_m[:, 2] == 0.0)

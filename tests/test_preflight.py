@@ -18,6 +18,7 @@ from typer.testing import CliRunner
 from fleetctl.cli import app
 from fleetctl.config import FleetConfig, SafetyConfig, VehicleConfig, config_from_mapping
 from fleetctl.drivers.mavsdk.connect import MavsdkVehicle
+from fleetctl.preflight.airframe_checks import heading_check, remote_id_check, vibration_check
 from fleetctl.preflight.command import run_preflight_command
 from fleetctl.preflight.fleet_checks import formation_check, link_budget_checks, vehicles_check
 from fleetctl.preflight.runner import (
@@ -45,6 +46,7 @@ from fleetctl.vehicle import (
     StatusText,
     Telemetry,
     VehicleStatus,
+    Vibration,
 )
 from tests.sensors.emulated import closed_port
 
@@ -109,6 +111,9 @@ VEHICLE_CHECKS = (
     "param COM_OBL_RC_ACT",
     "param NAV_DLL_ACT",
     "param COM_RC_IN_MODE",
+    "vibration",
+    "heading",
+    "remote id",
     "laser",
 )
 
@@ -162,22 +167,26 @@ async def test_healthy_fleet_with_serial_sensors_passes_track_and_hands_back_its
     assert f"fleetctl preflight: {len(checks)} pass, 0 warn, 0 fail" in text and "uwb vs gnss" in text
 
 
-async def test_px4_default_offboard_loss_action_warns_on_every_vehicle_and_exits_0(emulator):
-    emu = emulator(4)  # PX4's defaults: COM_OBL_RC_ACT = 0 (Position); lasers via PX4, no UWB
+async def test_px4_default_offboard_loss_action_without_rc_fails_on_every_vehicle(emulator):
+    emu = emulator(4)  # PX4's defaults: COM_OBL_RC_ACT = 0 (Position), no RC; lasers via PX4, no UWB
     checks, links = await preflight(config_of(emulated_fleet_toml(4, emu.base_port)), "hover", keep=True)
-    assert links is not None, problems(checks)
-    await links.close()
-    assert statuses(checks, "fail") == [], problems(checks)
-    assert statuses(checks, "warn") == [(f"v{i}", "param COM_OBL_RC_ACT") for i in range(4)] + [(None, "uwb")], (
-        problems(checks)
-    )
+    assert links is None  # issue 11: PX4 descended blind when fleetctl was killed; --yes must not fly this
+    assert statuses(checks, "fail") == [(f"v{i}", "param COM_OBL_RC_ACT") for i in range(4)], problems(checks)
+    assert statuses(checks, "warn") == [(None, "uwb")], problems(checks)
     for i in range(4):
         detail = by(checks, f"v{i}", "param COM_OBL_RC_ACT").detail
         assert detail.startswith("COM_OBL_RC_ACT = 0 Position, expected 4 Land or 5 Hold")
-        assert "a fleet flown without RC should use 4 Land or 5 Hold" in detail
+        assert "no RC or joystick input seen (SYS_STATUS RC receiver: absent)" in detail
+        assert "PX4 would descend without position control" in detail and "fleetctl params apply" in detail
         assert by(checks, f"v{i}", "laser").detail.startswith("PX4 DISTANCE_SENSOR 0.00 m, fresh")
+        # the emulator's VIBRATION, SYS_STATUS and no Remote ID, through mavsdk
+        assert by(checks, f"v{i}", "vibration").detail.startswith(
+            "accelerometer 0.20 m/s^2, gyro 0.003 rad/s at most; clipping 0/0/0 since boot; warn above 4.905"
+        )
+        assert by(checks, f"v{i}", "heading").detail.startswith("magnetometer healthy (SYS_STATUS), heading ")
+        assert by(checks, f"v{i}", "remote id").detail.startswith("skipped: the vehicle reports no Remote ID")
     assert "formation distances from GNSS only" in by(checks, None, "uwb").detail
-    assert preflight_exit_code(checks) == 0 and checks_json(checks)["ok"] is True
+    assert preflight_exit_code(checks) == 1 and checks_json(checks)["ok"] is False
 
 
 async def test_low_battery_and_wrong_params_fail_naming_the_vehicle_and_the_values(emulator):
@@ -196,7 +205,6 @@ async def test_low_battery_and_wrong_params_fail_naming_the_vehicle_and_the_valu
         ("v2", "param COM_OF_LOSS_T"),
         ("v2", "param COM_OBL_RC_ACT"),
         ("v2", "param NAV_DLL_ACT"),
-        ("v2", "param COM_RC_IN_MODE"),
     ], problems(checks)
     assert by(checks, "v1", "battery").detail == "12%, below the minimum 25% ([safety] min_battery_pct)"
     assert by(checks, "v0", "battery").detail == "100% (minimum 25%)"
@@ -207,7 +215,9 @@ async def test_low_battery_and_wrong_params_fail_naming_the_vehicle_and_the_valu
     assert by(checks, "v2", "param NAV_DLL_ACT").detail.startswith(
         "NAV_DLL_ACT = 2 Return, expected 0 Disabled, 1 Hold or 3 Land"
     )
-    assert by(checks, "v2", "param COM_RC_IN_MODE").detail.startswith("COM_RC_IN_MODE = 1 Joystick only, expected 0 RC")
+    # PX4 SITL's own setting (no RC radio), and a fleet without RC pilots: not a fault in itself
+    assert by(checks, "v2", "param COM_RC_IN_MODE").status == "pass"
+    assert by(checks, "v2", "param COM_RC_IN_MODE").detail.startswith("COM_RC_IN_MODE = 1 Joystick only, expected any")
     assert by(checks, "v1", "param COM_OBL_RC_ACT").status == "pass"
     assert preflight_exit_code(checks) == 1 and checks_json(checks)["ok"] is False
 
@@ -303,7 +313,7 @@ def test_preflight_command_prints_json_and_exits_0_for_a_healthy_emulated_fleet(
 def test_fleetctl_preflight_sim_passes_every_check_on_the_simulated_fleet_and_exits_0():
     table = CliRunner().invoke(app, ["preflight", "--sim"], prog_name="fleetctl", terminal_width=200)
     assert table.exit_code == 0, table.output
-    assert "fleetctl preflight: 49 pass, 0 warn, 0 fail" in table.output
+    assert "fleetctl preflight: 61 pass, 0 warn, 0 fail" in table.output
     result = CliRunner().invoke(app, ["preflight", "--sim", "--mode", "track", "--json"], prog_name="fleetctl")
     assert result.exit_code == 0, result.output
     report = json.loads(result.output)
@@ -467,3 +477,116 @@ def test_exit_code_and_json_shape():
     }
     assert preflight_exit_code([*checks, Check("v1", "link", "fail", "gone")]) == 1
     assert preflight_exit_code([]) == 0
+
+
+# --- PX4's real failsafe behaviour, and the airframe checks (issue 11) ---------------------------
+
+NO_RC = (0x2F, 0x2F, 0x2F)  # SYS_STATUS: gyro, accel, mag, baro, GPS present, enabled, healthy; no RC receiver
+WITH_RC = tuple(bits | 0x10000 for bits in NO_RC)  # a live RC receiver or MAVLink joystick
+STOCK_SITL = {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 0, "NAV_DLL_ACT": 0, "COM_RC_IN_MODE": 1}
+
+
+def test_offboard_loss_to_a_pilot_mode_fails_without_a_pilot_on_the_sticks():
+    pf = PreflightConfig()
+
+    def rc_act(value: int, sensors=NO_RC, rc_mode: int = 1, profile=pf) -> Check:  # noqa: ANN001
+        params = STOCK_SITL | {"COM_OBL_RC_ACT": value, "COM_RC_IN_MODE": rc_mode}
+        (check,) = [c for c in param_checks(snapshot(params=params, sensors=sensors), profile) if "OBL" in c.name]
+        return check
+
+    for value, mode in ((0, "Position"), (1, "Altitude"), (2, "Stabilized")):
+        check = rc_act(value)  # stock PX4 SITL: COM_RC_IN_MODE 1, no RC
+        assert check.status == "fail", check
+        assert f"PX4 switches to {mode} mode, which needs a pilot on the sticks" in check.detail
+        assert "COM_RC_IN_MODE = 1: an RC radio is ignored, and no RC or joystick input seen" in check.detail
+    assert "SYS_STATUS RC receiver: not reported" in rc_act(0, sensors=None, rc_mode=3).detail
+    assert rc_act(0, sensors=WITH_RC, rc_mode=4).detail.count("COM_RC_IN_MODE = 4: PX4 ignores every stick input")
+    assert rc_act(0, sensors=WITH_RC, rc_mode=4).status == "fail"
+    # even where the profile lists it: without a pilot, Position mode is a blind descent
+    assert rc_act(0, profile=replace(pf, com_obl_rc_act=(0, 4))).status == "fail"
+    with_pilot = rc_act(0, sensors=WITH_RC, rc_mode=3)
+    assert with_pilot.status == "warn" and "every vehicle needs its pilot on the sticks at once" in with_pilot.detail
+    listed = rc_act(0, sensors=WITH_RC, rc_mode=3, profile=replace(pf, com_obl_rc_act=(0, 4)))
+    assert listed.status == "pass" and listed.detail.endswith("stick input is live (SYS_STATUS: RC receiver healthy)")
+    assert rc_act(4).status == "pass" and rc_act(5).status == "pass" and rc_act(3).status == "fail"
+
+
+def test_com_rc_in_mode_1_passes_the_default_profile_and_an_empty_list_is_unchecked():
+    pf = PreflightConfig()
+    assert 1 in pf.com_rc_in_mode
+    checks = {c.name: c for c in param_checks(snapshot(params=STOCK_SITL | {"COM_OBL_RC_ACT": 4}), pf)}
+    assert [c.status for c in checks.values()] == ["pass"] * 4
+    assert checks["param COM_RC_IN_MODE"].detail == (
+        "COM_RC_IN_MODE = 1 Joystick only, expected any of 0-4 ([preflight] com_rc_in_mode)"
+    )
+    strict = param_checks(snapshot(params=STOCK_SITL | {"COM_OBL_RC_ACT": 4}), replace(pf, com_rc_in_mode=(0, 3)))
+    assert strict[3].status == "fail" and strict[3].detail.startswith("COM_RC_IN_MODE = 1 Joystick only, expected 0")
+
+
+def shaking(*levels_and_clips: tuple[float, tuple[int, int, int]]) -> VehicleSnapshot:
+    heard = tuple(Vibration(0.0, 0.01, level, clips) for level, clips in levels_and_clips)
+    return replace(snapshot(sensors=NO_RC), vibrations=heard)
+
+
+def test_vibration_thresholds_are_flight_reviews_and_clipping_on_the_ground_fails():
+    pf = PreflightConfig()
+    assert (pf.vibration_warn_m_s2, pf.vibration_max_m_s2) == (4.905, 9.81)  # 0.5 g, 1 g
+    quiet = vibration_check(shaking((0.3, (0, 0, 0)), (0.4, (0, 0, 0))), pf)
+    assert quiet.status == "pass" and quiet.detail.startswith(
+        "accelerometer 0.40 m/s^2, gyro 0.010 rad/s at most; clipping 0/0/0 since boot; warn above 4.905, "
+        "fail above 9.81"
+    )
+    assert vibration_check(shaking((6.0, (0, 0, 0))), pf).status == "warn"
+    assert vibration_check(shaking((0.3, (0, 0, 0)), (12.0, (0, 0, 0))), pf).status == "fail"
+    rising = vibration_check(shaking((0.3, (2, 0, 0)), (0.3, (5, 0, 1))), pf)
+    assert rising.status == "fail"
+    assert "clipped while listening (accelerometer 0 3 times, accelerometer 2 1 times)" in rising.detail
+    before = vibration_check(shaking((0.3, (7, 0, 0)), (0.3, (7, 0, 0))), pf)
+    assert before.status == "warn"
+    assert "clipped since boot (a hard landing, a knock?), not while listening" in before.detail
+    silent = vibration_check(snapshot(), pf)
+    assert silent.status == "warn" and silent.detail.startswith("no VIBRATION message heard while listening")
+    latest = snapshot(vibration=Vibration(0.0, 0.01, 0.2, (0, 0, 0)))  # a status alone, nothing collected
+    assert vibration_check(latest, pf).status == "pass"
+
+
+def test_heading_needs_a_healthy_magnetometer_and_a_heading():
+    assert heading_check(snapshot(sensors=NO_RC)).detail == "magnetometer healthy (SYS_STATUS), heading 10.0 deg"
+    sick = heading_check(snapshot(sensors=(0x2F, 0x2F, 0x2F & ~0x4)))
+    assert (sick.status, sick.detail) == ("fail", "magnetometer unhealthy (SYS_STATUS)")
+    absent = heading_check(snapshot(sensors=(0x2B, 0x2B, 0x2B)))
+    assert absent.status == "warn" and "no healthy magnetometer (SYS_STATUS: absent)" in absent.detail
+    assert heading_check(snapshot()).status == "warn"  # no SYS_STATUS at all
+    nan_heading = replace(snapshot().telemetry, heading_deg=math.nan)
+    assert heading_check(snapshot(sensors=NO_RC, telemetry=nan_heading)).status == "fail"
+    texts = (StatusText(Severity.CRITICAL, "Preflight Fail: heading estimate not stable", 99.0),)
+    said = heading_check(snapshot(sensors=NO_RC, warnings=texts))
+    assert said.status == "warn" and said.detail.endswith("PX4 says: Preflight Fail: heading estimate not stable")
+
+
+def test_remote_id_fails_only_where_the_vehicle_requires_it():
+    def rid(odid, remote_id=None, armable: bool = True, texts=()):  # noqa: ANN001, ANN202
+        health = replace(snapshot().status.health, armable=armable)
+        params = {} if odid is None else {"COM_ARM_ODID": odid}
+        return remote_id_check(snapshot(params=params, remote_id=remote_id, health=health, warnings=texts))
+
+    broken = (1, "Operator ID not set")
+    assert rid(2, broken).status == "fail"
+    assert rid(2, broken).detail == (
+        "COM_ARM_ODID = 2 Required: PX4 requires a working Remote ID; "
+        "the Remote ID transmitter reports not ready to arm (Operator ID not set)"
+    )
+    assert rid(2, armable=False).detail.endswith("no transmitter heard and not armable")
+    missing = (StatusText(Severity.CRITICAL, "Preflight Fail: Open Drone ID system missing", 99.0),)
+    assert rid(4, texts=missing).status == "fail"
+    assert "PX4 says: Preflight Fail: Open Drone ID system missing" in rid(4, texts=missing).detail
+    assert rid(2).status == "pass" and "PX4's pre-arm checks (its Remote ID check among them) pass" in rid(2).detail
+    assert rid(2, (0, "")).detail == "the Remote ID transmitter reports ready to arm; COM_ARM_ODID = 2 Required"
+    assert rid(0, broken).status == "warn"
+    assert rid(0, broken).detail.endswith("(COM_ARM_ODID = 0 Disabled: not required)")
+    assert rid(1).status == "warn"
+    assert rid(0).detail == (
+        "skipped: the vehicle reports no Remote ID and does not require one (COM_ARM_ODID = 0 Disabled)"
+    )
+    unread = rid("get parameter COM_ARM_ODID: TIMEOUT")
+    assert unread.status == "pass" and "COM_ARM_ODID unreadable: get parameter COM_ARM_ODID: TIMEOUT" in unread.detail

@@ -2,6 +2,7 @@
 --config` in another, through mavsdk, MAVLink over UDP, pyserial and the sensor decoders."""
 
 import json
+import re
 import signal
 import socket
 import subprocess
@@ -30,6 +31,10 @@ def emulated_fleet(tmp_path):
     while not fleet_file.exists() and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.1)
     assert fleet_file.exists(), proc.stderr.read() if proc.poll() is not None else "emulator did not start"
+    # the emulator boots with stock PX4's failsafe params, which preflight refuses: a user's first step
+    applied = subprocess.run([sys.executable, "-m", "fleetctl", "params", "apply", "-c", str(fleet_file), "--yes"],
+                             capture_output=True, text=True, timeout=120)
+    assert applied.returncode == 0, applied.stdout + applied.stderr
     yield fleet_file, proc
     proc.send_signal(signal.SIGINT)
     try:
@@ -48,6 +53,10 @@ def test_track_an_emulated_fleet_through_the_real_drivers(emulated_fleet, tmp_pa
     )
     assert out.returncode == 0, out.stderr
     assert "Discovered component" not in out.stderr  # mavsdk's chatter goes to logging, not the screen
+    assert "connecting to 4 vehicles ..." in out.stderr
+    # the counts are said once, of every check: not "46 pass" and then a table titled "0 pass"
+    counts = re.findall(r"(\d+) pass, (\d+) warn, (\d+) fail", out.stderr)
+    assert len(counts) <= 1 and all(int(p) > 0 for p, _, _ in counts)
     records = [json.loads(line) for line in log.read_text().splitlines()]
     header = records[0]
     assert header["backend"] == "mavsdk" and header["vehicles"] == ["v0", "v1", "v2", "v3"]
@@ -87,7 +96,7 @@ def test_preflight_from_the_command_line(emulated_fleet, tmp_path):
     assert report["ok"] is True
     rc_act = [c for c in report["checks"] if c["name"] == "param COM_OBL_RC_ACT"]
     assert [c["vehicle"] for c in rc_act] == ["v0", "v1", "v2", "v3"]
-    assert all(c["status"] == "warn" and "4 Land or 5 Hold" in c["detail"] for c in rc_act)
+    assert all(c["status"] == "pass" for c in rc_act)  # params apply set it (the fixture)
 
     ghost = tmp_path / "with-ghost.toml"
     port = free_base_port(1)

@@ -9,6 +9,7 @@ import struct
 import numpy as np
 import pytest
 
+from fleetctl.analysis.flight_report import analyze
 from fleetctl.analysis.flightcsv import CSV_COLUMNS
 from fleetctl.analysis.report import run_report
 from fleetctl.estimation.localization import LocalizerParams, LocalizerState, estimate_target
@@ -17,7 +18,7 @@ from fleetctl.geo import LocalFrame
 
 CIRCLE = ("track", "--scenario", "circle", "--duration", "60")  # as in test_flights.py: flown once
 HOVER = ("hover", "--start", "far", "--duration", "60")
-FIGURES = ("trajectories", "pair_distances", "tracking_error", "heading_error", "localization")
+FIGURES = ("trajectories", "pair_distances", "pair_errors", "tracking_error", "heading_error", "localization")
 NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
 
 
@@ -70,7 +71,7 @@ def test_the_report_writes_every_figure_kind(circle_report):
         path = out / f"{name}.png"
         assert path.stat().st_size > 20_000, name  # a drawn figure, not an empty canvas
         width, height = png_size(path)
-        assert width == 880 and height >= 495  # 8 in at 110 dpi
+        assert width == 1400 and height >= 480  # 7 in at the default 200 dpi
         assert f"figure: {path}" in output
 
 
@@ -277,6 +278,331 @@ def test_a_hover_flight_has_no_tracking_rows_and_no_body_figures(fly, tmp_path, 
     assert run_report(log.path, tmp_path, csv=False) == 0
     output = capsys.readouterr().out
     assert "tracking error" not in output and "localization" not in output
-    assert sorted(p.name for p in tmp_path.glob("*.png")) == ["pair_distances.png", "trajectories.png"]
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == [
+        "pair_distances.png", "pair_errors.png", "trajectories.png"]
     exp = numbers(value_cell(output, "equilibrium side / diagonal (eq. 4.10)"))
     assert exp == [10.314, 14.586]
+
+
+# --- finding 5: report reads what it can ------------------------------------------------------
+
+
+def interrupted_track_log(path, mission_s=5.8):
+    """A track flight (simulator, lockstep) interrupted once ``mission_s`` into the mission, as one
+    Ctrl-C does: every vehicle held, until the fleet-wide hold's timeout (10 s here) lands them."""
+    import asyncio
+    from dataclasses import replace
+
+    from fleetctl.config import default_config
+    from fleetctl.control.step import Goal
+    from fleetctl.drivers.sim import build_sim_fleet
+    from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission
+    from fleetctl.flightlog import FlightLogWriter
+
+    config = default_config()
+    config = replace(config, safety=replace(config.safety, held_timeout_s=10.0))
+    fleet = build_sim_fleet(config, "line", "square", seed=1)
+    origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
+    handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", origin=origin, truth=fleet.truth)
+    box = {}
+
+    def on_tick(record):
+        if record["phase"] == "mission":
+            box.setdefault("t0", record["t"])
+            if record["t"] - box["t0"] >= mission_s and box["m"].interrupts == 0:
+                box["m"].interrupt()
+
+    with FlightLogWriter(path) as log:
+        header = {"sim": {"scenario": "line", "start": "square", "seed": 1, "realtime": False}}
+        box["m"] = Mission(handle, config, FlightPlan(Goal("track"), 60.0, header=header), log, on_tick=on_tick)
+        asyncio.run(box["m"].run())
+    return read_flight_log(path)
+
+
+def test_an_interrupted_flight_has_its_localization_error_and_says_its_windows_are_short(tmp_path, capsys):
+    """Finding 5: "no truth in the log: error unknown" after an interrupted flight, although every tick
+    carries truth and an estimate: the 20 s settling window was longer than the 5.8 s mission. And
+    "last 10 s" metrics for a 5.8 s mission, without a caveat."""
+    log = interrupted_track_log(tmp_path / "interrupted.jsonl")
+    assert any(t["phase"] == "held" for t in log.ticks)
+    assert all(t["truth"]["target"] and t["target_estimate"] for t in log.ticks if t["phase"] == "mission")
+    assert run_report(log.path, tmp_path / "out", csv=False) == 0
+    output = capsys.readouterr().out
+    assert "no truth" not in output and "error unknown" not in output
+    assert value_cell(output, "target estimate") == "logged"
+    ticks, mission, t, truth, body = raw(log)
+    frame = LocalFrame(log.header["origin"]["lat"], log.header["origin"]["lon"])
+    est = np.array([frame.to_ned(x["target_estimate"]["lat"], x["target_estimate"]["lon"])[:2] for x in ticks])
+    err = np.hypot(*(est[mission] - body[mission, :2]).T)
+    mission_s = t[mission][-1] - t[mission][0]
+    assert mission_s == pytest.approx(5.8, abs=0.06)
+    name = f"localization error, whole mission ({mission_s:.1f} s < 20 s)"
+    assert numbers(value_cell(output, name)) == pytest.approx([err.mean(), 95, np.percentile(err, 95), err.max()],
+                                                             abs=6e-4)
+    short = f"whole mission, {mission_s:.1f} s < 10 s"
+    for metric in ("pair distance error", "altitude error vs 5 m", "tracking error", "heading error"):
+        value_cell(output, f"{metric}, {short}")
+    assert "last 10 s" not in output
+    assert value_cell(output, "tracking error, max after 15 s") == f"- (the mission lasted {mission_s:.1f} s)"
+    assert f"phases: climb 3.5 s, mission {mission_s:.1f} s, held 10.0 s" in output  # then it lands
+
+
+def test_a_corrupt_line_in_the_middle_is_skipped_and_counted(fly, tmp_path, capsys):
+    """Finding 5: one corrupt line made the whole log unreadable (exit 2)."""
+    log = fly(*CIRCLE)
+    lines = log.path.read_text().splitlines()
+    lines[400] = lines[400][:37] + "\x00\x00" + lines[400][60:]  # a torn write
+    lines[700] = '{"type": "tick", "t": 17.3, "vehicles": "garbled", "loop": {}}'
+    lines[900] = "[1, 2, 3]"
+    path = tmp_path / "corrupt.jsonl"
+    path.write_text("\n".join(lines) + "\n")
+    back = read_flight_log(path)
+    assert [n for n, _ in back.skipped] == [401, 701, 901]
+    assert len(back.ticks) + len(back.events) == len(log.ticks) + len(log.events) - 3
+    assert run_report(path, tmp_path / "out", csv=False) == 0
+    output = capsys.readouterr().out
+    assert "3 corrupt lines skipped: 401 (not JSON), 701 (a tick whose vehicles are not a list of objects), " \
+           "901 (not a tick or an event: type None)" in output
+    assert value_cell(output, "mission time").startswith("60.0 s")
+
+
+def test_a_log_cut_during_the_climb_is_reported_as_cut_not_as_a_climb_that_failed(fly, tmp_path, capsys):
+    """Finding 5: a log cut during the climb said the flight "never reached h_des"."""
+    log = fly(*CIRCLE)
+    lines = log.path.read_text().splitlines()
+    path = tmp_path / "climb.jsonl"
+    path.write_text("\n".join(lines[:41]) + "\n" + lines[41][:30])
+    assert run_report(path, tmp_path / "out", csv=False) == 0
+    output = " ".join(capsys.readouterr().out.split())
+    assert "never reached" not in output
+    last = read_flight_log(path).ticks[-1]
+    assert last["phase"] == "climb"
+    assert (f"log truncated: its last line is incomplete (the flight was cut short, or is still being written); "
+            f"read up to its last complete line, t = {last['t']:.2f} s, in the climb phase") in output
+    assert f"the log ends at t = {last['t']:.2f} s, in the climb phase" in output
+
+
+@pytest.mark.parametrize("partial", [0, 25])
+def test_a_log_cut_in_the_mission_is_reported_with_exit_code_0(fly, tmp_path, capsys, partial):
+    log = fly(*CIRCLE)
+    lines = log.path.read_text().splitlines()
+    path = tmp_path / "cut.jsonl"
+    path.write_text("\n".join(lines[:500]) + "\n" + lines[500][:partial])
+    assert run_report(path, tmp_path / "out", csv=False) == 0
+    output = capsys.readouterr().out
+    assert ("log truncated" in output) == bool(partial)
+    assert "in the mission phase" in output and value_cell(output, "mission time")
+
+
+# --- finding 6: goto results ----------------------------------------------------------------
+
+GOTO = ("goto", "45.0632", "7.6625")
+
+
+def goto_truth(log):
+    """Time to arrive, final distance and path length of the centre, from the raw log (truth)."""
+    ticks, mission, t, truth, _ = raw_vehicles(log)
+    frame = LocalFrame(log.header["origin"]["lat"], log.header["origin"]["lon"])
+    goal = frame.to_ned(log.header["goal"]["lat"], log.header["goal"]["lon"])[:2]
+    centre = truth[mission, :, :2].mean(axis=1)
+    dist = np.hypot(*(centre - goal).T)
+    tm = t[mission] - t[mission][0]
+    return first_arrival(tm, dist <= 1.0), dist[-1], np.hypot(*np.diff(centre, axis=0).T).sum(), dist[0]
+
+
+def first_arrival(tm, inside, hold_s=3.0):
+    """The start of the first run of ticks inside the arrival radius that lasts ``hold_s``."""
+    for k in np.flatnonzero(inside):
+        outside = np.flatnonzero(~inside[k:])
+        last = k + (outside[0] - 1 if len(outside) else len(inside) - k - 1)
+        if tm[last] - tm[k] >= hold_s - 1e-3:
+            return tm[k]
+    return math.nan
+
+
+def raw_vehicles(log):
+    ticks = log.ticks
+    mission = np.array([x["phase"] == "mission" for x in ticks])
+    t = np.array([x["t"] for x in ticks])
+    truth = np.array([[[v["n"], v["e"], v["d"]] for v in x["truth"]["vehicles"]] for x in ticks])
+    return ticks, mission, t, truth, None
+
+
+def test_goto_reports_its_arrival_final_distance_and_path(fly, tmp_path, capsys):
+    """Finding 6: no time to arrive, no final distance, and "goto on sim, scenario hover"."""
+    log = fly(*GOTO)
+    arrive, final, path_m, straight = goto_truth(log)
+    assert run_report(log.path, tmp_path, csv=False) == 0
+    output = capsys.readouterr().out
+    assert output.splitlines()[0].startswith(f"{log.path}: goto to 45.0632000, 7.6625000 on sim, start square, seed 1;")
+    assert "scenario" not in output.splitlines()[0]
+    assert numbers(value_cell(output, "time to arrive"))[0] == pytest.approx(arrive, abs=0.06)
+    assert numbers(value_cell(output, "final distance to the goal"))[0] == pytest.approx(final, abs=6e-4)
+    assert numbers(value_cell(output, "path length of the centre")) == pytest.approx([path_m, straight], abs=0.06)
+    assert final <= 1.0 and path_m >= straight - 1.0
+
+
+def test_the_goto_summary_after_the_flight_has_its_result(tmp_path):
+    from typer.testing import CliRunner
+
+    from fleetctl.cli import app
+
+    path = tmp_path / "goto.jsonl"
+    result = CliRunner().invoke(app, [*GOTO, "--sim", "--log", str(path)])
+    assert result.exit_code == 0, result.output
+    arrive, final, path_m, _ = goto_truth(read_flight_log(path))
+    assert numbers(value_cell(result.output, "time to arrive"))[0] == pytest.approx(arrive, abs=0.06)
+    assert numbers(value_cell(result.output, "final distance to the goal"))[0] == pytest.approx(final, abs=6e-4)
+    assert numbers(value_cell(result.output, "path length of the centre"))[0] == pytest.approx(path_m, abs=0.06)
+
+
+def test_the_goto_trajectory_figure_marks_the_goal(fly):
+    from fleetctl.analysis.figures import build_figures
+
+    log = fly(*GOTO)
+    report = analyze(log)
+    ax = build_figures(report)["trajectories"].axes[0]
+    goal = next(line for line in ax.get_lines() if line.get_label() == "goal")
+    frame = LocalFrame(log.header["origin"]["lat"], log.header["origin"]["lon"])
+    north, east, _ = frame.to_ned(log.header["goal"]["lat"], log.header["goal"]["lon"])
+    assert goal.get_marker() == "*"
+    assert (goal.get_xdata()[0], goal.get_ydata()[0]) == pytest.approx((east, north), abs=1e-6)
+    assert "centre" in legend_labels(ax)
+
+
+def legend_labels(ax):
+    legend = ax.get_legend()
+    return [t.get_text() for t in legend.get_texts()] if legend else []
+
+
+# --- finding 8: figures a researcher can put in a paper ---------------------------------------
+
+UNITS = {  # figure: (x label, y labels, panel by panel)
+    "trajectories": ("east [m]", ["north [m]"]),
+    "pair_distances": ("mission time [s]", ["side [m]", "diagonal [m]"]),
+    "pair_errors": ("mission time [s]", ["d - d_eq [m]", "last 10 s [m]"]),
+    "tracking_error": ("mission time [s]", ["tracking error [m]"]),
+    "heading_error": ("mission time [s]", ["heading error [deg]"]),
+    "localization": ("mission time [s]", ["north [m]", "localization error [m]"]),
+}
+LEGENDS = {
+    "trajectories": ["v0", "v1", "v2", "v3", "body (estimate)", "body (truth)", "start", "end"],
+    "pair_distances": ["v0-v1", "v0-v3", "v1-v2", "v2-v3", "equilibrium 10.314 m"],
+    "pair_errors": ["v0-v1", "v0-v2", "v0-v3", "v1-v2", "v1-v3", "v2-v3"],
+    "tracking_error": ["|swarm centre - true body|"],
+    "heading_error": ["v0", "v1", "v2", "v3"],
+    "localization": ["estimate (logged)", "truth"],
+}
+
+
+@pytest.fixture(scope="module")
+def circle_figures(circle_report):
+    from fleetctl.analysis.figures import build_figures
+
+    log = circle_report[0]
+    report = analyze(log)
+    return log, report, build_figures(report), build_figures(report, whole_flight=True)
+
+
+def test_each_figure_kind_shows_its_units_its_legend_and_the_mission(circle_figures):
+    log, report, figures, _ = circle_figures
+    assert list(figures) == list(FIGURES)
+    mission_s = report.mission.t_s[-1] - report.mission.t_s[0]
+    for name, fig in figures.items():
+        xlabel, ylabels = UNITS[name]
+        axes = fig.axes
+        assert axes[-1].get_xlabel() == xlabel or axes[0].get_xlabel() == xlabel, name
+        assert [ax.get_ylabel() for ax in axes] == ylabels, name
+        assert legend_labels(axes[0]) == LEGENDS[name], name
+        title = axes[0].get_title()
+        assert title and len(title) <= 45 and "(" not in title and "circle" not in title, title  # short
+        for ax in axes:
+            legend = ax.get_legend()
+            if legend is not None:  # outside the axes: it covers no curve
+                box = legend.get_window_extent(fig.canvas.get_renderer())
+                assert box.x0 >= ax.get_window_extent(fig.canvas.get_renderer()).x1, name
+        if xlabel == "mission time [s]":  # climb and landing cut; pair_errors' second panel: the last 10 s
+            timed = axes[1] if name == "localization" else axes[0]
+            assert timed.get_xlim() == pytest.approx((0.0, mission_s)), name
+    diagonals = figures["pair_distances"].axes[1]
+    assert legend_labels(diagonals) == ["v0-v2", "v1-v3", "equilibrium 14.586 m"]
+
+
+def test_whole_flight_figures_shade_and_name_the_other_phases(circle_figures):
+    log, report, _, whole = circle_figures
+    ax = whole["tracking_error"].axes[0]
+    assert ax.get_xlabel() == "flight time [s]"
+    assert ax.get_xlim() == pytest.approx((log.ticks[0]["t"], log.ticks[-1]["t"]))
+    assert {t.get_text() for t in ax.texts} == {"climb", "landing"}
+    mission = report.mission.t_s
+    shaded = sorted((p.get_x(), p.get_x() + p.get_width()) for p in ax.patches)
+    assert shaded[0][1] == pytest.approx(log.ticks[int(np.argmax(report.in_mission)) - 1]["t"])
+    assert shaded[1][0] == pytest.approx(mission[-1] + 0.05, abs=1e-6)
+
+
+def test_truth_estimate_and_each_vehicle_have_their_own_colour_and_line_style(circle_figures):
+    _, _, figures, _ = circle_figures
+    lines = {line.get_label(): line for line in figures["trajectories"].axes[0].get_lines()}
+    truth, estimate = lines["body (truth)"], lines["body (estimate)"]
+    assert truth.get_color() == "black" and truth.get_linestyle() == "-"
+    assert estimate.get_linestyle() == "--" and truth.get_zorder() > estimate.get_zorder()  # truth drawn on top
+    vehicles = [lines[v] for v in ("v0", "v1", "v2", "v3")]
+    styles = {(line.get_color(), line.get_linestyle()) for line in vehicles}
+    assert len({c for c, _ in styles}) == 4 and len({s for _, s in styles}) == 4
+    assert estimate.get_color() not in {c for c, _ in styles} | {truth.get_color()}
+
+
+def test_the_pair_error_figure_is_distance_minus_equilibrium_on_a_centimetre_scale(circle_figures):
+    log, report, figures, _ = circle_figures
+    ticks, mission, t, truth, _ = raw(log)
+    fig = figures["pair_errors"]
+    line = next(x for x in fig.axes[0].get_lines() if x.get_label() == "v0-v2")  # a diagonal
+    d = np.hypot(*(truth[mission, 0, :2] - truth[mission, 2, :2]).T)
+    np.testing.assert_allclose(line.get_ydata(), d - 14.586, atol=5e-4)
+    steady = fig.axes[1]
+    low, high = steady.get_ylim()
+    assert high - low < 0.1 and steady.get_xlim()[0] == pytest.approx(t[mission][-1] - t[mission][0] - 10.0,
+                                                                       abs=0.06)
+
+
+def test_headings_are_unwrapped():
+    from fleetctl.analysis.figures_time import unwrap_deg
+
+    err = np.array([[170.0], [179.0], [-179.0], [-170.0], [np.nan], [-175.0], [178.0]])
+    out = unwrap_deg(err)[:, 0]
+    np.testing.assert_allclose(out[:4], [170.0, 179.0, 181.0, 190.0])
+    assert np.isnan(out[4]) and abs(out[6] - out[5]) == pytest.approx(7.0)
+
+
+def test_no_plotted_heading_jumps_by_a_turn(circle_figures):
+    _, _, figures, _ = circle_figures
+    for line in figures["heading_error"].axes[0].get_lines()[:4]:
+        y = np.asarray(line.get_ydata(), float)
+        steps = np.abs(np.diff(y))
+        assert np.nanmax(steps) < 90.0, line.get_label()
+
+
+@pytest.mark.parametrize(("fmt", "magic"), [("pdf", b"%PDF"), ("svg", b"<?xml")])
+def test_figures_as_pdf_and_svg_carry_the_runs_details_in_their_metadata(circle_report, tmp_path, fmt, magic):
+    log = circle_report[0]
+    assert run_report(log.path, tmp_path, csv=False, fmt=fmt) == 0
+    written = sorted(p.stem for p in tmp_path.glob(f"*.{fmt}"))
+    assert written == sorted(FIGURES) and not list(tmp_path.glob("*.png"))
+    data = (tmp_path / f"trajectories.{fmt}").read_bytes()
+    assert data.startswith(magic)
+    if fmt == "svg":
+        text = data.decode()
+        assert "<title>Trajectories</title>" in text
+        assert f"fleetctl report of {log.path.name}: track on sim, body circle, start square, seed 1" in text
+
+
+def test_png_resolution_follows_dpi_and_the_caption_is_in_the_metadata(circle_report, tmp_path):
+    from PIL import Image
+
+    log = circle_report[0]
+    assert run_report(log.path, tmp_path, csv=False, dpi=300) == 0
+    width, _ = png_size(tmp_path / "tracking_error.png")
+    assert width == 2100  # 7 in at 300 dpi
+    info = Image.open(tmp_path / "tracking_error.png").info
+    assert info["Title"] == "Tracking error, horizontal"
+    assert info["Description"].startswith(f"fleetctl report of {log.path.name}: track on sim, body circle")

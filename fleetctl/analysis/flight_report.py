@@ -20,7 +20,10 @@ from fleetctl.analysis.metrics import FlightSummary, summarize
 from fleetctl.analysis.target_estimates import TargetTrack, target_track
 from fleetctl.flightlog import FlightLog
 
-__all__ = ["LOCALIZATION_SETTLE_S", "SETTLE_S", "WINDOW_S", "FlightReport", "PairRow", "analyze", "vehicle_ids"]
+__all__ = [
+    "LOCALIZATION_SETTLE_S", "SETTLE_S", "WINDOW_S", "FlightReport", "PairRow",
+    "analyze", "describe_flight", "vehicle_ids",
+]
 
 WINDOW_S = 10.0  # "steady": the last this many seconds of the mission
 SETTLE_S = 15.0  # tracking error maximum: after this much of the mission
@@ -62,6 +65,18 @@ def vehicle_ids(log: FlightLog) -> list[str]:
     if isinstance(ids, list) and ids:
         return [str(i) for i in ids]
     return [str(v.get("id", k)) for k, v in enumerate(log.ticks[0]["vehicles"])] if log.ticks else []
+
+
+def describe_flight(log: FlightLog) -> str:
+    """One line: the mission (a goto's goal), the backend, the simulator's case, when, how many ticks."""
+    h = log.header
+    goal, sim = h.get("goal") or {}, h.get("sim") or {}
+    what = f"{h.get('mode')}" + (f" to {goal['lat']:.7f}, {goal['lon']:.7f}" if "lat" in goal else "")
+    what += f" on {h.get('backend')}"
+    if sim:  # scenario "hover": the body stands still, or there is none to track
+        body = f", body {sim.get('scenario')}" if sim.get("scenario") not in (None, "hover") else ""
+        what += f"{body}, start {sim.get('start')}, seed {sim.get('seed')}"
+    return f"{what}; started {h.get('started')}; {len(log.ticks)} ticks"
 
 
 def _roles(expected: NDArray[np.float64]) -> list[str]:

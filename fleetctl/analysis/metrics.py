@@ -2,8 +2,10 @@
 
 Positions come from the simulator's ``truth`` when the log has it, else from the vehicles' GNSS
 fixes in the local frame of the log's origin (:mod:`fleetctl.analysis.arrays`). "Steady state" is
-the last ``window_s`` seconds of the mission phase. The end-of-flight summary, ``fleetctl report``
-and the tests use these; :mod:`fleetctl.analysis.summary` renders them.
+the last ``window_s`` seconds of the mission phase. A mission shorter than a window is measured over
+all of it, and the summary says so (``steady_s``, ``settled``, ``localization_settled``): a 5.8 s
+mission has no "last 10 s". The end-of-flight summary, ``fleetctl report`` and the tests use
+these; :mod:`fleetctl.analysis.summary` renders them.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.analysis.arrays import flight_arrays, pair_distances_m
+from fleetctl.analysis.goto_result import GotoResult, goto_result
 from fleetctl.analysis.target_estimates import localization_error_m, target_track
 from fleetctl.control.swarm import equilibrium_polygon_distances
 from fleetctl.control.yaw import desired_heading_deg, wrap_deg
@@ -52,6 +55,19 @@ class FlightSummary:
     localization_error_p95_m: float = math.nan
     localization_error_max_m: float = math.nan
     localization_within_05_pct: float = math.nan  # ticks with an estimate within 0.5 m of the truth, %
+    # the windows asked for and what the mission allowed
+    window_s: float = 10.0  # steady state asked: the last this many seconds
+    steady_s: float = 10.0  # ... measured over this long (the whole mission, when shorter)
+    settle_s: float = 15.0  # the tracking error's maximum is taken after this much of the mission
+    localization_settle_s: float = 20.0  # the localization error after this much (else the whole mission)
+    localization_settled: bool = True  # False: the mission was shorter, its error is over all of it
+    has_body_truth: bool = False  # the simulator's truth of the reference body is in the log
+    goto: GotoResult | None = None  # goto flights: time to arrive, final distance, path length
+
+    @property
+    def settled(self) -> bool:
+        """The mission lasted longer than ``settle_s``: there is a "max after settling"."""
+        return self.mission_s >= self.settle_s
 
 
 def missed_ticks(log: FlightLog) -> int:
@@ -102,11 +118,13 @@ def summarize(
     loc: dict[str, Any] = {}
     target = target_track(log, offline=offline_localization) if arr.target_ned_m is not None else None
     late = t - t[0] >= localization_settle_s
-    if target is not None and late.any():
+    if not late.any():  # a mission shorter than the settling time: over all of it, and said so
+        late, loc["localization_settled"] = np.ones(len(t), bool), False
+    if target is not None:
         loc_err = localization_error_m(arr, target)[late]
         seen = loc_err[np.isfinite(loc_err)]
         if seen.size:
-            loc = {
+            loc |= {
                 "localization_source": target.source,
                 "localization_error_mean_m": float(seen.mean()),
                 "localization_error_p95_m": float(np.percentile(seen, 95)),
@@ -144,5 +162,11 @@ def summarize(
         altitude_error_mean_m=float(np.abs(height[steady] - sw["h_des"]).mean()),
         heading_error_max_deg=heading_max,
         missed_ticks=missed_ticks(log),
+        window_s=window_s,
+        steady_s=float(min(window_s, t[-1] - t[0])),
+        settle_s=settle_s,
+        localization_settle_s=localization_settle_s,
+        has_body_truth=arr.target_ned_m is not None,
+        goto=goto_result(log, arr),
         **loc,
     )

@@ -6,21 +6,31 @@ now from the log's GNSS, lasers and UWB ranges with :mod:`fleetctl.estimation.lo
 mission loop would have, and the table says so.
 
 A log cut short (its last line incomplete) is read to its last complete line and the report says
-so; a file that is not a flight log raises :class:`fleetctl.flightlog.FlightLogError`.
+so, and where it ends (which phase, when); lines in the middle that are not records are skipped and
+counted. A window longer than the mission is said to be the whole mission. A file that is not a
+flight log raises :class:`fleetctl.flightlog.FlightLogError`.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from fleetctl.analysis.flight_report import LOCALIZATION_SETTLE_S, SETTLE_S, WINDOW_S, FlightReport, analyze
-from fleetctl.analysis.summary import events_table, metric_table
-from fleetctl.flightlog import FlightLogError, read_flight_log
+from fleetctl.analysis.flight_report import (
+    LOCALIZATION_SETTLE_S,
+    SETTLE_S,
+    WINDOW_S,
+    FlightReport,
+    analyze,
+    describe_flight,
+)
+from fleetctl.analysis.summary import events_table, goto_rows, metric_table, steady_window
+from fleetctl.flightlog import FlightLog, FlightLogError, read_flight_log
 
 __all__ = ["default_out_dir", "metric_rows", "run_report"]
 
@@ -37,10 +47,11 @@ def metric_rows(report: FlightReport) -> list[tuple[str, str]]:
     exp = s.expected_distances_m
     n = report.mission.pos_ned_m.shape[1]
     t0 = float(report.mission.t_s[0])
-    w = f"last {WINDOW_S:g} s"
+    w = steady_window(s, f"last {s.window_s:g} s")
     rows = [
         ("positions from", "simulator truth" if report.mission.from_truth else "GNSS fixes"),
         ("mission time", f"{s.mission_s:.1f} s (t = {t0:.2f} .. {report.mission.t_s[-1]:.2f} s)"),
+        *goto_rows(s),
     ]
     if len(exp):
         rule = "eq. 4.10" if n == 4 else f"regular {n}-gon"
@@ -59,7 +70,8 @@ def metric_rows(report: FlightReport) -> list[tuple[str, str]]:
     if math.isfinite(s.tracking_error_mean_m):
         rows += [
             (f"tracking error, {w}", f"mean {s.tracking_error_mean_m:.3f} m, RMS {s.tracking_error_rms_m:.3f} m"),
-            (f"tracking error, max after {SETTLE_S:g} s", _m(s.tracking_error_max_after_m)),
+            (f"tracking error, max after {SETTLE_S:g} s",
+             _m(s.tracking_error_max_after_m) if s.settled else f"- (the mission lasted {s.mission_s:.1f} s)"),
             ("tracking error, final", _m(s.tracking_error_final_m)),
         ]
     if math.isfinite(s.heading_error_mean_deg):
@@ -67,15 +79,18 @@ def metric_rows(report: FlightReport) -> list[tuple[str, str]]:
                      f"mean {s.heading_error_mean_deg:.2f} deg, max {s.heading_error_max_deg:.2f} deg"))
     if s.localization_source:
         how = "logged" if s.localization_source == "log" else "computed from the log's ranges (none logged)"
+        after = (f"after {LOCALIZATION_SETTLE_S:g} s" if s.localization_settled
+                 else f"whole mission ({s.mission_s:.1f} s < {LOCALIZATION_SETTLE_S:g} s)")
         rows += [
             ("target estimate", how),
-            (f"localization error, after {LOCALIZATION_SETTLE_S:g} s",
+            (f"localization error, {after}",
              f"mean {s.localization_error_mean_m:.3f} m, p95 {s.localization_error_p95_m:.3f} m, "
              f"max {s.localization_error_max_m:.3f} m"),
             ("localization within 0.5 m", f"{s.localization_within_05_pct:.1f} % of ticks"),
         ]
     elif report.target is not None:
-        rows.append(("target estimate", "no truth in the log: error unknown"))
+        why = "no estimate during the mission" if s.has_body_truth else "no truth of the body in the log: error unknown"
+        rows.append(("target estimate", why))
     rows += [
         ("loop late p50 / p99 / max", f"{s.late_ms_p50:.3f} / {s.late_ms_p99:.3f} / {s.late_ms_max:.3f} ms"),
         ("loop compute p99", f"{s.compute_ms_p99:.3f} ms"),
@@ -84,21 +99,40 @@ def metric_rows(report: FlightReport) -> list[tuple[str, str]]:
     return rows
 
 
+def _phases(log: FlightLog) -> str:
+    """How long each phase lasted, in order, and where the log ends."""
+    spans: list[list[Any]] = []
+    for tick in log.ticks:
+        phase = tick.get("phase", "mission")
+        if spans and spans[-1][0] == phase:
+            spans[-1][2] = tick["t"]
+        else:
+            spans.append([phase, tick["t"], tick["t"]])
+    parts = ", ".join(f"{p} {b - a:.1f} s" for p, a, b in spans)
+    return f"phases: {parts}; the log ends at t = {spans[-1][2]:.2f} s, in the {spans[-1][0]} phase" if spans else ""
+
+
+def _log_notes(log: FlightLog) -> list[Table | Text]:
+    """What the reader could not read: an incomplete last line, corrupt lines in the middle."""
+    notes: list[Table | Text] = []
+    if log.truncated:
+        last = log.ticks[-1] if log.ticks else None
+        where = f"t = {last['t']:.2f} s, in the {last.get('phase', 'mission')} phase" if last else "its header"
+        notes.append(Text(f"log truncated: its last line is incomplete (the flight was cut short, or is still "
+                          f"being written); read up to its last complete line, {where}", style="yellow"))
+    if log.skipped:
+        shown = ", ".join(f"{n} ({why})" for n, why in log.skipped[:5]) + (", ..." if len(log.skipped) > 5 else "")
+        lines = "line" if len(log.skipped) == 1 else "lines"
+        notes.append(Text(f"{len(log.skipped)} corrupt {lines} skipped: {shown}", style="yellow"))
+    return notes
+
+
 def _tables(report: FlightReport) -> list[Table | Text]:
     log = report.log
-    h = log.header
-    sim = h.get("sim") or {}
-    what = f"{h.get('mode')} on {h.get('backend')}"
-    if sim:
-        what += f", scenario {sim.get('scenario')}, start {sim.get('start')}, seed {sim.get('seed')}"
-    out: list[Table | Text] = [Text(f"{log.path}: {what}; started {h.get('started')}; {len(log.ticks)} ticks")]
-    if log.truncated:
-        out.append(Text(f"log truncated: its last line is incomplete (the flight was cut short); "
-                        f"read up to its last complete line, t = {log.ticks[-1]['t'] if log.ticks else 0:.2f} s",
-                        style="yellow"))
+    out: list[Table | Text] = [Text(f"{log.path}: {describe_flight(log)}"), Text(_phases(log)), *_log_notes(log)]
     out.append(metric_table(metric_rows(report), "flight metrics"))
     if report.pairs:
-        pairs = Table(title=f"formation, last {WINDOW_S:g} s of the mission")
+        pairs = Table(title=f"formation, {steady_window(report.summary, f'last {WINDOW_S:g} s of the mission')}")
         for col in ("pair", "role", "expected m", "mean m", "worst |error| m"):
             pairs.add_column(col, justify="right" if col.endswith("m") else "left")
         for p in report.pairs:
@@ -115,10 +149,23 @@ def default_out_dir(path: Path) -> Path:
     return path.with_name(f"{path.stem}-report")
 
 
-def run_report(path: Path, out_dir: Path | None, csv: bool, console: Console | None = None) -> int:
-    """Print the metrics table and every event; write the PNG figures (and with ``csv`` the ticks
-    as CSV) to ``out_dir`` (default: ``<log stem>-report/`` beside the log). Returns the exit code."""
-    out = console or Console(highlight=False, width=max(120, Console().width))
+def run_report(
+    path: Path,
+    out_dir: Path | None,
+    csv: bool,
+    console: Console | None = None,
+    *,
+    fmt: str = "png",
+    dpi: int = 200,
+    whole_flight: bool = False,
+) -> int:
+    """Print the metrics table and every event; write the figures as ``fmt`` (png, pdf, svg) at
+    ``dpi`` (and with ``csv`` the ticks as CSV) to ``out_dir`` (default: ``<log stem>-report/``
+    beside the log). Time axes span the mission, or with ``whole_flight`` every phase. Returns the
+    exit code: 0, also for a log cut short (the report says what it could read)."""
+    # not a terminal: no width to fit, so no line broken mid-sentence
+    out = console or (Console(highlight=False, width=max(120, Console().width)) if Console().is_terminal
+                      else Console(highlight=False, width=10_000))
     path = Path(path)
     log = read_flight_log(path)
     directory = Path(out_dir) if out_dir is not None else default_out_dir(path)
@@ -134,25 +181,24 @@ def run_report(path: Path, out_dir: Path | None, csv: bool, console: Console | N
     except OSError as exc:
         raise FlightLogError(f"{directory}: cannot write the report there: {exc.strerror}") from None
     if report is None:
-        out.print(Text(f"{path}: no mission phase in this log (the flight never reached h_des); events only",
-                       style="yellow"))
-        if log.truncated:
-            out.print(Text("log truncated: read up to its last complete line", style="yellow"))
+        out.print(Text(f"{path}: {describe_flight(log)}"))
+        out.print(Text(f"no mission phase in this log; {_phases(log) or 'no ticks'}; events only", style="yellow"))
+        for note in _log_notes(log):
+            out.print(note)
         out.print(events_table(log))
     else:
         for part in _tables(report):
             out.print(part)
         from fleetctl.analysis.figures import write_figures  # matplotlib: only when a report is made
 
-        written += write_figures(report, directory)
+        figures = write_figures(report, directory, fmt=fmt, dpi=dpi, whole_flight=whole_flight)
+        written += figures
     if csv:
         from fleetctl.analysis.flightcsv import write_csv
 
         csv_path = directory / f"{path.stem}.csv"
         rows = write_csv(log, csv_path)
-        written.append(csv_path)
         out.print(f"csv: {csv_path} ({rows} rows: one per tick and vehicle)", markup=False)
     for p in written:
-        if p.suffix == ".png":
-            out.print(f"figure: {p}", markup=False)
+        out.print(f"figure: {p}", markup=False)
     return 0

@@ -14,7 +14,10 @@ from pathlib import Path
 from typing import Any
 
 from fleetctl.config.fields import ConfigError, build, listing
+from fleetctl.config.formation import check_swarm
+from fleetctl.config.rules import check_rules
 from fleetctl.config.schema import SECTIONS, FleetConfig, VehicleConfig
+from fleetctl.config.urls import mavsdk_url_problem, serial_url_problem
 
 __all__ = ["config_from_mapping", "default_config", "load_config"]
 
@@ -46,6 +49,8 @@ def config_from_mapping(raw: Mapping[str, Any], source: str) -> FleetConfig:
     vehicles = _vehicles(raw.get("vehicles", []), source)
     config = FleetConfig(vehicles=vehicles, source=source, **sections)
     _check_fleet(config, source)
+    check_swarm(config, source)
+    check_rules(config, source)
     return config
 
 
@@ -60,12 +65,23 @@ def _vehicles(items: Any, source: str) -> tuple[VehicleConfig, ...]:
             raise ConfigError(f"{source}: {where}: id: expected a non-empty string")
         if not vehicle.url:
             raise ConfigError(f"{source}: {where} ({vehicle.id}): url: expected a MAVSDK connection URL")
+        _check_urls(vehicle, source, where)
         vehicles.append(vehicle)
     ids = [v.id for v in vehicles]
     for vid in ids:
         if ids.count(vid) > 1:
             raise ConfigError(f"{source}: [[vehicles]]: id {vid!r} appears {ids.count(vid)} times")
     return tuple(vehicles)
+
+
+def _check_urls(vehicle: VehicleConfig, source: str, where: str) -> None:
+    for key, problem in (
+        ("url", mavsdk_url_problem(vehicle.url)),
+        ("laser", serial_url_problem(vehicle.laser, mavlink_ok=True)),
+        ("uwb", serial_url_problem(vehicle.uwb, mavlink_ok=False)),
+    ):
+        if problem:
+            raise ConfigError(f"{source}: {where} ({vehicle.id}): {key}: {problem}")
 
 
 def _check_fleet(config: FleetConfig, source: str) -> None:

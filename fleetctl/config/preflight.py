@@ -18,7 +18,8 @@ MIN_FIX_CHOICES = ("3d", "dgps", "rtk_float", "rtk_fixed")  # GNSS fix qualities
 
 @dataclass(frozen=True, slots=True)
 class PreflightConfig:
-    """``[preflight]``. An empty list for a parameter means "not checked"."""
+    """``[preflight]``. An empty list for a parameter means "not checked"; a vehicle value outside a list
+    fails, and ``fleetctl params apply`` sets the list's first value (COM_OF_LOSS_T: into its range)."""
 
     listen_s: float = opt(2.0, POSITIVE)  # listen this long before judging (twice, while a vehicle settles)
     heartbeat_timeout_s: float = opt(3.0, POSITIVE)  # older: fail (MAVSDK drops the link at 3 s); half: warn
@@ -27,9 +28,12 @@ class PreflightConfig:
     battery_margin_pct: float = opt(10.0, NON_NEGATIVE)  # within this above [safety] min_battery_pct: warn
     com_of_loss_t_min_s: float = opt(0.2, NON_NEGATIVE)  # COM_OF_LOSS_T accepted range, seconds
     com_of_loss_t_max_s: float = opt(1.0, POSITIVE)
-    com_obl_rc_act: tuple[int, ...] = opt((4, 5), ints_in(0, 7, "COM_OBL_RC_ACT"))  # 0 (PX4 default): warn
+    # the accepted values of each enumerated parameter; the first is what `fleetctl params apply` sets
+    com_obl_rc_act: tuple[int, ...] = opt((4, 5), ints_in(0, 7, "COM_OBL_RC_ACT"))  # 0-2 without a pilot: fail
     nav_dll_act: tuple[int, ...] = opt((0, 1, 3), ints_in(0, 6, "NAV_DLL_ACT"))
-    com_rc_in_mode: tuple[int, ...] = opt((0, 2, 3, 4), ints_in(0, 4, "COM_RC_IN_MODE"))
+    com_rc_in_mode: tuple[int, ...] = opt((0, 1, 2, 3, 4), ints_in(0, 4, "COM_RC_IN_MODE"))  # 1: PX4 SITL's
+    vibration_warn_m_s2: float = opt(4.905, POSITIVE)  # VIBRATION accelerometer metric: PX4 Flight Review's
+    vibration_max_m_s2: float = opt(9.81, POSITIVE)  # green band ends at 0.5 g, red starts at 1 g
     laser_min_rate_hz: float = opt(10.0, POSITIVE)  # serial lasers: slower is a fail
     laser_ground_max_m: float = opt(1.0, POSITIVE)  # on the ground a laser reads "too close" or at most this
     uwb_min_rate_hz: float = opt(10.0, POSITIVE)  # UWB modules: NodeFrames per second

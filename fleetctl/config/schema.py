@@ -54,16 +54,22 @@ class TargetConfig:
     altitude_m: float = opt(0.0, NON_NEGATIVE)  # the body's height above the ground
 
 
+SWARM_LAWS = ("potential", "lattice")  # [swarm] law: the thesis's (eq. 4.5-4.8), or control/lattice.py
+
+
 @dataclass(frozen=True, slots=True)
 class SwarmConfig:
-    """``[swarm]``: the potential's a, b, c (eq. 4.6-4.10) and the altitude law's k_h, h_des (eq. 4.7),
-    thesis table 5.1."""
+    """``[swarm]``: the formation law; the potential's a, b, c (eq. 4.6-4.10) and the altitude law's
+    k_h, h_des (eq. 4.7), thesis table 5.1; the lattice law's spacing_m and k_s (control/lattice.py)."""
 
+    law: str = opt("potential", choices=SWARM_LAWS)
     a: float = opt(0.1, POSITIVE)
     b: float = opt(1.5, POSITIVE)
     c: float = opt(50.0, POSITIVE)
     k_h: float = opt(1.0, POSITIVE)
     h_des: float = opt(5.0, POSITIVE)
+    spacing_m: float = opt(5.0, POSITIVE)  # lattice: every vehicle's nearest-neighbour distance
+    k_s: float = opt(0.15, POSITIVE)  # lattice: speed per metre of an edge's length error, 1/s
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,6 +116,9 @@ class SafetyConfig:
     on_sensor_loss: str = opt("hold", choices=ACTIONS)  # the fleet, when the target ranges are lost
     on_low_battery: str = opt("land", choices=("land", "land_all"))  # land that vehicle, or all
     on_geofence: str = opt("hold", choices=ACTIONS)  # after every vehicle held at the fence
+    # a fleet-wide Hold (a failsafe, the first Ctrl-C) lasts this long, then every vehicle lands:
+    # time to look and to take over with a radio, not an open-ended hover on a draining battery
+    held_timeout_s: float = opt(30.0, POSITIVE)
 
 
 @dataclass(frozen=True, slots=True)

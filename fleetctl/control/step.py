@@ -6,17 +6,23 @@ no clock, no asyncio; ``mission.py`` gathers the state and sends the commands.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.control.geometry import bearing_matrix_deg, horizontal_distance_m, unit_vectors_ne
 from fleetctl.control.goto import goto_velocity_ne, swarm_centre_deg
+from fleetctl.control.lattice import LatticeGains, LatticeState, lattice_template_m, lattice_velocity_ne
 from fleetctl.control.limits import CommandLimits, limit_velocity_command
 from fleetctl.control.separation import guarded_distance_m, separation_override_ne
-from fleetctl.control.swarm import altitude_velocity_up, swarm_velocity_ned
-from fleetctl.control.tracking import TrackingState, tracking_proportional_ne, tracking_velocity_ne
+from fleetctl.control.swarm import altitude_velocity_up, equilibrium_polygon_distances, swarm_velocity_horizontal
+from fleetctl.control.tracking import (
+    TrackingState,
+    tracking_pair_scale,
+    tracking_proportional_ne,
+    tracking_velocity_ne,
+)
 from fleetctl.control.yaw import YawState, yaw_rate_deg_s, yaw_setpoints_deg
 
 __all__ = [
@@ -25,25 +31,40 @@ __all__ = [
     "ControlParams",
     "FleetState",
     "Goal",
+    "LatticeGains",
     "LawState",
     "SwarmGains",
     "TrackGains",
     "YawGains",
     "climb_step",
     "control_step",
+    "formation_pair_distances_m",
 ]
 
 
 @dataclass(frozen=True, slots=True)
 class SwarmGains:
     """Eq. 4.5-4.7: attraction ``a``, repulsion ``b`` (> a), range ``c`` (m^2), altitude gain
-    ``k_h`` (1/s) toward ``h_des`` (m)."""
+    ``k_h`` (1/s) toward ``h_des`` (m). ``law``: the horizontal formation law, ``"potential"``
+    (eq. 4.6 with a, b, c) or ``"lattice"`` (control/lattice.py, with ``lattice``)."""
 
     a: float
     b: float
     c: float
     k_h: float
     h_des: float
+    law: str = "potential"
+    lattice: LatticeGains | None = None
+
+
+def formation_pair_distances_m(n: int, gains: SwarmGains) -> NDArray[np.float64]:
+    """The pair distances of ``n`` vehicles in formation at rest, sorted ascending (n (n - 1) / 2):
+    the potential's regular n-gon at equilibrium (eq. 4.9-4.10), or the lattice law's template."""
+    if gains.law == "lattice" and gains.lattice is not None:
+        slots = lattice_template_m(n, gains.lattice.spacing_m)
+        i, j = np.triu_indices(n, 1)
+        return np.sort(np.linalg.norm(slots[i] - slots[j], axis=-1))
+    return equilibrium_polygon_distances(n, gains.a, gains.b, gains.c)
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,6 +131,7 @@ class LawState:
     tracking: TrackingState
     yaw: YawState
     command_ned_m_s: NDArray[np.float64]  # the previous tick's commands, for eq. 2.19-2.20
+    formation: LatticeState = field(default_factory=LatticeState)  # the lattice law's slots
 
     @classmethod
     def initial(cls, heading_deg: NDArray[np.float64]) -> LawState:
@@ -147,7 +169,14 @@ def control_step(
     active = state.active
     unit = unit_vectors_ne(bearing_matrix_deg(state.lat_deg, state.lon_deg))
     distance, fallback = pair_distances_m(state)
-    swarm = swarm_velocity_ned(distance, unit, state.height_m, sw.a, sw.b, sw.c, sw.k_h, sw.h_des, active)
+    formation = laws.formation
+    if sw.law == "lattice" and sw.lattice is not None:
+        horizontal, formation = lattice_velocity_ne(
+            distance, unit, state.lat_deg, state.lon_deg, active, sw.lattice, laws.formation
+        )
+    else:
+        horizontal = swarm_velocity_horizontal(distance, unit, sw.a, sw.b, sw.c, active)
+    swarm = np.column_stack([horizontal, -altitude_velocity_up(state.height_m, sw.h_des, sw.k_h)])
 
     tracking = laws.tracking
     goal_distance = float("nan")
@@ -159,6 +188,7 @@ def control_step(
         valid = active & np.isfinite(state.target_range_m)
         ranges_ok = int(valid.sum()) >= tr.min_vehicles
         p = tracking_proportional_ne(state.target_range_m, unit, tr.beta, valid)
+        p = p * tracking_pair_scale(int(active.sum()))
         track, tracking = tracking_velocity_ne(p, laws.tracking, tr.gamma, tr.v_max, ranges_ok)
     else:
         track = np.zeros(2)
@@ -185,7 +215,7 @@ def control_step(
         goal_distance_m=goal_distance,
         tracking_ranges_ok=ranges_ok,
     )
-    return output, LawState(tracking, yaw, command)
+    return output, LawState(tracking, yaw, command, formation)
 
 
 def climb_step(
@@ -196,4 +226,4 @@ def climb_step(
     desired = np.zeros((len(state.height_m), 3))
     desired[:, 2] = -altitude_velocity_up(state.height_m, sw.h_des, sw.k_h)
     command = limit_velocity_command(desired, laws.command_ned_m_s, dt_s, sf)
-    return command, LawState(laws.tracking, laws.yaw, command)
+    return command, replace(laws, command_ned_m_s=command)

@@ -19,6 +19,7 @@ __all__ = [
     "equilibrium_polygon_distances",
     "equilibrium_side_square",
     "pair_force",
+    "swarm_velocity_horizontal",
     "swarm_velocity_ned",
 ]
 

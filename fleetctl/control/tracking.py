@@ -26,6 +26,7 @@ __all__ = [
     "LiteralTrackingState",
     "TrackingState",
     "literal_tracking_velocity",
+    "tracking_pair_scale",
     "tracking_proportional_ne",
     "tracking_velocity_ne",
 ]
@@ -48,6 +49,22 @@ def tracking_proportional_ne(
     diff = r[:, None] - r[None, :]
     diff = np.where(ok[:, None] & ok[None, :] & ~np.eye(n, dtype=bool), diff, 0.0)
     return np.einsum("ij,ijk->k", diff, unit_ne) / beta
+
+
+THESIS_PAIRS = 12  # ordered pairs of the thesis's four vehicles: the sum of eq. 4.14 at table 5.1
+
+
+def tracking_pair_scale(n_vehicles: int) -> float:
+    """The factor on eq. 4.14 for a fleet of ``n_vehicles``: 1 up to four vehicles (the thesis),
+    12 / (N (N - 1)) beyond.
+
+    The double sum of eq. 4.14 has N (N - 1) terms, so at table 5.1's beta its loop gain grows as
+    N^2: 16 vehicles would track with 20 times the gain of four and chatter between +-v_max.
+    Scaled by 12 / (N (N - 1)) the sum is the mean over the pairs times the four vehicles' 12, and
+    the gain near the centre stays about 2 /s for any N (tests/test_formations.py).
+    """
+    pairs = n_vehicles * (n_vehicles - 1)
+    return 1.0 if pairs <= THESIS_PAIRS else THESIS_PAIRS / pairs
 
 
 @dataclass(frozen=True, slots=True)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from fleetctl.config import FleetConfig
 from fleetctl.sim.autopilot import AutopilotRejection
@@ -31,9 +31,15 @@ from fleetctl.vehicle import (
     StatusText,
     Telemetry,
     VehicleStatus,
+    Vibration,
 )
 
 __all__ = ["SimFleet", "SimVehicle", "build_sim_fleet", "sim_vehicles"]
+
+# a healthy PX4 on the ground: gyro, accelerometer, magnetometer, barometer, GPS present, enabled and healthy
+# (SYS_STATUS bits; no RC receiver), low vibration, no clipping
+SIM_SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x20
+SIM_VIBRATION = Vibration(gyro_coning=0.0, gyro_rad_s=0.002, accel_m_s2=0.2, clipping=(0, 0, 0))
 
 
 class SimVehicle:
@@ -43,6 +49,7 @@ class SimVehicle:
         self.index = index
         self.gnss = gnss
         self.connected = False
+        self.param_overrides: dict[str, int | float] = {}  # set_param's values, which get_param returns
 
     @property
     def id(self) -> str:
@@ -106,7 +113,8 @@ class SimVehicle:
     def status(self) -> VehicleStatus:
         """The simulator is healthy: calibrated and armable, its streams fresh while connected, a
         GNSS fix per ``[sim] gnss`` (RTK fixed, or a 3D fix for "standard"; 18 satellites, as the
-        emulator's GPS_RAW_INT says); warnings: the autopilot model's texts not yet drained."""
+        emulator's GPS_RAW_INT says); warnings: the autopilot model's texts not yet drained; sensors and
+        vibration: :data:`SIM_SENSORS` (no RC receiver), :data:`SIM_VIBRATION`; no Remote ID."""
         w, ap, up = self.world, self._autopilot, self.connected
         age = 0.0 if up else math.inf
         recent = w.t_s - RECENT_TEXTS_S
@@ -122,6 +130,8 @@ class SimVehicle:
             gnss=GnssStatus(FixType.RTK_FIXED if w.sim.gnss == "rtk" else FixType.FIX_3D, 18) if up else None,
             waiting_for=() if up else ("connection",),
             warnings=tuple(t for t in ap.status_texts if t.severity.is_warning and t.stamp_s >= recent),
+            sensors=(SIM_SENSORS, SIM_SENSORS, SIM_SENSORS) if up else None,
+            vibration=SIM_VIBRATION if up else None,
         )
 
     async def get_param(self, name: str) -> int | float:
@@ -129,18 +139,35 @@ class SimVehicle:
         COM_OF_LOSS_T is the autopilot model's own (1 s unless changed: in 0.2-1 s); COM_OBL_RC_ACT
         says what the model does on offboard loss, 5 Hold for its 0-2 (no pilot to hand over to);
         NAV_DLL_ACT 0 Disabled and COM_RC_IN_MODE 4 (no sticks) are not modelled: a simulator has
-        no ground-station link to lose and no RC, so these are the stock values fleetctl accepts."""
+        no ground-station link to lose and no RC, so these are the stock values fleetctl accepts;
+        COM_ARM_ODID 0 (no Remote ID required). A value :meth:`set_param` set is returned as set."""
+        values = self._params()
+        if name not in values:
+            raise CommandRejected(self._id, f"get parameter {name}: DOES_NOT_EXIST (not simulated)")
+        return values[name]
+
+    async def set_param(self, name: str, value: int | float) -> None:
+        """Kept, for :meth:`get_param`; COM_OF_LOSS_T and COM_OBL_RC_ACT also go to the autopilot model."""
+        if name not in self._params() or name == "MAV_SYS_ID":
+            raise CommandRejected(self._id, f"set parameter {name}: DOES_NOT_EXIST or read-only (not simulated)")
+        ap = self._autopilot
+        if name == "COM_OF_LOSS_T":
+            ap.params = replace(ap.params, com_of_loss_t_s=float(value))
+        elif name == "COM_OBL_RC_ACT":
+            ap.params = replace(ap.params, com_obl_rc_act=int(value))
+        self.param_overrides[name] = float(value) if name == "COM_OF_LOSS_T" else int(value)
+
+    def _params(self) -> dict[str, int | float]:
         params = self._autopilot.params
         values: dict[str, int | float] = {
             "COM_OF_LOSS_T": params.com_of_loss_t_s,
             "COM_OBL_RC_ACT": 5 if params.com_obl_rc_act <= 2 else params.com_obl_rc_act,
             "NAV_DLL_ACT": 0,
             "COM_RC_IN_MODE": 4,
+            "COM_ARM_ODID": 0,
             "MAV_SYS_ID": self.index + 1,
         }
-        if name not in values:
-            raise CommandRejected(self._id, f"get parameter {name}: DOES_NOT_EXIST (not simulated)")
-        return values[name]
+        return values | self.param_overrides
 
     def emergency_halt(self) -> bool:
         ap = self._autopilot

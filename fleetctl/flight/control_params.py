@@ -5,15 +5,22 @@ from __future__ import annotations
 
 from fleetctl.config import FleetConfig
 from fleetctl.control.limits import CommandLimits
-from fleetctl.control.step import ControlParams, SwarmGains, TrackGains, YawGains
+from fleetctl.control.step import ControlParams, LatticeGains, SwarmGains, TrackGains, YawGains
 
-__all__ = ["control_params"]
+__all__ = ["control_params", "swarm_gains"]
+
+
+def swarm_gains(config: FleetConfig) -> SwarmGains:
+    """``[swarm]``: the potential's gains always; the lattice's when ``law = "lattice"``."""
+    sw = config.swarm
+    lattice = LatticeGains(spacing_m=sw.spacing_m, k_s=sw.k_s) if sw.law == "lattice" else None
+    return SwarmGains(a=sw.a, b=sw.b, c=sw.c, k_h=sw.k_h, h_des=sw.h_des, law=sw.law, lattice=lattice)
 
 
 def control_params(config: FleetConfig) -> ControlParams:
-    sw, tr, yw, sf = config.swarm, config.track, config.yaw, config.safety
+    tr, yw, sf = config.track, config.yaw, config.safety
     return ControlParams(
-        swarm=SwarmGains(a=sw.a, b=sw.b, c=sw.c, k_h=sw.k_h, h_des=sw.h_des),
+        swarm=swarm_gains(config),
         track=TrackGains(k_p=tr.k_p, beta=tr.beta, gamma=tr.gamma, v_max=tr.v_max, min_vehicles=tr.min_vehicles),
         yaw=YawGains(rho=yw.rho, v_th=yw.v_th),
         limits=CommandLimits(sf.max_speed_h_m_s, sf.max_speed_v_m_s, sf.max_accel_m_s2),

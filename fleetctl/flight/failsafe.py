@@ -39,6 +39,8 @@ from fleetctl.vehicle import FlightMode, Telemetry
 
 __all__ = ["Failsafe", "FailsafeMonitor"]
 
+OFFBOARD_GRACE_S = 3.0  # from the climb's start, a vehicle not yet reported in Offboard is not "left"
+
 
 @dataclass(frozen=True, slots=True)
 class Failsafe:
@@ -60,6 +62,8 @@ class FailsafeMonitor:
     ids: list[str]  # vehicle ids in formation order: every message names vehicles by id
     _latched: set[tuple[str, int, int]] = field(default_factory=set)
     _target_ok_s: float = math.nan
+    _seen_offboard: set[int] = field(default_factory=set)
+    _first_check_s: float = math.nan
 
     def _once(self, kind: str, i: int = -1, j: int = -1) -> bool:
         key = (kind, i, j)
@@ -79,12 +83,20 @@ class FailsafeMonitor:
         gnss_distance_m: NDArray[np.float64],
         uwb_distance_m: NDArray[np.float64],
         target_ranges_ok: bool | None,
+        guarding: bool = True,
     ) -> list[Failsafe]:
-        """Decisions for this tick of the mission phase. ``target_ranges_ok`` is None when not tracking."""
+        """Decisions for this tick of the climb or the mission; ``target_ranges_ok`` is None when not
+        tracking; ``guarding``: the separation guard pushes close pairs apart this tick (not in the
+        climb, which only acts below the floor). A released vehicle stays under the battery,
+        separation and fence checks while its link is up; one in a pilot's mode only gets warnings."""
         s = self.safety
         out: list[Failsafe] = []
+        self._first_check_s = now_s if math.isnan(self._first_check_s) else self._first_check_s
+        self._seen_offboard.update(i for i, t in enumerate(telemetry) if t.mode is FlightMode.OFFBOARD)
         for i, t in enumerate(telemetry):
             if released[i]:
+                if linked[i]:
+                    out += self._released_battery(i, t)
                 continue
             if not linked[i]:
                 if self._once("link", i):
@@ -99,7 +111,7 @@ class FailsafeMonitor:
                             fleet_action=act,
                         )
                     )
-            elif t.mode is not FlightMode.OFFBOARD:
+            elif t.mode is not FlightMode.OFFBOARD and self._left_offboard(i, now_s):
                 if self._once("mode", i):
                     out.append(
                         Failsafe(
@@ -124,27 +136,51 @@ class FailsafeMonitor:
                             fleet_action=fleet,
                         )
                     )
-        active = linked & ~released
-        out += self._separation(active, gnss_distance_m, uwb_distance_m)
-        outside = active & ((horizontal_from_start_m > s.geofence_radius_m) | (height_m > s.max_altitude_m))
+        out += self._separation(linked, gnss_distance_m, uwb_distance_m, guarding)
+        outside = linked & ((horizontal_from_start_m > s.geofence_radius_m) | (height_m > s.max_altitude_m))
         for index in np.flatnonzero(outside):
             i = int(index)
             if self._once("fence", i):
-                out.append(
-                    Failsafe(
-                        "geofence",
-                        f"outside the geofence ({horizontal_from_start_m[i]:.0f} m from the "
-                        f"start, {height_m[i]:.1f} m high): every vehicle holds; then {s.on_geofence}",
-                        vehicle=int(i),
-                        fleet_action=s.on_geofence,
+                away, high = horizontal_from_start_m[i], height_m[i]
+                where = f"outside the geofence ({away:.0f} m from the start, {high:.1f} m high)"
+                if telemetry[i].mode is FlightMode.MANUAL:
+                    out.append(
+                        Failsafe(
+                            "geofence",
+                            f"{where}, in a pilot's mode: the pilot must bring it back",
+                            level="warning",
+                            vehicle=i,
+                        )
                     )
-                )
+                else:
+                    out.append(
+                        Failsafe(
+                            "geofence",
+                            f"{where}: every vehicle holds; then {s.on_geofence}",
+                            vehicle=i,
+                            fleet_action=s.on_geofence,
+                        )
+                    )
         if target_ranges_ok is not None:
             out += self._target(now_s, target_ranges_ok)
         return out
 
+    def _left_offboard(self, i: int, now_s: float) -> bool:
+        """Seen in Offboard before, or not yet after the grace for the mode's telemetry to
+        catch up with the switch (MAVSDK reports the mode from the next HEARTBEAT)."""
+        return i in self._seen_offboard or now_s - self._first_check_s > OFFBOARD_GRACE_S
+
+    def _released_battery(self, i: int, t: Telemetry) -> list[Failsafe]:
+        s = self.safety
+        if not (math.isfinite(t.battery_pct) and t.battery_pct < s.min_battery_pct and self._once("battery", i)):
+            return []
+        low = f"battery {t.battery_pct:.0f} % below {s.min_battery_pct:g} %"
+        if t.mode is FlightMode.MANUAL:
+            return [Failsafe("low_battery", f"{low}, in a pilot's mode: the pilot must land it", "warning", i)]
+        return [Failsafe("low_battery", f"{low}: landing it", vehicle=i, vehicle_action="land")]
+
     def _separation(
-        self, active: NDArray[np.bool_], gnss: NDArray[np.float64], uwb: NDArray[np.float64]
+        self, active: NDArray[np.bool_], gnss: NDArray[np.float64], uwb: NDArray[np.float64], guarding: bool
     ) -> list[Failsafe]:
         s = self.safety
         out = []
@@ -164,7 +200,7 @@ class FailsafeMonitor:
                         fleet_action="hold",
                     )
                 )
-            elif d < s.min_separation_m and self._once("close", i, j):
+            elif guarding and d < s.min_separation_m and self._once("close", i, j):
                 out.append(
                     Failsafe(
                         "separation",

@@ -92,7 +92,7 @@ async def fan_out(
     call: Callable[[Vehicle], Awaitable[None]],
     timeout_s: float | None = None,
 ) -> FleetResult:
-    """``call`` on every vehicle at once; a :class:`VehicleError` becomes that vehicle's result."""
+    """``call`` on every vehicle at once; an error (any ``Exception``) becomes that vehicle's result."""
 
     async def one(v: Vehicle) -> VehicleResult:
         try:
@@ -105,6 +105,8 @@ async def fan_out(
             return VehicleResult(v.id, action, False, error)
         except VehicleError as exc:
             return VehicleResult(v.id, action, False, exc)
+        except Exception as exc:  # a backend's bug must not stop the others' Hold or Land
+            return VehicleResult(v.id, action, False, VehicleError(v.id, f"{type(exc).__name__}: {exc}"))
         return VehicleResult(v.id, action, True)
 
     return FleetResult(action, tuple(await asyncio.gather(*(one(v) for v in vehicles))))

@@ -21,21 +21,23 @@ from typing import Any
 import numpy as np
 
 from fleetctl.config import FleetConfig
-from fleetctl.control.goto import distance_to_goal_m, swarm_centre_deg
 from fleetctl.control.step import ControlOutput, LawState, climb_step, control_step
-from fleetctl.flight import fanout
 from fleetctl.flight.control_params import control_params
+from fleetctl.flight.ending import report_final_states
 from fleetctl.flight.events import EventLog, describe
 from fleetctl.flight.failsafe import FailsafeMonitor
-from fleetctl.flight.inputs import FleetInputs, TickInputs, mean_position_deg
+from fleetctl.flight.inputs import FleetInputs, TickInputs
+from fleetctl.flight.launch import Launch
 from fleetctl.flight.narration import Narrator
 from fleetctl.flight.orders import FleetOrders
 from fleetctl.flight.phase import Phase
 from fleetctl.flight.plan import FleetHandle, FlightPlan, MissionAborted, MissionResult
 from fleetctl.flight.recorder import TickRecorder
 from fleetctl.flight.schedule import TickSchedule
+from fleetctl.flight.supervision import OffboardSupervisor, commandable
 from fleetctl.flightlog import FlightLogWriter
 from fleetctl.geo import LocalFrame
+from fleetctl.vehicle import Vehicle
 
 __all__ = ["FleetHandle", "FlightPlan", "Mission", "MissionAborted", "MissionResult"]
 
@@ -68,7 +70,10 @@ class Mission:
         self._orders = FleetOrders(self.vehicles, self._events)
         self._laws: LawState | None = None
         self._start_frame: LocalFrame | None = None
+        self._supervisor = OffboardSupervisor(self.vehicles, self._orders, self._events)
         self._arrived_since = math.nan
+        self._mission_t0 = math.inf  # when the mission phase began
+        self._interrupts_done = 0
         self._end_reason = ""
         self._schedule = TickSchedule(fleet.clock, self._period_s)
 
@@ -84,10 +89,13 @@ class Mission:
 
     async def run(self) -> MissionResult:
         watchdog = self.fleet.watchdog
+        launch = Launch(self.fleet, self.config, self.plan, self.log, self._narrator, self._orders)
         try:
-            await self._connect()
-            await self._arm()
-            await self._start_offboard()
+            self._recorder.origin_frame = await launch.connect()
+            self.phase = Phase.ARM
+            self._laws, self._start_frame = await launch.arm()
+            await launch.start_offboard()
+            self.phase = Phase.CLIMB
             if watchdog is not None:
                 watchdog.start()
             reason = await self._fly()
@@ -95,71 +103,16 @@ class Mission:
         except BaseException as exc:
             if self.phase.streams_setpoints:
                 self._events("error", f"flight aborted: {describe(exc)}; holding every vehicle")
-                await fanout.hold_all(self.vehicles)
+                await self._orders.hold(self.vehicles)
             raise
         finally:
             if watchdog is not None:
                 watchdog.stop()
             self._narrator.watchdog_trips(watchdog)
             self._narrator.status_texts()
-
-    async def _connect(self) -> None:
-        if self.fleet.connected:
-            result = fanout.FleetResult("connect", ())
-        else:
-            result = await fanout.connect_all(self.vehicles, self.config.mission.connect_timeout_s)
-        lat, lon = mean_position_deg([v.telemetry() for v in self.vehicles])
-        origin = self.fleet.origin or {"lat": lat, "lon": lon}
-        if math.isfinite(origin["lat"]):
-            self._recorder.origin_frame = LocalFrame(origin["lat"], origin["lon"])
-        goal = self.plan.goal
-        self.log.header(
-            mode=goal.mode,
-            backend=self.fleet.backend,
-            config=self.config.as_dict(),
-            origin=origin,
-            vehicles=[v.id for v in self.vehicles],
-            goal=None if goal.mode != "goto" else {"lat": goal.lat_deg, "lon": goal.lon_deg},
-            **self.plan.header,
-        )
-        self._narrator.status_texts()
-        if not result.ok:
-            self._orders.report(result)
-            await fanout.close_all(self.vehicles)
-            raise MissionAborted(f"could not connect: {result.blame()}")
-        self._check_goal_inside_geofence()
-
-    def _check_goal_inside_geofence(self) -> None:
-        goal = self.plan.goal
-        if goal.mode != "goto":
-            return
-        tel = [v.telemetry() for v in self.vehicles]
-        lat_c, lon_c = swarm_centre_deg([t.lat_deg for t in tel], [t.lon_deg for t in tel])
-        distance = distance_to_goal_m(lat_c, lon_c, goal.lat_deg, goal.lon_deg)
-        fence = self.config.safety.geofence_radius_m
-        if distance > fence:
-            message = f"the goal is {distance:.0f} m from the fleet, outside the geofence radius of {fence:g} m"
-            self._events("error", message + "; not arming")
-            raise MissionAborted(message)
-
-    async def _arm(self) -> None:
-        self.phase = Phase.ARM
-        result = await fanout.arm_all(self.vehicles)
-        await self._abort_unless_ok(result, "arming failed")
-        tel = [v.telemetry() for v in self.vehicles]
-        self._laws = LawState.initial(np.array([t.heading_deg for t in tel]))
-        self._start_frame = LocalFrame(*mean_position_deg(tel))
-
-    async def _start_offboard(self) -> None:
-        result = await fanout.start_offboard_all(self.vehicles)
-        await self._abort_unless_ok(result, "offboard refused")
-        self._events("info", "armed and in offboard; climbing")
-
-    async def _abort_unless_ok(self, result: fanout.FleetResult, what: str) -> None:
-        self._narrator.status_texts()
-        if not result.ok:
-            self._orders.report(result)
-            raise MissionAborted(f"{what}: {result.blame()}; {result.consequence}")
+            self._narrator.library_lines(self.fleet.library_logs)
+            if self.phase not in (Phase.CONNECT, Phase.ARM):
+                report_final_states(self.vehicles, self._events, self.config.safety.link_timeout_s)
 
     # --- the ticks -------------------------------------------------------------------------
 
@@ -169,15 +122,18 @@ class Mission:
         while True:
             now = self.fleet.clock.now()
             tick_t0 = time.perf_counter()
-            await self._operator(now)
             inputs = self._inputs.gather(now, self._orders.released)
+            await self._operator(now, inputs)
             self._narrator.laser_fallbacks(inputs.laser_fallback, self.phase in (Phase.MISSION, Phase.HELD))
             output = await self._steer(now, inputs)
+            flown = inputs.state.active & ~self._orders.released & self.phase.streams_setpoints
+            await self._supervisor.watch(now, inputs, flown, fleet_landing=self.phase is Phase.LAND)
             compute_ms = (time.perf_counter() - tick_t0) * 1000.0
             late_ms = max(0.0, now - schedule.scheduled_s) * 1000.0
             sent = self._laws if self.phase.streams_setpoints else None
             self._recorder.record(now - self._events.t_start, self.phase, inputs, output, sent, late_ms, compute_ms)
             self._narrator.status_texts()
+            self._narrator.library_lines(self.fleet.library_logs)
             if self.fleet.watchdog is not None:
                 self.fleet.watchdog.kick()
                 self._narrator.watchdog_trips(self.fleet.watchdog)
@@ -185,30 +141,36 @@ class Mission:
                 return reason
             await schedule.next()
 
-    async def _operator(self, now: float) -> None:
-        if self.interrupts >= 1 and self.phase.streams_setpoints:
-            self._events("warning", "operator interrupt: every vehicle to Hold (Ctrl-C again to land)")
-            await self._orders.hold(self.vehicles)
-            self._enter(Phase.HELD, now)
+    async def _operator(self, now: float, inputs: TickInputs) -> None:
+        """One Ctrl-C a tick: flying, every vehicle holds; holding, every vehicle lands."""
+        if self._interrupts_done == self.interrupts:
+            return
+        self._interrupts_done += 1
+        if self.phase.streams_setpoints:
             self._end_reason = "interrupted"
-        if self.interrupts >= 2 and self.phase is Phase.HELD:
+            await self._hold_fleet(now, inputs, "operator interrupt")
+        elif self.phase is Phase.HELD:
+            self._end_reason = self._end_reason or "interrupted"
             self._events("warning", "operator interrupt: landing every vehicle")
-            await self._orders.land()
-            self._enter(Phase.LAND, now)
+            await self._land_fleet(now, inputs)
+        else:
+            self._events("info", "operator interrupt: the fleet is landing already")
 
     async def _steer(self, now: float, inputs: TickInputs) -> ControlOutput | None:
-        """This phase's laws on this tick's inputs, and the commands sent."""
+        """This phase's laws and failsafes on this tick's inputs, and the commands sent."""
         assert self._laws is not None
         state = inputs.state
         if self.phase is Phase.CLIMB:
             command, self._laws = climb_step(state, self._laws, self._params, self._period_s)
-            await self._orders.send(command, np.array(self._laws.yaw.setpoint_deg), state.active)
+            no_uwb = np.full(state.gnss_distance_m.shape, np.nan)
+            if not await self._apply_failsafes(now, inputs, no_uwb, None, guarding=False):
+                await self._orders.send(command, np.array(self._laws.yaw.setpoint_deg), state.active)
             return None
         if self.phase is not Phase.MISSION:
             return None
         output, self._laws = control_step(state, self._laws, self._params, self.plan.goal, self._period_s)
-        self._end_reason = await self._apply_failsafes(now, inputs, output) or self._end_reason
-        if self.phase is Phase.MISSION:
+        tracking = output.tracking_ranges_ok if self.plan.goal.mode == "track" else None
+        if not await self._apply_failsafes(now, inputs, output.uwb_distance_m, tracking):
             await self._orders.send(output.command_ned_m_s, output.yaw_deg, state.active)
         self._narrator.pair_fallbacks(output.gnss_fallback)
         self._narrator.tracking(output.tracking_ranges_ok)
@@ -216,35 +178,35 @@ class Mission:
 
     async def _next_phase(self, now: float, inputs: TickInputs, output: ControlOutput | None) -> str | None:
         """After a tick: move on to the next phase, or end the flight with its reason."""
-        mc = self.config.mission
+        mc, sf = self.config.mission, self.config.safety
         if self.phase is Phase.CLIMB:
             h_des = self.config.swarm.h_des
             state = inputs.state
             if np.all(np.abs(state.height_m[state.active] - h_des) < mc.climb_tolerance_m):
                 self._enter(Phase.MISSION, now + self._period_s)
+                self._mission_t0 = now + self._period_s
                 self._events("info", f"at {h_des:g} m; {self.plan.goal.mode} begins")
             elif now - self.phase_since > mc.climb_timeout_s:
-                self._events("error", "climb timed out; every vehicle to Hold")
-                await self._orders.hold(self.vehicles)
-                return "climb timeout"
+                self._end_reason = "climb timeout"
+                await self._hold_fleet(now, inputs, "the climb timed out")
         elif self.phase is Phase.MISSION and not self._end_reason:
             self._end_reason = self._mission_over(now, output)
             if self._end_reason:
                 self._events("info", f"mission ended ({self._end_reason}); end action: {mc.end_action}")
                 if mc.end_action == "hold":
-                    await self._orders.hold(self.vehicles)
+                    await self._orders.hold(self._commandable(inputs))
                     return self._end_reason
-                await self._orders.land(self.vehicles)
-                self._enter(Phase.LAND, now)
+                await self._land_fleet(now, inputs)
         elif self.phase is Phase.HELD:
-            limit = self.plan.held_limit_s
-            if limit is not None and now - self.phase_since >= limit:
-                return self._end_reason
+            if now - self.phase_since >= sf.held_timeout_s:
+                self._events("warning", f"held for {sf.held_timeout_s:g} s: landing every vehicle")
+                await self._land_fleet(now, inputs)
+            elif now - self._mission_t0 >= self.plan.duration_s - 1e-9:
+                self._events("warning", "--duration is over while holding: landing every vehicle")
+                await self._land_fleet(now, inputs)
         elif self.phase is Phase.LAND:
-            landing = self._orders.landing & inputs.linked
             tel = inputs.telemetry
-            if all(not tel[i].armed and not tel[i].in_air for i in np.flatnonzero(landing)):
-                self._events("info", "every vehicle landed and disarmed")
+            if all(not tel[i].armed and not tel[i].in_air for i in np.flatnonzero(commandable(inputs))):
                 return self._end_reason or "landed"
             if now - self.phase_since > mc.landed_timeout_s:
                 self._events("error", "landing did not finish in time; check the vehicles")
@@ -265,10 +227,12 @@ class Mission:
             return arrived or "duration"
         return arrived
 
-    # --- failsafes ---------------------------------------------------------------------------
+    # --- failsafes and fleet-wide actions ----------------------------------------------------
 
-    async def _apply_failsafes(self, now: float, inputs: TickInputs, output: ControlOutput) -> str:
-        """Carry out this tick's failsafe decisions; returns the end reason if the mission ends."""
+    async def _apply_failsafes(
+        self, now: float, inputs: TickInputs, uwb_distance_m: np.ndarray, tracking_ok: bool | None, guarding=True
+    ) -> bool:
+        """Carry out this tick's failsafe decisions; True if the fleet now holds or lands."""
         assert self._start_frame is not None
         state = inputs.state
         ned = self._start_frame.to_ned(state.lat_deg, state.lon_deg)
@@ -280,19 +244,34 @@ class Mission:
             np.hypot(ned[:, 0], ned[:, 1]),
             state.height_m,
             state.gnss_distance_m,
-            output.uwb_distance_m,
-            output.tracking_ranges_ok if self.plan.goal.mode == "track" else None,
+            uwb_distance_m,
+            tracking_ok,
+            guarding,
         )
         fleet_action = await self._orders.carry_out(decisions)
         if not fleet_action:
-            return ""
+            return False
+        kind = next(d.kind for d in decisions if d.fleet_action)
+        self._end_reason = self._end_reason or f"failsafe: {kind}"
         if fleet_action == "land":
-            await self._orders.land()
-            self._enter(Phase.LAND, now)
+            self._events("warning", f"failsafe ({kind}): landing every vehicle")
+            await self._land_fleet(now, inputs)
         else:
-            await self._orders.hold()
-            self._enter(Phase.HELD, now)
-        return "failsafe: " + next(d.kind for d in decisions if d.fleet_action)
+            await self._hold_fleet(now, inputs, f"failsafe ({kind})")
+        return True
+
+    def _commandable(self, inputs: TickInputs) -> list[Vehicle]:
+        return [v for v, c in zip(self.vehicles, commandable(inputs), strict=True) if c]
+
+    async def _hold_fleet(self, now: float, inputs: TickInputs, why: str) -> None:
+        await self._orders.hold(self._commandable(inputs))
+        self._enter(Phase.HELD, now)
+        timeout = self.config.safety.held_timeout_s
+        self._events("warning", f"{why}: every vehicle holds; Ctrl-C lands them now, or they land in {timeout:g} s")
+
+    async def _land_fleet(self, now: float, inputs: TickInputs) -> None:
+        await self._orders.land(self._commandable(inputs))
+        self._enter(Phase.LAND, now)
 
     def _enter(self, phase: Phase, since: float) -> None:
         self.phase = phase

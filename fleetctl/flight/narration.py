@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.flight.events import EventLog
+from fleetctl.flight.library_logs import LibraryLogs
 from fleetctl.flight.watchdog import Watchdog
 from fleetctl.vehicle import Vehicle
 
@@ -65,6 +66,14 @@ class Narrator:
         for v in self.vehicles:
             for text in v.drain_status_texts():
                 self.events.status_text(v.id, text)
+
+    def library_lines(self, logs: LibraryLogs | None) -> None:
+        """The libraries' warnings (MAVSDK's), a line per kind and a count of its repeats."""
+        if logs is None:
+            return
+        for line in logs.drain():
+            more = f" ({line.repeats} more like it in {logs.window_s:g} s)" if line.repeats else ""
+            self.events(line.level, f"{line.logger}: {line.text}{more}", library=line.logger)
 
     def watchdog_trips(self, watchdog: Watchdog | None) -> None:
         if watchdog is None:

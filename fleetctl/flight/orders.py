@@ -5,6 +5,7 @@ vehicle), vehicles released from the formation, and the ones told to land."""
 from __future__ import annotations
 
 import asyncio
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -24,10 +25,8 @@ class FleetOrders:
         self.vehicles = list(vehicles)
         self.events = events
         self.released = np.zeros(n, bool)  # out of the formation: no more setpoints
-        self.landing = np.zeros(n, bool)  # told to land; the land phase awaits their touchdown
-
-    def unreleased(self) -> list[Vehicle]:
-        return [v for v, r in zip(self.vehicles, self.released, strict=True) if not r]
+        self.landing = np.zeros(n, bool)  # told to land
+        self.commanded_s = np.full(n, -np.inf)  # when each was last told to hold or land
 
     async def send(self, command: NDArray[np.float64], yaw: NDArray[np.float64], active: NDArray[np.bool_]) -> None:
         """Velocity setpoints (NED, m/s) and yaw (deg) to the ``active`` vehicles."""
@@ -39,16 +38,32 @@ class FleetOrders:
             )
         )
 
-    async def hold(self, vehicles: Sequence[Vehicle] | None = None) -> None:
-        """Hold the given vehicles (default: every one still in the formation)."""
-        self.report(await fanout.hold_all(self.unreleased() if vehicles is None else vehicles))
+    async def stop(self, vehicles: Sequence[Vehicle]) -> None:
+        """A zero-velocity setpoint at the current heading: what MAVSDK then resends by itself
+        (it repeats the last offboard setpoint until offboard is stopped) is harmless."""
+        self.report(await fanout.fan_out(vehicles, "zero setpoint", _zero_setpoint))
 
-    async def land(self, vehicles: Sequence[Vehicle] | None = None) -> None:
-        """Land the given vehicles (default: every one still in the formation)."""
-        vehicles = self.unreleased() if vehicles is None else list(vehicles)
-        self.report(await fanout.land_all(vehicles))
+    async def hold(self, vehicles: Sequence[Vehicle]) -> None:
+        await self.stop(vehicles)
+        self.report(await fanout.hold_all(vehicles))
+        self._commanded(vehicles)
+
+    async def land(self, vehicles: Sequence[Vehicle]) -> None:
+        """Land the ones in the air; disarm the ones still on the ground (PX4 would only disarm
+        them after COM_DISARM_PRFLT)."""
+        await self.stop(vehicles)
+        grounded = [v for v in vehicles if not v.telemetry().in_air]
+        flying = [v for v in vehicles if v not in grounded]
+        self.report(await fanout.land_all(flying))
+        self.report(await fanout.disarm_all(grounded))
+        self._commanded(vehicles)
         for v in vehicles:
             self.landing[self.vehicles.index(v)] = True
+
+    def _commanded(self, vehicles: Sequence[Vehicle]) -> None:
+        now = self.events.clock.now()
+        for v in vehicles:
+            self.commanded_s[self.vehicles.index(v)] = now
 
     async def carry_out(self, decisions: Sequence[Failsafe]) -> str:
         """Log each failsafe decision and do what it says to its vehicle; returns what the fleet
@@ -57,8 +72,9 @@ class FleetOrders:
         for d in decisions:
             vehicle = None if d.vehicle is None else self.vehicles[d.vehicle]
             self.events(d.level, d.text, vehicle.id if vehicle else None)
-            if d.release and d.vehicle is not None:
-                self.released[d.vehicle] = True
+            if d.release and vehicle is not None:
+                self.released[self.vehicles.index(vehicle)] = True
+                await self.stop([vehicle])
             if d.vehicle_action == "land" and vehicle is not None:
                 await self.land([vehicle])
             if d.fleet_action == "land" or (d.fleet_action == "hold" and fleet_action != "land"):
@@ -69,3 +85,8 @@ class FleetOrders:
         """An error event per vehicle that failed a fleet action."""
         for r in result.failed:
             self.events("error", f"{result.action} failed: {r.error.reason if r.error else '?'}", r.vehicle_id)
+
+
+async def _zero_setpoint(v: Vehicle) -> None:
+    heading = v.telemetry().heading_deg
+    await v.set_velocity_ned(0.0, 0.0, 0.0, heading if math.isfinite(heading) else 0.0)

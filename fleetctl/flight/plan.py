@@ -9,6 +9,7 @@ from typing import Any
 
 from fleetctl.clock import Clock
 from fleetctl.control.step import Goal
+from fleetctl.flight.library_logs import LibraryLogs
 from fleetctl.flight.watchdog import Watchdog
 from fleetctl.sensors.base import SensorSource
 from fleetctl.vehicle import Vehicle
@@ -22,12 +23,11 @@ class MissionAborted(Exception):
 
 @dataclass(frozen=True, slots=True)
 class FlightPlan:
-    """What to fly: the goal, for how long, and (simulator) how long to stay held after one
-    Ctrl-C before ending the flight holding. ``header`` adds fields to the log's header."""
+    """What to fly: the goal, and for how long (mission seconds after the climb; a fleet holding
+    then lands). ``header`` adds fields to the log's header."""
 
     goal: Goal
     duration_s: float
-    held_limit_s: float | None = None
     header: dict[str, Any] = field(default_factory=dict)
 
 
@@ -43,6 +43,7 @@ class FleetHandle:
     truth: Callable[[], dict[str, Any]] | None = None  # simulator: ground truth for each tick
     watchdog: Watchdog | None = None  # kicked every tick once offboard streams
     connected: bool = False  # the vehicles were connected already (connect_fleet)
+    library_logs: LibraryLogs | None = None  # MAVSDK's log lines, for the flight log
 
 
 @dataclass

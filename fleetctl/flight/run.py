@@ -22,13 +22,13 @@ from fleetctl.config import ConfigError, FleetConfig, default_config, load_confi
 from fleetctl.control.goto import distance_to_goal_m
 from fleetctl.control.step import Goal
 from fleetctl.control.swarm import equilibrium_polygon_distances
+from fleetctl.flight.library_logs import LibraryLogs, captured_library_logs
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission, MissionAborted
 from fleetctl.flight.status import LiveStatus, print_event, summary_table
 from fleetctl.flightlog import FlightLogWriter, default_log_path, read_flight_log
 
 __all__ = ["fly_command", "fly_real", "fly_sim", "run_mission"]
 
-SIM_HELD_LIMIT_S = 10.0  # simulator: after one Ctrl-C, hold this long, then end holding
 
 
 def fly_command(
@@ -98,14 +98,28 @@ async def fly_sim(
     origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
     handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", origin=origin, truth=fleet.truth)
     header = {"sim": {"scenario": scenario, "start": start, "seed": seed, "realtime": realtime}}
-    plan = FlightPlan(goal, duration_s, held_limit_s=SIM_HELD_LIMIT_S, header=header)
+    plan = FlightPlan(goal, duration_s, header=header)
     return await run_mission(config, handle, plan, log_path, live=realtime)
 
 
 async def fly_real(
     config: FleetConfig, goal: Goal, duration_s: float, log_path: Path | None, yes: bool, skip_preflight: bool
 ) -> int:
-    """Preflight (a failure refuses to arm, a warning asks unless --yes), confirm, fly, close."""
+    """Preflight (a failure refuses to arm, a warning asks unless --yes), confirm, fly, close;
+    MAVSDK's own warnings go to the flight log, rate-limited (flight/library_logs.py)."""
+    with captured_library_logs() as library_logs:
+        return await _fly_real(config, goal, duration_s, log_path, yes, skip_preflight, library_logs)
+
+
+async def _fly_real(
+    config: FleetConfig,
+    goal: Goal,
+    duration_s: float,
+    log_path: Path | None,
+    yes: bool,
+    skip_preflight: bool,
+    library_logs: LibraryLogs,
+) -> int:
     from fleetctl.clock import WallClock
     from fleetctl.drivers.mavsdk.connect import connect_fleet
     from fleetctl.flight.watchdog import Watchdog
@@ -113,9 +127,10 @@ async def fly_real(
     from fleetctl.sensors.fleet_sensors import SerialSensors
     from fleetctl.vehicle import ConnectError
 
-    err = Console(stderr=True, highlight=False)
+    err = Console(stderr=True, highlight=False, soft_wrap=True)
     clock = WallClock()
-    err.print(f"connecting to {len(config.vehicles)} vehicles ...", markup=False)
+    n = len(config.vehicles)
+    err.print(f"connecting to {n} vehicle{'' if n == 1 else 's'} ...", markup=False)
     extra: dict[str, Any] = {"preflight": "skipped" if skip_preflight else "passed"}
     if skip_preflight:
         try:
@@ -127,11 +142,12 @@ async def fly_real(
         err.print("preflight skipped (--skip-preflight); this is recorded in the flight log", markup=False)
     else:
         checks, kept = await preflight_fleet(config, goal.mode, clock.now, keep=True)
-        counts = {s: sum(c.status == s for c in checks) for s in ("pass", "warn", "fail")}
-        err.print(f"preflight: {counts['pass']} pass, {counts['warn']} warn, {counts['fail']} fail "
-                  "(`fleetctl preflight` shows every check)", markup=False)
-        if counts["warn"] or counts["fail"]:
-            err.print(render_checks([c for c in checks if c.status != "pass"]))
+        shown = [c for c in checks if c.status != "pass"]
+        title = "preflight (`fleetctl preflight` lists every check)"
+        if shown:
+            err.print(render_checks(checks, title, rows=shown))
+        else:
+            err.print(f"preflight: all {len(checks)} checks pass", markup=False)
         if kept is None:
             err.print("fleetctl: preflight failed: not arming", markup=False)
             return 1
@@ -144,7 +160,9 @@ async def fly_real(
             err.print("not armed.", markup=False)
             return 1
         watchdog = Watchdog(links.vehicles, timeout_s=config.safety.watchdog_timeout_s)
-        handle = FleetHandle(links.vehicles, links.sensors, clock, "mavsdk", watchdog=watchdog, connected=True)
+        handle = FleetHandle(
+            links.vehicles, links.sensors, clock, "mavsdk", watchdog=watchdog, connected=True, library_logs=library_logs
+        )
         return await run_mission(config, handle, FlightPlan(goal, duration_s, header=extra), log_path, live=True)
 
 
@@ -163,7 +181,7 @@ async def run_mission(
     config: FleetConfig, fleet: FleetHandle, plan: FlightPlan, log_path: Path | None, live: bool
 ) -> int:
     """Fly ``plan`` with ``fleet``: the flight log, the live status, Ctrl-C and SIGTERM, the exit code."""
-    err = Console(stderr=True, highlight=False)
+    err = Console(stderr=True, highlight=False, soft_wrap=True)
     out = Console(highlight=False)
     goal = plan.goal
     path = log_path or default_log_path(goal.mode)

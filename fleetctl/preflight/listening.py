@@ -3,8 +3,10 @@
 :func:`listen` samples every vehicle's :meth:`~fleetctl.vehicle.Vehicle.status` and the sensors'
 frame every :data:`SAMPLE_PERIOD_S` on the given clock for ``[preflight] listen_s`` (up to twice
 as long while a vehicle still reports what it waits for), and reads the PX4 parameters meanwhile
-(``get_param``). On the wall clock that is real listening; on the simulator's clock each sleep
-steps the World, so the simulated fleet is heard as it would be, at the CPU's pace.
+(``get_param``: the profile's, then COM_ARM_ODID; a PX4 without it fails only after MAVSDK's
+retries, about 3 s). Each new VIBRATION a vehicle reports is kept. On the wall clock that is
+real listening; on the simulator's clock each sleep steps the World, so the simulated fleet is heard
+as it would be, at the CPU's pace.
 """
 
 from __future__ import annotations
@@ -19,12 +21,12 @@ import numpy as np
 from fleetctl.clock import Clock
 from fleetctl.config import FleetConfig, PreflightConfig
 from fleetctl.preflight.frame_ports import frame_ports
-from fleetctl.preflight.params import PARAMS
+from fleetctl.preflight.params import PARAMS, READ_ONLY
 from fleetctl.preflight.sampling import SensorSampler
 from fleetctl.preflight.vehicle_checks import VehicleSnapshot
 from fleetctl.sensors.base import SensorSource
 from fleetctl.sensors.fleet_sensors import PortStatus, SerialSensors
-from fleetctl.vehicle import Vehicle, VehicleError, VehicleStatus
+from fleetctl.vehicle import Vehicle, VehicleError, VehicleStatus, Vibration
 
 __all__ = ["SAMPLE_PERIOD_S", "Heard", "listen", "read_params"]
 
@@ -58,10 +60,14 @@ async def listen(
             await _until(clock, lambda: all(p.connected for p in serial.ports()), clock.now() + pf.listen_s)
         sampler = SensorSampler(len(config.vehicles))
         heard: dict[str, VehicleStatus] = {}
+        shaken: dict[str, list[Vibration]] = {v.id: [] for v in vehicles}
         start = clock.now()
         while True:
             t = clock.now()
             _sample(t, config, vehicles, sensors, sampler, heard)
+            for vid, status in heard.items():
+                if status.vibration is not None and status.vibration not in shaken[vid][-1:]:
+                    shaken[vid].append(status.vibration)
             settling = any(s.waiting_for for s in heard.values())  # a health report may be on its way
             if t >= start + pf.listen_s and (not settling or t >= start + 2 * pf.listen_s):
                 break
@@ -69,7 +75,9 @@ async def listen(
         params = await params_task
     finally:
         params_task.cancel()
-    snaps = {v.id: VehicleSnapshot(v.id, heard[v.id], p) for v, p in zip(vehicles, params, strict=True)}
+    snaps = {
+        v.id: VehicleSnapshot(v.id, heard[v.id], p, tuple(shaken[v.id])) for v, p in zip(vehicles, params, strict=True)
+    }
     if sensors is None:
         ports = None
     elif isinstance(sensors, SerialSensors):
@@ -79,10 +87,10 @@ async def listen(
     return Heard(snaps, sampler, ports)
 
 
-async def read_params(vehicle: Vehicle) -> dict[str, int | float | str]:
-    """Every parameter of :data:`~fleetctl.preflight.params.PARAMS`: its value, or why it could not be read."""
+async def read_params(vehicle: Vehicle, names: Sequence[str] = PARAMS + READ_ONLY) -> dict[str, int | float | str]:
+    """Each parameter of ``names``: its value, or why it could not be read."""
     values: dict[str, int | float | str] = {}
-    for name in PARAMS:
+    for name in names:
         try:
             values[name] = await vehicle.get_param(name)
         except VehicleError as exc:

@@ -20,14 +20,18 @@ __all__ = ["checks_json", "preflight_exit_code", "render_checks"]
 _STYLE = {"pass": "green", "warn": "yellow", "fail": "bold red"}
 
 
-def render_checks(checks: Sequence[Check], title: str = "fleetctl preflight") -> Table:
+def render_checks(
+    checks: Sequence[Check], title: str = "fleetctl preflight", rows: Sequence[Check] | None = None
+) -> Table:
+    """The checks as a table titled with their counts; ``rows``: only these rows (the counts
+    still of every check, so that a table of the warnings does not say "0 pass")."""
     counts = {s: sum(c.status == s for c in checks) for s in ("pass", "warn", "fail")}
     table = Table(title=f"{title}: {counts['pass']} pass, {counts['warn']} warn, {counts['fail']} fail")
     table.add_column("vehicle", no_wrap=True)
     table.add_column("check", no_wrap=True)
     table.add_column("status", no_wrap=True)
     table.add_column("detail", overflow="fold")
-    for c in checks:
+    for c in checks if rows is None else rows:
         table.add_row(c.vehicle or "fleet", c.name, Text(c.status, style=_STYLE[c.status]), Text(c.detail))
     return table
 

@@ -9,18 +9,16 @@ operator agrees) or ``fail`` (fleetctl refuses to arm).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Literal
 
 from fleetctl.config import FleetConfig, PreflightConfig
-from fleetctl.preflight.params import MIN_FIX, PARAMS, VALUE_NAMES
-from fleetctl.vehicle import FixType, Telemetry, VehicleStatus
+from fleetctl.preflight.airframe_checks import airframe_checks
+from fleetctl.preflight.checks import Check, Status, VehicleSnapshot, worst
+from fleetctl.preflight.param_checks import param_checks
+from fleetctl.preflight.params import MIN_FIX, PARAMS
+from fleetctl.vehicle import FixType
 
-__all__ = ["PARAMS", "Check", "Status", "VehicleSnapshot", "vehicle_checks", "worst"]
+__all__ = ["PARAMS", "Check", "Status", "VehicleSnapshot", "param_checks", "vehicle_checks", "worst"]
 
-Status = Literal["pass", "warn", "fail"]
-_RANK = {"pass": 0, "warn": 1, "fail": 2}
 _CALIBRATION = (  # Health field -> what it means when false
     ("gyro_calibrated", "gyroscope not calibrated"),
     ("accel_calibrated", "accelerometer not calibrated"),
@@ -33,42 +31,11 @@ _POSITION = (
 )
 
 
-@dataclass(frozen=True)
-class Check:
-    """One line of the preflight report; ``vehicle`` is None for a fleet-wide check."""
-
-    vehicle: str | None
-    name: str
-    status: Status
-    detail: str
-
-
-def worst(checks: Sequence[Check]) -> Status:
-    return max((c.status for c in checks), key=_RANK.__getitem__, default="pass")
-
-
-@dataclass(frozen=True)
-class VehicleSnapshot:
-    """What preflight read from one connected vehicle over its listening window.
-
-    ``status`` is the last one taken, with each age replaced by the largest seen while listening
-    (a stream that paused shows its gap). ``params`` holds a value, or the error text when it
-    could not be read.
-    """
-
-    id: str
-    status: VehicleStatus
-    params: Mapping[str, int | float | str] = field(default_factory=dict)
-
-    @property
-    def telemetry(self) -> Telemetry:
-        return self.status.telemetry
-
-
 def vehicle_checks(
     snap: VehicleSnapshot, config: FleetConfig, pf: PreflightConfig, clash: str | None = None
 ) -> list[Check]:
-    """Every per-vehicle check except the sensors': link, GNSS, position, health, battery, parameters.
+    """Every per-vehicle check except the sensors': link, GNSS, position, health, battery, parameters,
+    vibration, heading, Remote ID.
 
     ``clash``: why its system id clashes with another vehicle's
     (:func:`~fleetctl.drivers.system_ids.system_id_clashes`).
@@ -80,6 +47,7 @@ def vehicle_checks(
         health_check(snap),
         battery_check(snap, config.safety.min_battery_pct, pf.battery_margin_pct),
         *param_checks(snap, pf),
+        *airframe_checks(snap, pf),
     ]
 
 
@@ -177,59 +145,6 @@ def battery_check(snap: VehicleSnapshot, min_pct: float, margin_pct: float) -> C
             f"{pct:.0f}%, within {margin_pct:g} points of the minimum {min_pct:g}%: a short flight at best",
         )
     return Check(snap.id, "battery", "pass", f"{pct:.0f}% (minimum {min_pct:g}%)")
-
-
-def param_checks(snap: VehicleSnapshot, pf: PreflightConfig) -> list[Check]:
-    out = []
-    for name in PARAMS:
-        key = name.lower()  # the [preflight] key of an enumerated parameter's accepted values
-        if name in VALUE_NAMES and not getattr(pf, key):
-            continue  # an empty list in the profile: not checked
-        value = snap.params.get(name, "not read")
-        if isinstance(value, str):
-            out.append(Check(snap.id, f"param {name}", "fail", f"cannot read {name}: {value}"))
-        elif name == "COM_OF_LOSS_T":
-            out.append(_loss_time_check(snap.id, float(value), pf))
-        else:
-            out.append(_enum_check(snap.id, name, int(value), getattr(pf, key), VALUE_NAMES[name], key))
-    return out
-
-
-def _loss_time_check(vehicle: str, value: float, pf: PreflightConfig) -> Check:
-    lo, hi = pf.com_of_loss_t_min_s, pf.com_of_loss_t_max_s
-    found = f"COM_OF_LOSS_T = {value:g} s, expected {lo:g}-{hi:g} s ([preflight] com_of_loss_t_min_s/max_s)"
-    if value > hi:
-        return Check(
-            vehicle,
-            "param COM_OF_LOSS_T",
-            "fail",
-            f"{found}: after a link loss the vehicle keeps its last velocity this long",
-        )
-    if value < lo:
-        return Check(vehicle, "param COM_OF_LOSS_T", "fail", f"{found}: setpoint jitter would trip the failsafe")
-    return Check(vehicle, "param COM_OF_LOSS_T", "pass", found)
-
-
-def _enum_check(
-    vehicle: str, name: str, value: int, allowed: tuple[int, ...], names: Mapping[int, str], key: str
-) -> Check:
-    def label(v: int) -> str:
-        return f"{v} {names.get(v, '(unknown value)')}"
-
-    labels = [label(v) for v in allowed]
-    expected = labels[0] if len(labels) == 1 else f"{', '.join(labels[:-1])} or {labels[-1]}"
-    found = f"{name} = {label(value)}, expected {expected} ([preflight] {key})"
-    if value in allowed:
-        return Check(vehicle, f"param {name}", "pass", found)
-    if name == "COM_OBL_RC_ACT" and value == 0:
-        return Check(
-            vehicle,
-            f"param {name}",
-            "warn",
-            f"{found}: on offboard loss PX4 switches to Position mode, which needs a pilot on the RC "
-            "sticks; a fleet flown without RC should use 4 Land or 5 Hold",
-        )
-    return Check(vehicle, f"param {name}", "fail", found)
 
 
 def _age(age_s: float, limit_s: float) -> str:

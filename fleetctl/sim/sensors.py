@@ -7,7 +7,10 @@ Values (all under ``[sim]`` in the fleet file):
   reports "too close" and beyond 60 m "too far" (SENSORS.md), never a distance.
 - UWB: every module ranges to every other vehicle and to the body's tag: true 3-D distance plus
   sigma 0.05 m, and with probability 0.02 a non-line-of-sight reading biased long by
-  U(0.3, 1.5) m (SENSORS.md; MDPI Sensors 25(21):6555); optional dropouts.
+  U(0.3, 1.5) m (SENSORS.md; MDPI Sensors 25(21):6555); optional dropouts. A pair farther apart
+  than ``UWB_MAX_RANGE_M`` (100 m: our assumption for a LinkTrack-class module in line of sight,
+  no datasheet figure) gets no reading at all, so a wide fleet ranges its near pairs and the laws
+  fall back to GNSS for the far ones (control/step.py ``pair_distances_m``).
 Each sensor samples at its own rate; a reading is stamped with the World time it was taken.
 """
 
@@ -23,10 +26,11 @@ from fleetctl.geo import LocalFrame
 from fleetctl.sensors.base import SensorFrame
 from fleetctl.sim.world import World
 
-__all__ = ["EVO_MAX_M", "EVO_MIN_M", "SimGnss", "SimSensors"]
+__all__ = ["EVO_MAX_M", "EVO_MIN_M", "UWB_MAX_RANGE_M", "SimGnss", "SimSensors"]
 
 EVO_MIN_M = 0.5
 EVO_MAX_M = 60.0
+UWB_MAX_RANGE_M = 100.0  # read when a SimSensors is made: tests may lower it
 
 
 class SimGnss:
@@ -61,10 +65,11 @@ class SimGnss:
 class SimSensors:
     """The lasers and UWB modules of the simulated fleet, as one :class:`SensorSource`."""
 
-    def __init__(self, world: World, rng: np.random.Generator) -> None:
+    def __init__(self, world: World, rng: np.random.Generator, uwb_max_range_m: float | None = None) -> None:
         self.world = world
         self.sim: SimConfig = world.sim
         self.rng = rng
+        self.uwb_max_range_m = UWB_MAX_RANGE_M if uwb_max_range_m is None else uwb_max_range_m
         self._frame = SensorFrame.empty(world.n_vehicles)
         self._next_laser_s = 0.0
         self._next_uwb_s = 0.0
@@ -99,7 +104,7 @@ class SimSensors:
         nlos = rng.uniform(size=true.shape) < sim.uwb_nlos_prob
         bias = rng.uniform(sim.uwb_nlos_bias_min_m, sim.uwb_nlos_bias_max_m, size=true.shape)
         noisy = np.abs(np.where(nlos, noisy + bias, noisy))
-        fresh = rng.uniform(size=true.shape) >= sim.uwb_dropout_prob
+        fresh = (rng.uniform(size=true.shape) >= sim.uwb_dropout_prob) & (true <= self.uwb_max_range_m)
         fresh[np.arange(n), np.arange(n)] = False  # a module does not range to itself
         out_m, out_stamp = last_m.copy(), last_stamp.copy()
         out_m[:, :m] = np.where(fresh, noisy, last_m[:, :m])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 from typing import Any
 
 import pytest
@@ -75,7 +76,9 @@ def test_all_ports_up_exits_0_and_the_table_shows_every_vehicle(emulated, capsys
     assert run_sensors_command(config, once=True, as_json=False, seconds=1.5, console=console) == 0
     text = console.export_text()
     assert "fleetctl sensors" in text and MAVLINK_NOTE in text
-    assert "5.0" in text and "9: " in text and "Hz" in text
+    heights = [float(m) for m in re.findall(r"(\d+\.\d{3}) m\b", text)]
+    assert heights and all(abs(h - 5.0) < 0.1 for h in heights)  # the lasers at h_des (4.99x or 5.0xx)
+    assert "9: " in text and "Hz" in text
     assert "unreachable" not in text and "cannot open" not in text
 
 

@@ -3,8 +3,11 @@ the telemetry streams and their rates.
 
 Built against mavsdk 4.1 (the native ctypes binding; no gRPC, no mavsdk_server):
 ``mavsdk.asyncio.Mavsdk`` / ``System`` and the plugins ``mavsdk.asyncio.plugins.{action,
-offboard,telemetry,param}``. Every blocking call of those wrappers runs in the event loop's
-default executor; every subscription is an async generator fed from MAVSDK's callback thread.
+offboard,telemetry,param,mavlink_direct}``. Every blocking call of those wrappers runs in the event
+loop's default executor; every subscription is an async generator fed from MAVSDK's callback thread.
+The messages no telemetry subscription carries (:data:`RAW_MESSAGES`: SYS_STATUS's sensor bits,
+VIBRATION, the Remote ID transmitter's OPEN_DRONE_ID_ARM_STATUS) come through ``mavlink_direct``,
+each as a dict of its fields (its ``fields_json``).
 
 One ``Mavsdk`` instance per vehicle: each link is its own MAVLink network, so two vehicles that
 report the same system id are seen (and refused by ``connect_fleet``) instead of merged.
@@ -13,19 +16,30 @@ report the same system id are seen (and refused by ``connect_fleet``) instead of
 from __future__ import annotations
 
 import asyncio
+import json
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Any
 
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk, MavsdkConnectionError
 from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync, MavlinkDirectError, MavlinkMessage
 from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync, TelemetryError
 
 from fleetctl.vehicle import ConnectError
 
-__all__ = ["STREAMS", "MavsdkLink", "open_link", "raise_rates"]
+__all__ = [
+    "RAW_MESSAGES",
+    "STREAMS",
+    "VIBRATION_HZ",
+    "VIBRATION_ID",
+    "MavsdkLink",
+    "open_link",
+    "raise_rates",
+    "set_message_rate",
+]
 
 STREAMS = (  # cache name -> TelemetryAsync subscription
     ("position", "subscribe_position"),
@@ -42,6 +56,13 @@ STREAMS = (  # cache name -> TelemetryAsync subscription
     ("distance_sensor", "subscribe_distance_sensor"),
     ("connected", None),  # System.is_connected_state()
 )
+RAW_MESSAGES = (  # cache name -> MAVLink message, through mavlink_direct
+    ("sys_status", "SYS_STATUS"),
+    ("vibration", "VIBRATION"),
+    ("odid_arm_status", "OPEN_DRONE_ID_ARM_STATUS"),
+)
+MAV_CMD_SET_MESSAGE_INTERVAL = 511  # common.xml
+VIBRATION_ID, VIBRATION_HZ = 241, 1.0  # PX4 SITL's onboard link sends it at 0.5 Hz (measured)
 
 
 @dataclass
@@ -56,13 +77,20 @@ class MavsdkLink:
     action: ActionAsync
     offboard: OffboardAsync
     param: ParamAsync
+    direct: MavlinkDirectAsync
 
     def subscriptions(self) -> list[tuple[str, AsyncIterator[Any]]]:
-        """(cache stream name, async generator of its values) for every stream of :data:`STREAMS`."""
+        """(cache stream name, async generator of its values) for every stream of :data:`STREAMS` and
+        :data:`RAW_MESSAGES`."""
         return [
             (stream, self.system.is_connected_state() if method is None else getattr(self.telemetry, method)())
             for stream, method in STREAMS
-        ]
+        ] + [(stream, _fields(self.direct.subscribe_message(message))) for stream, message in RAW_MESSAGES]
+
+
+async def _fields(messages: AsyncIterator[MavlinkMessage]) -> AsyncIterator[dict[str, Any]]:
+    async for message in messages:
+        yield json.loads(message.fields_json)
 
 
 async def open_link(vehicle_id: str, url: str, timeout_s: float) -> MavsdkLink:
@@ -86,6 +114,7 @@ async def open_link(vehicle_id: str, url: str, timeout_s: float) -> MavsdkLink:
             ActionAsync(system),
             OffboardAsync(system),
             ParamAsync(system),
+            MavlinkDirectAsync(system),
         )
         for wrapper in (link.action, link.offboard):  # the dead-man path needs them
             if getattr(wrapper, "_plugin", None) is None:
@@ -124,3 +153,18 @@ async def raise_rates(
         elif isinstance(result, BaseException):
             raise result
     return warnings
+
+
+async def set_message_rate(link: MavsdkLink, message_id: int, hz: float) -> str | None:
+    """Ask for ``message_id`` at ``hz`` (MAV_CMD_SET_MESSAGE_INTERVAL); None if accepted, else why not."""
+    fields = {"target_system": link.system_id, "target_component": 1, "command": MAV_CMD_SET_MESSAGE_INTERVAL,
+              "confirmation": 0, "param1": message_id, "param2": round(1e6 / hz)}
+    fields |= {f"param{i}": 0 for i in range(3, 8)}
+    command = MavlinkMessage(message_name="COMMAND_LONG", target_system_id=link.system_id, target_component_id=1,
+                             fields_json=json.dumps(fields))
+    try:
+        ack = json.loads((await link.direct.send_command(command)).fields_json or "{}")
+    except MavlinkDirectError as exc:
+        return f"message {message_id} at {hz:g} Hz: {exc}"
+    result = ack.get("result")
+    return None if result == 0 else f"message {message_id} at {hz:g} Hz refused (MAV_RESULT {result})"

@@ -31,9 +31,17 @@ from mavsdk.asyncio.plugins.offboard import OffboardError, VelocityNedYaw
 from mavsdk.asyncio.plugins.param import ParamError
 from mavsdk.asyncio.plugins.telemetry import TelemetryError
 
+from fleetctl.drivers.mavsdk import params
 from fleetctl.drivers.mavsdk.cache import TelemetryCache
 from fleetctl.drivers.mavsdk.errors import translate
-from fleetctl.drivers.mavsdk.link import MavsdkLink, open_link, raise_rates
+from fleetctl.drivers.mavsdk.link import (
+    VIBRATION_HZ,
+    VIBRATION_ID,
+    MavsdkLink,
+    open_link,
+    raise_rates,
+    set_message_rate,
+)
 from fleetctl.drivers.mavsdk.status import readiness, vehicle_status
 from fleetctl.vehicle import (
     CommandRejected,
@@ -100,6 +108,8 @@ class MavsdkVehicle:
             self.warnings += await raise_rates(
                 self._id, self.url, link.telemetry, self.position_rate_hz, self.distance_sensor_rate_hz
             )
+            if (refused := await set_message_rate(link, VIBRATION_ID, VIBRATION_HZ)) is not None:
+                self.warnings.append(refused)  # preflight then hears VIBRATION at PX4's own rate, or not
             while missing := self.cache.missing():
                 if loop.time() > deadline:
                     raise ConnectError(
@@ -158,16 +168,11 @@ class MavsdkVehicle:
 
     async def get_param(self, name: str) -> int | float:
         """A PX4 parameter by name: an int for INT32 parameters, a float for REAL32 ones."""
-        param = self._connected().param
-        try:
-            return int(await self._bounded(param.get_param_int(name)))
-        except ParamError as exc:
-            if getattr(exc.result, "name", "") != "WRONG_TYPE":
-                raise translate(self._id, f"get parameter {name}", exc) from exc
-        try:
-            return float(await self._bounded(param.get_param_float(name)))
-        except ParamError as exc:
-            raise translate(self._id, f"get parameter {name}", exc) from exc
+        return await params.get_param(self._connected().param, self._id, name, self._bounded)
+
+    async def set_param(self, name: str, value: int | float) -> None:
+        """Set a PX4 parameter; returns once PX4 answered with its new value (``params.py``)."""
+        await params.set_param(self._connected().param, self._id, name, value, self._bounded)
 
     # --- commands ------------------------------------------------------------------------
 

@@ -7,8 +7,13 @@ voltages in mV (UINT16_MAX = no cell), remaining in %; DISTANCE_SENSOR in cm.
 Positions come from the simulated GNSS (its noise is what PX4's estimator would show);
 velocities, heading and height above ground are the World's truth.
 
-Which message goes out when is the :class:`StreamSchedule`: PX4's default rates
-(``px4_link.DEFAULT_RATES_HZ``) until MAV_CMD_SET_MESSAGE_INTERVAL changes one.
+VIBRATION as PX4 fills it (mavlink/streams/VIBRATION.hpp): x the gyro coning metric, y the gyro's
+and z the accelerometer's high-frequency vibration, clipping counts per accelerometer: a vehicle
+at rest, low and constant (PX4 SITL SIH, on the ground, measured: 5e-9, 0.09 rad/s, 1.4 m/s^2).
+
+Which message goes out when is the :class:`StreamSchedule`: PX4's default rates (:data:`RATES_HZ`:
+``px4_link.DEFAULT_RATES_HZ`` and VIBRATION at 0.5 Hz, as PX4's onboard link sends it) until
+MAV_CMD_SET_MESSAGE_INTERVAL changes one.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from fleetctl.sim.emulate.px4_state import Px4State
 from fleetctl.sim.sensors import EVO_MAX_M, EVO_MIN_M
 from fleetctl.vehicle import FlightMode
 
-__all__ = ["StreamSchedule", "TelemetryBuilder"]
+__all__ = ["RATES_HZ", "VIBRATION", "StreamSchedule", "TelemetryBuilder"]
 
 UINT16_MAX = 65535
 SENSORS = (
@@ -46,6 +51,8 @@ CAPABILITIES = (
     | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
 PX4_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # v1.15.0 release (major.minor.patch.type)
+VIBRATION = (1e-6, 0.003, 0.2)  # vibration_x, _y, _z; clipping stays 0
+RATES_HZ = {**px4_link.DEFAULT_RATES_HZ, mavlink.MAVLINK_MSG_ID_VIBRATION: 0.5}
 
 
 class TelemetryBuilder:
@@ -66,6 +73,7 @@ class TelemetryBuilder:
             mavlink.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR: self.distance_sensor,
             mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+            mavlink.MAVLINK_MSG_ID_VIBRATION: self.vibration,
         }
 
     @property
@@ -203,6 +211,9 @@ class TelemetryBuilder:
             CAPABILITIES, PX4_VERSION, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.px4.sys_id,
         )
 
+    def vibration(self, t_s: float) -> mavlink.MAVLink_message:
+        return mavlink.MAVLink_vibration_message(round(t_s * 1e6), *VIBRATION, 0, 0, 0)
+
     @staticmethod
     def _voltage_v(pct: float) -> float:
         return CELLS * (CELL_EMPTY_V + (CELL_FULL_V - CELL_EMPTY_V) * pct / 100.0)
@@ -212,7 +223,7 @@ class StreamSchedule:
     """When each telemetry stream is next due; intervals in seconds, ``inf`` = stopped."""
 
     def __init__(self) -> None:
-        self.interval_s = {mid: 1.0 / hz for mid, hz in px4_link.DEFAULT_RATES_HZ.items()}
+        self.interval_s = {mid: 1.0 / hz for mid, hz in RATES_HZ.items()}
         self.next_s = dict.fromkeys(self.interval_s, 0.0)
 
     def due(self, t_s: float) -> list[int]:
@@ -239,7 +250,7 @@ class StreamSchedule:
         if interval_us < 0:  # -1: stop the stream (common.xml MAV_CMD_SET_MESSAGE_INTERVAL)
             self.interval_s[mid] = math.inf
         elif interval_us == 0:  # 0: back to the default rate
-            self.interval_s[mid] = 1.0 / px4_link.DEFAULT_RATES_HZ[mid]
+            self.interval_s[mid] = 1.0 / RATES_HZ[mid]
         else:
             self.interval_s[mid] = interval_us * 1e-6
         self.next_s[mid] = t_s if math.isfinite(self.interval_s[mid]) else math.inf

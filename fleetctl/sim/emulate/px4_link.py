@@ -112,6 +112,7 @@ _PARAMS: dict[str, _Param] = {
     "COM_RC_IN_MODE": _Param(INT32, None, 3),
     "MIS_TAKEOFF_ALT": _Param(REAL32, None, 2.5),
     "MAV_SYS_ID": _Param(INT32, None, 1),
+    "COM_ARM_ODID": _Param(INT32, None, 0),  # Remote ID not required (PX4's default)
 }
 PARAM_NAMES: tuple[str, ...] = tuple(_PARAMS)
 

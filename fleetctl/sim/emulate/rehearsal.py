@@ -10,12 +10,17 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import signal
 from collections.abc import Callable
+from pathlib import Path
 
+from rich.console import Console
+
+from fleetctl.config import ConfigError
 from fleetctl.sim.emulate.emulator import Emulator, run_emulator
 from fleetctl.sim.emulate.sensor_emulator import SensorEmulator, run_sensor_emulator
 
-__all__ = ["run_rehearsal"]
+__all__ = ["run_emulate_command", "run_rehearsal"]
 
 
 async def run_rehearsal(
@@ -52,3 +57,47 @@ async def run_rehearsal(
                     await asyncio.wait_for(stop.wait(), timeout=0.5)
     finally:
         emulator.stop()
+
+
+def run_emulate_command(
+    vehicles: int,
+    base_port: int,
+    sensor_port: int,
+    scenario: str,
+    seed: int,
+    *,
+    no_sensors: bool,
+    sensors_only: bool,
+    write_config: Path | None,
+) -> int:
+    """``fleetctl emulate``: serve until Ctrl-C (or SIGTERM); print the fleet file (and write it to
+    ``write_config``) once the fleet is up. Returns the exit code; a port in use is a ConfigError."""
+    if no_sensors and sensors_only:
+        raise ConfigError("--no-sensors and --sensors-only exclude each other")
+    out = Console(highlight=False)
+
+    def started(toml: str) -> None:
+        if write_config is not None:
+            write_config.write_text(toml + "\n")
+        out.print(toml, markup=False)
+        Console(stderr=True).print(
+            f"emulating {vehicles} vehicles; fly them with `fleetctl hover --config FILE --yes`. Ctrl-C stops.",
+            markup=False,
+        )
+
+    async def serve() -> None:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(signal.SIGINT, stop.set)
+            loop.add_signal_handler(signal.SIGTERM, stop.set)
+        await run_rehearsal(
+            vehicles, base_port, sensor_port, scenario, seed, stop, started,
+            sensors=not no_sensors, sensors_only=sensors_only,
+        )
+
+    try:
+        asyncio.run(serve())
+    except OSError as exc:
+        raise ConfigError(f"emulate: {exc}") from None
+    return 0

@@ -31,7 +31,6 @@ import time
 from collections.abc import Callable, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, replace
-from functools import partial
 
 import numpy as np
 
@@ -39,7 +38,7 @@ from fleetctl.config import default_config
 from fleetctl.sensors.base import LaserStatus
 from fleetctl.sensors.linktrack import NODEFRAME3_ID
 from fleetctl.sim.emulate.laser_stream import LaserStreams, apply_evo_commands
-from fleetctl.sim.emulate.sensor_ports import EmulatedPort, JunkSource, deliver, serve_client
+from fleetctl.sim.emulate.sensor_ports import EmulatedPort, JunkSource, close_ports, deliver, open_ports
 from fleetctl.sim.emulate.uwb_stream import UwbStreams
 from fleetctl.sim.fleet import build_sim_world
 from fleetctl.sim.sensors import SimSensors
@@ -163,19 +162,12 @@ class SensorEmulator:
         """Bind every port and start streaming; an unbindable port closes the others and raises."""
         if self._task is not None:
             raise RuntimeError("sensor emulator already started")
+        on_data = {"laser": apply_evo_commands, "uwb": None}
         try:
-            for port in [*self.laser_ports, *self.uwb_ports]:
-                on_data = apply_evo_commands if port.kind == "laser" else None
-                serve = partial(serve_client, port, on_data)
-                try:
-                    server = await asyncio.start_server(serve, self.options.host, port.port)
-                except OSError as exc:
-                    raise OSError(f"sensor emulator: cannot bind {self.options.host}:{port.port}: {exc}") from exc
-                self._servers.append(server)
-                port.port = server.sockets[0].getsockname()[1]
-        except OSError:
-            await self._close_servers()
-            raise
+            ports = [*self.laser_ports, *self.uwb_ports]
+            self._servers = await open_ports(ports, self.options.host, lambda port: on_data[port.kind])
+        except OSError as exc:
+            raise OSError(f"sensor emulator: {exc}") from exc
         self._task = asyncio.create_task(self._stream(), name="sensor-emulator")
         return self
 
@@ -234,14 +226,8 @@ class SensorEmulator:
             await asyncio.sleep(self.options.pump_period_s)
 
     async def _close_servers(self) -> None:
-        for server in self._servers:
-            server.close()
-        for port in [*self.laser_ports, *self.uwb_ports]:
-            for client in list(port.clients):
-                client.writer.close()
-        for server in self._servers:
-            await server.wait_closed()
-        self._servers.clear()
+        await close_ports(self._servers, [*self.laser_ports, *self.uwb_ports])
+        self._servers = []
 
 
 async def run_sensor_emulator(

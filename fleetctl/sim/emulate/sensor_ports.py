@@ -11,12 +11,22 @@ cannot be read as a plausible frame.
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
-__all__ = ["MAX_CLIENT_BUFFER_BYTES", "EmulatedPort", "JunkSource", "PortClient", "deliver", "serve_client"]
+__all__ = [
+    "MAX_CLIENT_BUFFER_BYTES",
+    "EmulatedPort",
+    "JunkSource",
+    "PortClient",
+    "close_ports",
+    "deliver",
+    "open_ports",
+    "serve_client",
+]
 
 MAX_CLIENT_BUFFER_BYTES = 64 * 1024
 _JUNK_ALPHABET = bytes(b for b in range(256) if b not in b"TU\n0123456789+-Inf\r")
@@ -104,3 +114,37 @@ async def serve_client(
     finally:
         port.clients.remove(client)
         writer.close()
+
+
+async def open_ports(
+    ports: Sequence[EmulatedPort],
+    host: str,
+    on_data: Callable[[EmulatedPort], Callable[[PortClient, bytearray], None] | None] = lambda port: None,
+) -> list[asyncio.Server]:
+    """A TCP server on every port (port 0: one the OS picks, written back to ``port.port``), its
+    clients served by :func:`serve_client` with ``on_data(port)``. A port that cannot be bound
+    closes the others and raises OSError naming it."""
+    servers: list[asyncio.Server] = []
+    try:
+        for port in ports:
+            try:
+                server = await asyncio.start_server(partial(serve_client, port, on_data(port)), host, port.port)
+            except OSError as exc:
+                raise OSError(f"cannot bind {host}:{port.port} ({port.kind} {port.vehicle_index}): {exc}") from exc
+            servers.append(server)
+            port.port = server.sockets[0].getsockname()[1]
+    except OSError:
+        await close_ports(servers, ports)
+        raise
+    return servers
+
+
+async def close_ports(servers: Sequence[asyncio.Server], ports: Sequence[EmulatedPort]) -> None:
+    """Stop listening and close every client connection of ``ports``."""
+    for server in servers:
+        server.close()
+    for port in ports:
+        for client in list(port.clients):
+            client.writer.close()
+    for server in servers:
+        await server.wait_closed()

@@ -1,0 +1,122 @@
+"""How ``fleetctl report``'s figures look, one rule for all: colours, line styles, time axis, files.
+
+- The body's truth is always solid black, its estimate dashed vermillion; vehicles and pairs take
+  the Okabe-Ito colours (safe for colour-blind readers, and none of them is the estimate's), each
+  with its own line style too, so that curves stay apart in greyscale print.
+- Time axes span the mission phase (``mission time [s]``, 0 at its start): the climb and the
+  landing would set the scale and flatten what the figure is about. ``whole_flight`` shows every
+  phase on ``flight time [s]`` with the phases other than the mission shaded and named.
+- Titles are short; what flight it was (mode, backend, scenario, seed, log file, start time) goes
+  into the file's metadata (PNG ``Description``, PDF ``Subject``, SVG ``Description``).
+- Legends sit outside the axes, to the right, where they cover nothing.
+
+matplotlib's object API on the Agg canvas: no pyplot, no global backend switch, no display.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
+
+from fleetctl import __version__
+from fleetctl.analysis.flight_report import FlightReport
+
+__all__ = [
+    "ESTIMATE",
+    "FORMATS",
+    "TRUTH",
+    "Timeline",
+    "legend_outside",
+    "new_figure",
+    "save_figure",
+    "series_style",
+    "shade_phases",
+    "timeline",
+]
+
+FORMATS = ("png", "pdf", "svg")
+WIDTH_IN = 7.0  # a two-column page's text width; fonts at matplotlib's 10 pt read well at that size
+PANEL_HEIGHT_IN = 2.9
+TRUTH: dict[str, Any] = {"color": "black", "ls": "-", "lw": 1.3, "zorder": 4}
+ESTIMATE: dict[str, Any] = {"color": "#D55E00", "ls": "--", "lw": 1.6, "zorder": 3}
+_COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#882255")
+_DASHES = ("-", "--", "-.", ":")
+_PHASE_NAMES = {"climb": "climb", "held": "hold", "land": "landing"}
+
+
+def series_style(k: int, stacked: bool = False) -> dict[str, Any]:
+    """Colour and line style of the ``k``-th vehicle or pair (distinct up to 12). ``stacked``: the
+    first curves are drawn wider, so that curves lying on each other still all show."""
+    width = 2.8 - 0.6 * (k % 4) if stacked else 1.2
+    return {"color": _COLOURS[k % len(_COLOURS)], "ls": _DASHES[k % len(_DASHES)], "lw": width}
+
+
+def new_figure(rows: int = 1, height_in: float = PANEL_HEIGHT_IN, sharex: bool = True) -> tuple[Figure, list[Axes]]:
+    fig = Figure(figsize=(WIDTH_IN, height_in * rows), layout="constrained")
+    FigureCanvasAgg(fig)
+    first = fig.add_subplot(rows, 1, 1)
+    axes = [first] + [fig.add_subplot(rows, 1, k + 1, sharex=first if sharex else None) for k in range(1, rows)]
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    return fig, axes
+
+
+def legend_outside(ax: Axes, **kwargs: Any) -> None:
+    """The legend to the right of the axes, outside them (the constrained layout makes room)."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize="small", frameon=False,
+              **kwargs)
+
+
+@dataclass(frozen=True)
+class Timeline:
+    """The time axis of a report's time figures, over the ticks of ``report.whole``."""
+
+    x_s: NDArray[np.float64]  # every tick's abscissa
+    keep: NDArray[np.bool_]  # the ticks drawn
+    label: str
+    lim: tuple[float, float]
+    whole_flight: bool
+
+
+def timeline(report: FlightReport, whole_flight: bool = False) -> Timeline:
+    t, mission = report.whole.t_s, report.mission.t_s
+    if whole_flight:
+        return Timeline(t, np.ones(len(t), bool), "flight time [s]", (float(t[0]), float(t[-1])), True)
+    t0 = float(mission[0])
+    return Timeline(t - t0, report.in_mission, "mission time [s]", (0.0, float(mission[-1]) - t0), False)
+
+
+def shade_phases(ax: Axes, report: FlightReport, tl: Timeline) -> None:
+    """Whole flight: shade and name each phase other than the mission (climb, hold, landing)."""
+    if not tl.whole_flight:
+        return
+    phases = [str(tick.get("phase", "mission")) for tick in report.log.ticks]
+    start = 0
+    for k in range(1, len(phases) + 1):
+        if k == len(phases) or phases[k] != phases[start]:
+            if phases[start] != "mission":
+                a, b = float(tl.x_s[start]), float(tl.x_s[k - 1])
+                ax.axvspan(a, b, color="0.9", zorder=0, lw=0)
+                ax.text((a + b) / 2, 0.97, _PHASE_NAMES.get(phases[start], phases[start]), ha="center", va="top",
+                        fontsize="x-small", color="0.35", transform=ax.get_xaxis_transform())
+            start = k
+
+
+def save_figure(fig: Figure, path: Path, title: str, description: str, dpi: int) -> Path:
+    """Write ``fig`` to ``path`` (its suffix is the format), with the run's details in the metadata."""
+    fmt = path.suffix.lstrip(".")
+    creator = f"fleetctl {__version__}"
+    metadata: dict[str, Any] = {
+        "png": {"Title": title, "Description": description, "Software": creator},
+        "pdf": {"Title": title, "Subject": description, "Creator": creator},
+        "svg": {"Title": title, "Description": description, "Creator": creator},
+    }[fmt]
+    fig.savefig(path, format=fmt, dpi=dpi, metadata=metadata)
+    return path

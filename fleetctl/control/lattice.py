@@ -1,0 +1,192 @@
+"""Formation keeping for any N: a triangular lattice held edge by edge (``[swarm] law = "lattice"``).
+
+The thesis's potential (eq. 4.5-4.8) makes every vehicle attract every other one; with N vehicles
+the attraction of N - 1 neighbours outgrows the repulsion and the fleet packs itself together
+(issue 13, docs/control.md "Formations for any N"). This law is distance-based formation control
+over a rigid graph (Anderson, Yu, Fidan, Hendrickx, IEEE Control Systems 2008; Oh, Park, Ahn,
+Automatica 2015), in three parts:
+
+1. The template (:func:`lattice_template_m`): the N points of a triangular lattice of side
+   ``spacing_m`` nearest a centre of rotational symmetry (a lattice point, an edge's midpoint or a
+   triangle's centre, whichever gives the most compact patch), taking the outermost partial shell
+   in whole orbits of a rotation by 180 or 120 degrees. Rotational symmetry about its centroid
+   makes UWB tracking's eq. 4.14 vanish at the centroid, so tracking keeps the centre (the mean of
+   all vehicles, eq. 4.11-4.12) on the body.
+2. The slots (:func:`assign_slots`): the vehicles go to the template's points by the assignment of
+   least total squared distance (``scipy.optimize.linear_sum_assignment``), the template centred
+   on the fleet's mean GNSS position and turned to the best of 18 headings; once when the formation
+   starts, again whenever a vehicle leaves or rejoins it. Least squared distance keeps straight,
+   synchronous paths apart (Turpin, Michael, Kumar, IJRR 2014).
+3. The law (:func:`lattice_velocity_ne`): every pair of slots at most two spacings apart is an edge
+   (lengths spacing, sqrt(3) spacing and 2 spacing: a rigid graph for every N, checked by
+   tests/test_formations.py), and each edge is a spring, v_i = k_s sum_j (d_ij - d*_ij) u_ij, with
+   the distances d_ij from UWB and the lasers (eq. 4.4, GNSS where no UWB range is fresh) and the
+   unit vectors u_ij from GNSS (eq. 4.2, 4.3): the inputs of eq. 4.6, with the pair force
+   f(d) = k_s (d - d*) on the graph's edges instead of the potential's on every pair. A pair that
+   is no edge but closer than ``spacing_m`` is pushed apart the same way. The sum over i of v_i is
+   zero: the law moves no centre, and go-to (eq. 4.13) and tracking (eq. 4.14-4.15) add to it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
+
+from fleetctl.geo import LocalFrame
+
+__all__ = [
+    "EDGE_REACH",
+    "LatticeGains",
+    "LatticeState",
+    "assign_slots",
+    "edge_lengths_m",
+    "lattice_template_m",
+    "lattice_velocity_ne",
+]
+
+EDGE_REACH = 2.0  # template pairs at most this many spacings apart are edges
+# template headings tried by the assignment: every template is symmetric under a half or a third
+# of a turn, so half a turn covers them all
+_HEADINGS_DEG = np.arange(0.0, 180.0, 10.0)
+# centres of rotational symmetry of the triangular lattice (unit side), and the orders used there
+_CENTRES = (((0.0, 0.0), (2, 3)), ((0.5, 0.0), (2,)), ((0.5, math.sqrt(3) / 6), (3,)))
+
+
+@dataclass(frozen=True, slots=True)
+class LatticeGains:
+    """``spacing_m``: the lattice's side, every vehicle's nearest-neighbour distance at rest;
+    ``k_s`` (1/s): the speed per metre of an edge's length error."""
+
+    spacing_m: float
+    k_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class LatticeState:
+    """The slot assignment: for which vehicles (``members``), each one's slot (north, east metres
+    from the template's centre; NaN for non-members) and the N x N edge lengths (NaN: no edge)."""
+
+    members: tuple[bool, ...] = ()
+    slot_ne_m: NDArray[np.float64] | None = None
+    edge_m: NDArray[np.float64] | None = None
+
+
+def lattice_template_m(n: int, spacing_m: float) -> NDArray[np.float64]:
+    """The template: ``n`` points (north, east metres) of a triangular lattice of side
+    ``spacing_m``, centred on their mean and symmetric under a rotation about it."""
+    if n <= 1:
+        return np.zeros((max(n, 0), 2))
+    best: tuple[float, NDArray[np.float64]] | None = None
+    for centre, orders in _CENTRES:
+        for order in orders:
+            patch = _symmetric_patch(n, np.array(centre), order)
+            if patch is None:
+                continue
+            moment = float(np.sum(patch * patch))
+            if best is None or moment < best[0] - 1e-9:
+                best = (moment, patch)
+    assert best is not None  # odd n around a lattice point, even n around an edge's midpoint
+    return best[1] * spacing_m
+
+
+def _symmetric_patch(n: int, centre: NDArray[np.float64], order: int) -> NDArray[np.float64] | None:
+    """The ``n`` lattice points nearest ``centre`` with whole shells, and the last shell's points in
+    whole orbits of the rotation by 360 / ``order`` degrees; None if ``n`` does not allow it."""
+    m = math.ceil(math.sqrt(n)) + 3
+    i, j = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1))
+    points = np.stack([i + 0.5 * j, (math.sqrt(3) / 2) * j], axis=-1).reshape(-1, 2) - centre
+    radius = np.round(np.hypot(points[:, 0], points[:, 1]), 9)
+    chosen: list[int] = []
+    for r in np.unique(radius):
+        shell = np.flatnonzero(radius == r)
+        need = n - len(chosen)
+        if len(shell) <= need:
+            chosen.extend(int(k) for k in shell)
+            if len(chosen) == n:
+                break
+            continue
+        if need % order:
+            return None
+        step = 2 * math.pi / order
+        angle = np.arctan2(points[shell, 1], points[shell, 0]) % (2 * math.pi)
+        reps = shell[angle < step - 1e-9]
+        reps = reps[np.argsort(angle[angle < step - 1e-9])]
+        picks = reps[np.round(np.linspace(0, len(reps) - 1, need // order)).astype(int)]
+        for q in picks:
+            for t in range(order):
+                c, s = math.cos(t * step), math.sin(t * step)
+                turned = np.array([c * points[q, 0] - s * points[q, 1], s * points[q, 0] + c * points[q, 1]])
+                chosen.append(int(shell[np.argmin(np.hypot(*(points[shell] - turned).T))]))
+        break
+    patch = points[chosen]
+    return patch - patch.mean(axis=0)
+
+
+def edge_lengths_m(slot_ne_m: NDArray[np.float64], spacing_m: float) -> NDArray[np.float64]:
+    """N x N: the length of the edge between two slots at most ``EDGE_REACH`` spacings apart, NaN
+    for other pairs, for non-slots (NaN rows) and on the diagonal."""
+    d = np.linalg.norm(slot_ne_m[:, None, :] - slot_ne_m[None, :, :], axis=-1)
+    edge = (d <= EDGE_REACH * spacing_m * (1 + 1e-6)) & (d > 0)
+    return np.where(edge, d, np.nan)
+
+
+def assign_slots(pos_ne_m: NDArray[np.float64], template_ne_m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Each vehicle's slot (rows as ``pos_ne_m``): the template centred on the vehicles' mean,
+    turned to the heading and assigned by the matching of least total squared distance."""
+    centred = pos_ne_m - pos_ne_m.mean(axis=0)
+    best_cost, best = math.inf, template_ne_m
+    for heading in np.radians(_HEADINGS_DEG):
+        c, s = math.cos(heading), math.sin(heading)
+        turned = template_ne_m @ np.array([[c, s], [-s, c]])
+        cost = np.sum((centred[:, None, :] - turned[None, :, :]) ** 2, axis=-1)
+        rows, cols = linear_sum_assignment(cost)
+        total = float(cost[rows, cols].sum())
+        if total < best_cost - 1e-9:
+            best_cost, best = total, turned[cols[np.argsort(rows)]]
+    return best
+
+
+def _assigned(
+    lat_deg: NDArray[np.float64], lon_deg: NDArray[np.float64], active: NDArray[np.bool_], gains: LatticeGains
+) -> LatticeState:
+    n = len(active)
+    slots = np.full((n, 2), np.nan)
+    members = np.flatnonzero(active)
+    if len(members):
+        frame = LocalFrame(float(np.mean(lat_deg[members])), float(np.mean(lon_deg[members])))
+        pos = frame.to_ned(lat_deg[members], lon_deg[members])[:, :2]
+        slots[members] = assign_slots(pos, lattice_template_m(len(members), gains.spacing_m))
+    return LatticeState(tuple(bool(a) for a in active), slots, edge_lengths_m(slots, gains.spacing_m))
+
+
+def lattice_velocity_ne(
+    dist_m: NDArray[np.float64],
+    unit_ne: NDArray[np.float64],
+    lat_deg: NDArray[np.float64],
+    lon_deg: NDArray[np.float64],
+    active: NDArray[np.bool_],
+    gains: LatticeGains,
+    state: LatticeState,
+) -> tuple[NDArray[np.float64], LatticeState]:
+    """Horizontal formation velocity (north, east) of every vehicle, N x 2, and the assignment.
+
+    ``dist_m[i, j]``: the pair's horizontal distance (eq. 4.4, GNSS fallback); ``unit_ne[i, j]``:
+    unit vector from i toward j (eq. 4.3); positions only place the slots. The slots are assigned
+    again when the ``active`` vehicles change; inactive vehicles get zero.
+    """
+    act = np.asarray(active, bool)
+    if state.members != tuple(bool(a) for a in act) or state.edge_m is None:
+        state = _assigned(np.asarray(lat_deg, float), np.asarray(lon_deg, float), act, gains)
+    assert state.edge_m is not None
+    n = len(act)
+    pair = act[:, None] & act[None, :] & ~np.eye(n, dtype=bool)
+    d = np.nan_to_num(np.asarray(dist_m, float))
+    edge = pair & np.isfinite(state.edge_m)
+    crowding = pair & ~edge & (d < gains.spacing_m)
+    error = np.where(edge, d - np.nan_to_num(state.edge_m), 0.0) + np.where(crowding, d - gains.spacing_m, 0.0)
+    velocity = gains.k_s * np.einsum("ij,ijk->ik", error, unit_ne)
+    return np.where(act[:, None], velocity, 0.0), state

@@ -1,0 +1,180 @@
+"""``fleetctl params apply -c FLEET.toml [--yes]``: set the ``[preflight]`` profile on every vehicle.
+
+For each vehicle of the fleet file and each parameter the profile checks
+(:func:`~fleetctl.preflight.params.profiled`), the value PX4 holds now and the one the profile
+expects (:func:`~fleetctl.preflight.params.expected`: the same rule preflight judges by, so a vehicle
+passes those checks afterwards) are shown as a table, old -> new. After a typed confirmation (or
+``--yes``; with neither and no terminal to ask on, nothing is changed) each change is sent
+(``Vehicle.set_param``: PX4 answers PARAM_SET with PARAM_VALUE, and saves it) and read back.
+
+Exit code: 0 when every change was acknowledged and read back (or none was needed), 1 otherwise
+(a vehicle that did not connect, a parameter that could not be read, set or read back, an armed
+vehicle, which is left alone, or no confirmation).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+from rich.text import Text
+
+from fleetctl.config import ConfigError, FleetConfig, PreflightConfig, load_config
+from fleetctl.preflight.listening import read_params
+from fleetctl.preflight.params import VALUE_NAMES, expected, profiled
+from fleetctl.vehicle import ConnectError, Vehicle, VehicleError
+
+__all__ = ["Change", "apply_profile", "params_apply", "params_apply_command", "plan_changes", "render_changes"]
+
+
+@dataclass(frozen=True)
+class Change:
+    """One vehicle's parameter: ``old`` its value (or why it could not be read), ``new`` the profile's
+    (None: nothing to set); after applying, ``result`` says what happened and ``ok`` whether it worked."""
+
+    vehicle: str
+    name: str
+    old: int | float | str
+    new: int | float | None
+    result: str = ""
+    ok: bool = True
+
+    @property
+    def needed(self) -> bool:
+        return self.new is not None
+
+
+def plan_changes(
+    vehicle_id: str, values: Mapping[str, int | float | str], pf: PreflightConfig, armed: bool = False
+) -> list[Change]:
+    """What the profile changes on one vehicle whose parameters read ``values``."""
+    out = []
+    for name in profiled(pf):
+        old = values.get(name, "not read")
+        if isinstance(old, str):
+            out.append(Change(vehicle_id, name, old, None, f"cannot read it: {old}", ok=False))
+            continue
+        new = expected(name, old, pf)
+        if new == old:
+            out.append(Change(vehicle_id, name, old, None, "as the profile expects"))
+        elif armed:
+            out.append(Change(vehicle_id, name, old, new, "armed: not changed (land and disarm first)", ok=False))
+        else:
+            out.append(Change(vehicle_id, name, old, new))
+    return out
+
+
+async def apply_profile(vehicles: Sequence[Vehicle], changes: Sequence[Change]) -> list[Change]:
+    """Set every needed change (each vehicle's in turn, the vehicles at once) and read it back."""
+    by_id = {v.id: v for v in vehicles}
+
+    async def one(change: Change) -> Change:
+        if not change.needed or not change.ok:
+            return change
+        assert change.new is not None
+        vehicle = by_id[change.vehicle]
+        try:
+            await vehicle.set_param(change.name, change.new)
+            back = await vehicle.get_param(change.name)
+        except VehicleError as exc:
+            return replace(change, result=f"not set: {exc.reason}", ok=False)
+        if not math.isclose(float(back), float(change.new), rel_tol=1e-6, abs_tol=1e-6):
+            return replace(change, result=f"acknowledged, but reads back {_value(change.name, back)}", ok=False)
+        return replace(change, result="set, read back")
+
+    async def vehicle_changes(vid: str) -> list[Change]:
+        return [await one(c) for c in changes if c.vehicle == vid]
+
+    done = await asyncio.gather(*(vehicle_changes(v.id) for v in vehicles))
+    return [c for per_vehicle in done for c in per_vehicle]
+
+
+def render_changes(changes: Sequence[Change], title: str) -> Table:
+    table = Table(title=Text(title))
+    for column in ("vehicle", "parameter", "old", "new", "result"):
+        table.add_column(column, no_wrap=column != "result", overflow="fold")
+    for c in changes:
+        old = "?" if isinstance(c.old, str) else _value(c.name, c.old)
+        new = "(unchanged)" if c.new is None else _value(c.name, c.new)
+        style = "bold red" if not c.ok else "green" if c.result == "set, read back" else ""
+        table.add_row(c.vehicle, c.name, Text(old), Text(new), Text(c.result or "to set", style=style))
+    return table
+
+
+async def params_apply(
+    config: FleetConfig,
+    confirm: Callable[[list[Change]], bool],
+    console: Console,
+    *,
+    now: Callable[[], float] = time.monotonic,
+    timeout_s: float | None = None,
+) -> int:
+    """Connect the fleet, show the plan, ``confirm(needed changes)`` unless none is needed, apply, show."""
+    from fleetctl.drivers.mavsdk.connect import connect_fleet  # preflight's other way in to the backend
+
+    pf = config.preflight
+    try:
+        vehicles = await connect_fleet(config, now, timeout_s=timeout_s)
+    except ConnectError as exc:
+        console.print(f"fleetctl: params apply: {exc}; nothing changed", markup=False)
+        return 1
+    try:
+        values = await asyncio.gather(*(read_params(v, profiled(pf)) for v in vehicles))
+        changes = [
+            c
+            for v, vals in zip(vehicles, values, strict=True)
+            for c in plan_changes(v.id, vals, pf, armed=v.telemetry().armed)
+        ]
+        console.print(render_changes(changes, f"fleetctl params apply: the [preflight] profile of {config.source}"))
+        needed = [c for c in changes if c.needed and c.ok]
+        failed = any(not c.ok for c in changes)
+        if not needed:
+            console.print("nothing to set" + ("" if failed else ": every vehicle has the profile"), markup=False)
+            return 1 if failed else 0
+        if not confirm(needed):
+            console.print("nothing changed", markup=False)
+            return 1
+        changes = await apply_profile(vehicles, changes)
+        console.print(render_changes(changes, "fleetctl params apply: done"))
+        return 1 if any(not c.ok for c in changes) else 0
+    finally:
+        await asyncio.gather(*(v.close() for v in vehicles), return_exceptions=True)
+
+
+def params_apply_command(config_path: Path | None, yes: bool, *, console: Console | None = None) -> int:
+    """``fleetctl params apply``: its own event loop; asks on the terminal unless ``yes``."""
+    if config_path is None:
+        raise ConfigError("params apply needs a fleet file (--config FILE)")
+    config = load_config(config_path)
+    if not config.vehicles:
+        raise ConfigError(f"{config_path}: no [[vehicles]] to set parameters on")
+    out = console or Console(highlight=False)
+
+    def confirm(needed: list[Change]) -> bool:
+        if yes:
+            return True
+        if not sys.stdin.isatty():
+            out.print("fleetctl: refusing to change parameters without --yes (no terminal to confirm on)",
+                      markup=False)
+            return False
+        vehicles = sorted({c.vehicle for c in needed})
+        out.print(f"About to set {len(needed)} parameters on {len(vehicles)} vehicles ({', '.join(vehicles)}).",
+                  markup=False)
+        return input("Type 'apply' to set them: ").strip().lower() == "apply"
+
+    return asyncio.run(params_apply(config, confirm, out))
+
+
+def _value(name: str, value: int | float | str) -> str:
+    if isinstance(value, str):
+        return value
+    if name in VALUE_NAMES:
+        return f"{int(value)} {VALUE_NAMES[name].get(int(value), '(unknown value)')}"
+    return f"{value:g} s" if name == "COM_OF_LOSS_T" else f"{value:g}"

@@ -1,0 +1,370 @@
+"""Formations for any N (issue 13): the lattice law, its template and slots, the load-time check,
+and simulated flights of configs/sim-many.toml with only ``vehicles`` changed, judged from the
+flight log's truth. The full sweep (every N, three seeds) is ``python -m bench.formations``."""
+
+import asyncio
+import math
+import tomllib
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from fleetctl.analysis.arrays import flight_arrays
+from fleetctl.cli import app
+from fleetctl.config import ConfigError, config_from_mapping, default_config, load_config
+from fleetctl.config.formation import lattice_radius_m
+from fleetctl.control.geometry import gnss_distance_matrix_m
+from fleetctl.control.lattice import (
+    LatticeGains,
+    LatticeState,
+    assign_slots,
+    edge_lengths_m,
+    lattice_template_m,
+    lattice_velocity_ne,
+)
+from fleetctl.control.step import FleetState, Goal, SwarmGains, formation_pair_distances_m, pair_distances_m
+from fleetctl.control.tracking import tracking_pair_scale, tracking_proportional_ne
+from fleetctl.drivers.sim import build_sim_fleet
+from fleetctl.flight.control_params import control_params
+from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission
+from fleetctl.flightlog import FlightLogWriter, read_flight_log
+from fleetctl.geo import LocalFrame
+
+ROOT = Path(__file__).resolve().parent.parent
+MANY = ROOT / "configs" / "sim-many.toml"
+SPACING, MIN_SEP = 5.0, 2.0
+FRAME = LocalFrame(45.0628, 7.6621)
+
+
+# --- the template, the slots, the law ------------------------------------------------------------
+
+
+def rotation(points, turn):
+    c, s = math.cos(turn), math.sin(turn)
+    return points @ np.array([[c, s], [-s, c]])
+
+
+def rigidity_rank(points, edges):
+    i, j = np.nonzero(np.triu(np.isfinite(edges)))
+    matrix = np.zeros((len(i), 2 * len(points)))
+    for row, (a, b) in enumerate(zip(i, j, strict=True)):
+        matrix[row, 2 * a : 2 * a + 2] = points[a] - points[b]
+        matrix[row, 2 * b : 2 * b + 2] = points[b] - points[a]
+    return np.linalg.matrix_rank(matrix)
+
+
+def unit_and_distance(points):
+    diff = points[None, :, :] - points[:, None, :]
+    dist = np.linalg.norm(diff, axis=-1)
+    return diff / np.where(dist > 0, dist, 1.0)[..., None], dist
+
+
+@pytest.mark.parametrize("n", range(1, 65))
+def test_the_template_is_a_symmetric_rigid_lattice_patch_for_every_n(n):
+    slots = lattice_template_m(n, SPACING)
+    assert slots.shape == (n, 2)
+    np.testing.assert_allclose(slots.mean(axis=0), 0.0, atol=1e-9)
+    if n == 1:
+        return
+    _, dist = unit_and_distance(slots)
+    np.fill_diagonal(dist, np.inf)
+    np.testing.assert_allclose(dist.min(axis=1), SPACING, rtol=1e-9)  # every slot's nearest neighbour
+    # symmetric under a half or a third of a turn about the centre: tracking's eq. 4.14 is 0 there
+    turned = [np.abs(unit_and_distance(np.vstack([slots, rotation(slots, 2 * math.pi / k)]))[1][:n, n:]).min(axis=1)
+              for k in (2, 3)]
+    assert min(t.max() for t in turned) < 1e-6
+    ranges = np.hypot(np.linalg.norm(slots, axis=1), 5.0)
+    unit, _ = unit_and_distance(slots)
+    np.testing.assert_allclose(tracking_proportional_ne(ranges, unit, 4.0), 0.0, atol=1e-9)
+    # the edges (pairs at most two spacings apart) make an infinitesimally rigid framework
+    assert rigidity_rank(slots, edge_lengths_m(slots, SPACING)) == 2 * n - 3
+
+
+def test_the_fleet_files_lattice_radius_bounds_the_template():
+    for n in range(1, 201):
+        slots = lattice_template_m(n, SPACING)
+        exact = float(np.linalg.norm(slots, axis=1).max())
+        assert exact <= lattice_radius_m(n, SPACING) <= exact + SPACING, n
+
+
+def test_the_slots_of_a_shuffled_turned_and_moved_template_are_found_again():
+    rng = np.random.default_rng(3)
+    template = lattice_template_m(32, SPACING)
+    order = rng.permutation(32)
+    placed = rotation(template, math.radians(40.0))[order] + [120.0, -35.0]
+    slots = assign_slots(placed, template)
+    np.testing.assert_allclose(slots, placed - placed.mean(axis=0), atol=1e-6)
+
+
+def lattice_ne(points, active=None, state=None):
+    n = len(points)
+    lat, lon, _ = FRAME.to_geodetic(points[:, 0], points[:, 1], np.zeros(n))
+    unit, dist = unit_and_distance(np.asarray(points, float))
+    act = np.ones(n, bool) if active is None else np.asarray(active)
+    return lattice_velocity_ne(dist, unit, lat, lon, act, LatticeGains(SPACING, 0.15), state or LatticeState())
+
+
+def test_the_lattice_at_rest_does_not_move_a_stretched_one_contracts_and_the_centre_stays():
+    rest = rotation(lattice_template_m(16, SPACING), 0.3) + [10.0, 20.0]
+    v, state = lattice_ne(rest)
+    np.testing.assert_allclose(v, 0.0, atol=1e-6)
+    stretched = 1.2 * (rest - rest.mean(axis=0))
+    v, _ = lattice_ne(stretched, state=state)
+    assert np.all(np.einsum("ij,ij->i", v, stretched) <= 1e-9)  # inward, or not at all (the centre)
+    assert np.einsum("ij,ij->i", v, stretched).sum() < -1.0
+    np.testing.assert_allclose(v.sum(axis=0), 0.0, atol=1e-9)  # no centre motion: goto/track add to it
+
+
+def test_two_vehicles_that_are_no_edge_but_too_close_are_pushed_apart():
+    rest = lattice_template_m(8, SPACING)
+    _, state = lattice_ne(rest)
+    i, j = (int(k) for k in np.argwhere(~np.isfinite(state.edge_m) & ~np.eye(8, dtype=bool))[0])  # no edge
+    crowded = rest.copy()
+    crowded[j] = crowded[i] + [-3.0, 0.0]  # j 3 m south of i: only the i-j term of i's velocity changes
+    v, _ = lattice_ne(crowded, state=state)
+    np.testing.assert_allclose(v[i], [0.15 * (SPACING - 3.0), 0.0], atol=1e-6)  # i pushed north, away
+
+
+def test_the_slots_are_assigned_again_when_a_vehicle_leaves():
+    rest = lattice_template_m(7, SPACING)
+    _, state = lattice_ne(rest)
+    assert state.members == (True,) * 7
+    active = np.array([True] * 6 + [False])
+    v, again = lattice_ne(rest, active=active, state=state)
+    assert again.members == tuple(active) and np.isnan(again.slot_ne_m[6]).all()
+    assert np.all(v[6] == 0.0)
+    six = again.slot_ne_m[:6]
+    assert np.allclose(np.sort(np.linalg.norm(six[:, None] - six[None], axis=-1).ravel())[6:],
+                       np.sort(np.linalg.norm(lattice_template_m(6, SPACING)[:, None]
+                                              - lattice_template_m(6, SPACING)[None], axis=-1).ravel())[6:])
+
+
+def test_the_formations_pair_distances_at_rest_by_law():
+    potential = SwarmGains(0.1, 1.5, 50.0, 1.0, 5.0)
+    square = formation_pair_distances_m(4, potential)
+    np.testing.assert_allclose(square, [10.314] * 4 + [14.586] * 2, atol=1e-3)
+    lattice = control_params(load_config(MANY)).swarm
+    d = formation_pair_distances_m(16, lattice)
+    assert len(d) == 120 and d[0] == pytest.approx(SPACING)
+
+
+@pytest.mark.parametrize("n", [4, 8, 16, 32, 64])
+def test_tracking_keeps_the_thesis_gain_for_any_n(n):
+    """Eq. 4.14's double sum scaled by 12 / (N (N - 1)): the gain at the centre stays ~2 /s."""
+    slots = lattice_template_m(n, SPACING) if n > 4 else np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * 5.157
+    unit, _ = unit_and_distance(slots)
+
+    def p(body):
+        ranges = np.hypot(np.linalg.norm(slots - body, axis=1), 5.0)
+        return tracking_proportional_ne(ranges, unit, 4.0) * tracking_pair_scale(n)
+
+    gain = (p(np.array([0.01, 0.0])) - p(np.array([-0.01, 0.0])))[0] / 0.02
+    assert 1.4 < gain < 2.1
+    assert tracking_pair_scale(4) == tracking_pair_scale(3) == 1.0
+
+
+def test_a_pair_beyond_uwb_range_uses_gnss_and_a_near_one_uwb():
+    points = np.array([[0.0, 0.0], [0.0, 5.0], [0.0, 150.0]])
+    lat, lon, _ = FRAME.to_geodetic(points[:, 0], points[:, 1], np.zeros(3))
+    uwb = np.full((3, 3), np.nan)
+    uwb[0, 1] = uwb[1, 0] = 5.3  # UWB says 5.3 m; GNSS 5.0 m
+    state = FleetState(lat, lon, np.full(3, 5.0), np.zeros(3), uwb, gnss_distance_matrix_m(lat, lon),
+                       np.full(3, np.nan), np.ones(3, bool))
+    distance, fallback = pair_distances_m(state)
+    assert distance[0, 1] == pytest.approx(5.3) and not fallback[0, 1]
+    assert distance[0, 2] == pytest.approx(150.0, abs=1e-3) and fallback[0, 2] and fallback[1, 2]
+
+
+def test_the_simulated_uwb_does_not_reach_beyond_its_range(monkeypatch):
+    import fleetctl.sim.sensors as sensors
+
+    monkeypatch.setattr(sensors, "UWB_MAX_RANGE_M", 12.0)
+    fleet = build_sim_fleet(config_from_mapping({"sim": {"vehicles": 8}}, "t"), "line", "far", 1)
+    frame = fleet.sensors.frame()
+    pos = fleet.world.pos_ned_m
+    true = np.linalg.norm(pos[:, None] - np.vstack([pos, fleet.world.body_pos_ned_m])[None], axis=-1)
+    measured = np.isfinite(frame.uwb_m[:, : true.shape[1]])
+    assert measured[true <= 12.0].sum() > 8 and not measured[true > 12.0].any()
+
+
+# --- the fleet file ----------------------------------------------------------------------------
+
+
+def test_the_default_is_still_the_thesis_potential():
+    config = default_config()
+    assert config.swarm.law == "potential"
+    swarm = control_params(config).swarm
+    assert swarm.law == "potential" and swarm.lattice is None and (swarm.a, swarm.b, swarm.c) == (0.1, 1.5, 50.0)
+
+
+def test_sim_many_differs_from_the_defaults_only_in_law_spacing_and_vehicles():
+    raw = tomllib.loads(MANY.read_text(encoding="utf-8"))
+    assert raw == {"swarm": {"law": "lattice", "spacing_m": 5.0}, "sim": {"vehicles": 16}}
+    config, built_in = load_config(MANY), default_config()
+    for section in ("mission", "target", "track", "yaw", "safety"):
+        assert getattr(config, section) == getattr(built_in, section)
+    mine, theirs = config.swarm, built_in.swarm
+    different = {f.name for f in fields(mine) if getattr(mine, f.name) != getattr(theirs, f.name)}
+    assert different == {"law"} and config.swarm.spacing_m == built_in.swarm.spacing_m == SPACING
+
+
+@pytest.mark.parametrize("n", range(2, 65))
+def test_sim_many_loads_for_any_n(n):
+    raw = tomllib.loads(MANY.read_text(encoding="utf-8"))
+    raw["sim"]["vehicles"] = n
+    config = config_from_mapping(raw, "sim-many.toml")
+    assert len(config.vehicle_ids) == n and 0.8 * config.swarm.spacing_m >= config.safety.min_separation_m
+
+
+def write(tmp_path, text):
+    path = tmp_path / "fleet.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_a_potential_that_would_pack_the_fleet_is_refused_at_load_with_the_fix(tmp_path):
+    path = write(tmp_path, "[sim]\nvehicles = 32\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    text = str(err.value)
+    assert text.startswith(f"{path}: [swarm] law: the potential") and "\n" not in text
+    assert "packs 32 vehicles to 1.53 m" in text and "min_separation_m = 2 m" in text
+    assert 'law = "lattice" with spacing_m >= 2.5' in text and "at most 24 vehicles" in text
+    assert load_config(write(tmp_path, "[sim]\nvehicles = 24\n")).swarm.law == "potential"
+
+
+def test_a_lattice_too_tight_for_the_separation_guard_is_refused(tmp_path):
+    path = write(tmp_path, '[swarm]\nlaw = "lattice"\nspacing_m = 2.4\n[sim]\nvehicles = 16\n')
+    tight = (r"\[swarm\] spacing_m: the lattice holds pairs down to 0.8 x spacing_m = 1.92 m, "
+             r"below \[safety\] min_separation_m = 2 m; expected spacing_m >= 2.5")
+    with pytest.raises(ConfigError, match=tight):
+        load_config(path)
+    fence = write(tmp_path, '[swarm]\nlaw = "lattice"\nspacing_m = 30\n[safety]\ngeofence_radius_m = 100\n'
+                            '[sim]\nvehicles = 64\n')
+    with pytest.raises(ConfigError, match=r"geofence_radius_m: expected more than the radius of the 64-vehicle"):
+        load_config(fence)
+    with pytest.raises(ConfigError, match="law: expected one of lattice, potential, got 'flock'"):
+        load_config(write(tmp_path, '[swarm]\nlaw = "flock"\n'))
+
+
+def test_the_command_line_exits_2_on_a_packing_fleet_file(tmp_path):
+    path = write(tmp_path, "[sim]\nvehicles = 40\n")
+    result = CliRunner().invoke(app, ["hover", "--sim", "-c", str(path), "--log", str(tmp_path / "f.jsonl")])
+    assert result.exit_code == 2
+    assert "[swarm] law: the potential" in result.output and "packs 40 vehicles" in result.output
+    assert not (tmp_path / "f.jsonl").exists()
+
+
+# --- flights -----------------------------------------------------------------------------------
+
+
+def many(n, **sections):
+    raw = tomllib.loads(MANY.read_text(encoding="utf-8"))
+    raw["sim"]["vehicles"] = n
+    for name, keys in sections.items():
+        raw[name] = {**raw.get(name, {}), **keys}
+    return raw
+
+
+_FLIGHTS: dict = {}
+
+
+def flight(tmp_path_factory, n, mode="hover", scenario="hover", seed=1, duration_s=60.0, goal=None, **sections):
+    key = (n, mode, scenario, seed, duration_s, repr(sections))
+    if key not in _FLIGHTS:
+        config = config_from_mapping(many(n, **sections), "sim-many.toml")
+        fleet = build_sim_fleet(config, scenario, "far", seed)
+        path = tmp_path_factory.mktemp("formation") / "flight.jsonl"
+        origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
+        with FlightLogWriter(path) as log:
+            handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", origin=origin, truth=fleet.truth)
+            asyncio.run(Mission(handle, config, FlightPlan(goal or Goal(mode), duration_s), log).run())
+        _FLIGHTS[key] = read_flight_log(path)
+    return _FLIGHTS[key]
+
+
+def distances(arr):
+    pos = arr.pos_ned_m[:, :, :2]
+    d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
+    n = pos.shape[1]
+    d[:, np.arange(n), np.arange(n)] = np.inf
+    return d
+
+
+def assert_formation_held(log, window_s=30.0):
+    texts = [e["text"] for e in log.events]
+    assert not [t for t in texts if "apart" in t or "floor" in t], texts  # no separation event, ever
+    assert distances(flight_arrays(log, phase=None)).min() >= MIN_SEP
+    arr = flight_arrays(log)
+    nn = distances(arr)[arr.t_s >= arr.t_s[-1] - window_s].min(axis=2)
+    assert np.abs(nn / SPACING - 1).max() <= 0.10  # every vehicle's nearest neighbour within 10 %
+    assert nn.min() >= 0.8 * SPACING
+
+
+@pytest.mark.parametrize(("n", "seed"), [(8, 1), (8, 2), (8, 3), (16, 1), (16, 2), (16, 3), (32, 2), (64, 3)])
+def test_hover_from_far_holds_the_spacing(tmp_path_factory, n, seed):
+    log = flight(tmp_path_factory, n, seed=seed)
+    assert len(log.ticks[0]["vehicles"]) == n
+    assert any(e["text"] == "mission ended (duration); end action: land" for e in log.events)
+    assert_formation_held(log)
+
+
+def test_hover_with_a_short_uwb_reach_ranges_near_pairs_and_falls_back_to_gnss_for_far_ones(
+    tmp_path_factory, monkeypatch
+):
+    import fleetctl.sim.sensors as sensors
+
+    monkeypatch.setattr(sensors, "UWB_MAX_RANGE_M", 12.0)  # the 16-lattice is ~19 m across
+    log = flight(tmp_path_factory, 16, seed=4, duration_s=50.0, sim={"uwb_dropout_prob": 0.0})
+    assert_formation_held(log)
+    last = [t for t in log.ticks if t["phase"] == "mission"][-1]
+    ranged = {(i, j) for i, j, _ in last["uwb"]["pairs"]}
+    pos = np.array([[v["n"], v["e"]] for v in last["truth"]["vehicles"]])
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    near = {(i, j) for i in range(16) for j in range(i + 1, 16) if d[i, j] < 11.0}
+    far = {(i, j) for i in range(16) for j in range(i + 1, 16) if d[i, j] > 13.0}
+    assert near <= ranged and not (far & ranged) and far
+
+
+def tracking_error(arr):
+    return np.linalg.norm(arr.pos_ned_m[:, :, :2].mean(axis=1) - arr.target_ned_m[:, :2], axis=1)
+
+
+def test_sixteen_track_the_line_with_no_steady_error(tmp_path_factory):
+    log = flight(tmp_path_factory, 16, "track", "line", duration_s=90.0)
+    arr = flight_arrays(log)
+    assert tracking_error(arr)[arr.t_s >= arr.t_s[-1] - 10.0].mean() < 0.1
+    assert_formation_held(log)
+
+
+def test_sixteen_track_the_circle_with_a_bounded_error(tmp_path_factory):
+    log = flight(tmp_path_factory, 16, "track", "circle", duration_s=60.0)
+    arr = flight_arrays(log)
+    err = tracking_error(arr)[arr.t_s - arr.t_s[0] >= 30.0]
+    assert err.max() < 0.5 and err.mean() > 0.02  # bounded, and (no derivative term) not zero
+    assert_formation_held(log)
+
+
+def test_thirty_two_go_to_a_point_50_m_away(tmp_path_factory):
+    raw = many(32)
+    lat, lon, _ = FRAME.to_geodetic(50.0, 0.0, 0.0)
+    log = flight(tmp_path_factory, 32, "goto", duration_s=300.0, goal=Goal("goto", float(lat), float(lon)))
+    texts = [e["text"] for e in log.events]
+    assert "mission ended (arrived); end action: land" in texts
+    arr = flight_arrays(log)
+    assert np.linalg.norm(arr.pos_ned_m[-1, :, :2].mean(axis=0) - [50.0, 0.0]) < 1.2
+    assert not [t for t in texts if "apart" in t or "floor" in t]
+    d = distances(arr)
+    assert d.min() >= MIN_SEP
+    formed = arr.t_s - arr.t_s[0] >= 20.0  # on the way, once formed: no pair below 0.8 x spacing
+    assert d[formed].min() >= 0.8 * SPACING
+    assert raw["sim"]["vehicles"] == 32
+
+
+def test_sim_many_as_shipped_through_the_command_line(fly):
+    log = fly("hover", "-c", str(MANY), "--start", "far", "--seed", "5", "--duration", "45")
+    assert log.header["config"]["swarm"]["law"] == "lattice" and len(log.ticks[0]["vehicles"]) == 16
+    assert_formation_held(log)

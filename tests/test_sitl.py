@@ -1,0 +1,208 @@
+"""``fleetctl sitl``'s parts that need no PX4: finding a build, instance locks, the fleet file, the
+GCS link's reading of PX4's messages, and the UWB modules computed from PX4's positions."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from fleetctl.config import config_from_mapping
+from fleetctl.sensors.linktrack import LinkTrackDecoder
+from fleetctl.sitl import launcher
+from fleetctl.sitl.fleet_file import fleet_toml
+from fleetctl.sitl.launcher import SitlError, SitlVehicle, find_px4_build, home_e7, pick_instances
+from fleetctl.sitl.readiness import TRIMMED_STREAMS, GcsLink, Position
+from fleetctl.sitl.uwb import UwbServer
+
+
+def fake_build(root):
+    (root / "bin").mkdir(parents=True)
+    (root / "etc" / "init.d-posix").mkdir(parents=True)
+    (root / "bin" / "px4").write_text("#!/bin/sh\n")
+    (root / "bin" / "px4").chmod(0o755)
+    (root / "bin" / "px4-param").write_text("px4")  # a link that lost its linkness
+    (root / "etc" / "init.d-posix" / "rcS").write_text("")
+    return root
+
+
+def test_the_build_comes_from_the_option_then_the_environment_and_must_hold_px4_and_its_romfs(tmp_path, monkeypatch):
+    build = fake_build(tmp_path / "px4_sitl_default")
+    monkeypatch.setenv(launcher.ENV_VAR, str(build))
+    assert find_px4_build() == build.resolve()
+    with pytest.raises(SitlError, match="no executable bin/px4"):
+        find_px4_build(tmp_path)
+    (build / "etc" / "init.d-posix" / "rcS").unlink()
+    with pytest.raises(SitlError, match="etc/init.d-posix/rcS"):
+        find_px4_build(build)
+
+
+def test_every_client_gets_a_real_link_to_px4(tmp_path):
+    build = fake_build(tmp_path / "build")
+    bin_dir = launcher.client_links(build, tmp_path / "fleet")
+    assert (bin_dir / "px4-param").is_symlink() and (bin_dir / "px4-param").resolve() == build / "bin" / "px4"
+
+
+def test_a_locked_instance_is_skipped_or_refused(tmp_path, monkeypatch):
+    monkeypatch.setattr(launcher, "_LOCK", str(tmp_path / "px4_lock-{}"))
+    holder = subprocess.Popen(  # PX4's lock is a POSIX record lock, held by another process
+        [sys.executable, "-c", "import fcntl,os,sys,time\n"
+         f"fd=os.open({str(tmp_path / 'px4_lock-1')!r}, os.O_RDWR|os.O_CREAT)\n"
+         "fcntl.lockf(fd, fcntl.LOCK_EX); print('locked', flush=True); time.sleep(30)"],
+        stdout=subprocess.PIPE, text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        assert launcher.instance_in_use(1) and not launcher.instance_in_use(2)
+        assert pick_instances(4) == [0, 2, 3, 4]
+        with pytest.raises(SitlError, match="instance 1 is running already"):
+            pick_instances(2, base=0)
+        with pytest.raises(SitlError, match="must lie in 0..9"):
+            pick_instances(4, base=8)
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def vehicles(tmp_path, n=4):
+    out = []
+    for k in range(n):
+        lat, lon = home_e7(k)
+        out.append(SitlVehicle(k, 3 + k, lat, lon, tmp_path / f"px4-{k}", tmp_path / "bin"))
+    return out
+
+
+def test_the_fleet_file_flies_each_instance_on_its_api_port_with_its_uwb_module(tmp_path):
+    server = UwbServer([(lat * 1e-7, lon * 1e-7) for lat, lon in map(home_e7, range(4))], 7101)
+    raw = tomllib.loads(fleet_toml(vehicles(tmp_path), server))
+    config = config_from_mapping(raw, source="sitl.toml")
+    assert [v.id for v in config.vehicles] == ["px4-0", "px4-1", "px4-2", "px4-3"]
+    assert [v.url for v in config.vehicles] == [f"udpin://127.0.0.1:{14543 + k}" for k in range(4)]
+    assert [v.uwb for v in config.vehicles] == [f"socket://127.0.0.1:{7101 + k}" for k in range(4)]
+    assert [v.uwb_node for v in config.vehicles] == [1, 2, 3, 4] and config.target.uwb_node == 9
+    assert all(v.laser == "mavlink" for v in config.vehicles)
+    plain = config_from_mapping(tomllib.loads(fleet_toml(vehicles(tmp_path))), source="sitl.toml")
+    assert all(v.uwb == "" for v in plain.vehicles)
+    assert home_e7(1)[1] - home_e7(0)[1] == 2000  # 15.6 m apart in longitude, SIH's home kept
+
+
+class FakeTransport:
+    def __init__(self):
+        self.sent = []
+
+    def sendto(self, data, addr=None):
+        self.sent.append(data)
+
+    def is_closing(self):
+        return False
+
+    def close(self):
+        pass
+
+
+def px4_bytes(*messages, system=2):
+    mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=1)
+    return b"".join(m.pack(mav) for m in messages)
+
+
+def test_the_gcs_link_reads_armable_from_px4s_prearm_bit_and_trims_the_fast_streams():
+    clock = [100.0]
+    link = GcsLink(system_id=2, clock=lambda: clock[0])
+    transport = FakeTransport()
+    link.connection_made(transport)
+    asked = [m for m in mavlink.MAVLink(None).parse_buffer(b"".join(transport.sent))]
+    assert {int(m.param1) for m in asked} == set(TRIMMED_STREAMS) and all(m.param2 == -1 for m in asked)
+    assert all(m.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL and m.target_system == 2 for m in asked)
+    assert not any(m.get_type() == "HEARTBEAT" for m in asked)  # never seen as a ground station
+
+    heartbeat = mavlink.MAVLink_heartbeat_message(2, 12, mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 0, 3, 3)
+    status = mavlink.MAVLink_sys_status_message(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    link.datagram_received(px4_bytes(heartbeat, status), ("127.0.0.1", 18571))
+    assert link.state.armed and not link.state.armable(clock[0])
+    assert link.state.waiting_for(clock[0]) == "arming checks and home"
+    ready = mavlink.MAVLink_sys_status_message(0, 0, mavlink.MAV_SYS_STATUS_PREARM_CHECK, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+    home = mavlink.MAVLink_home_position_message(0, 0, 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0)
+    position = mavlink.MAVLink_global_position_int_message(0, 454671160, -737578370, 30000, 5000, 0, 0, 0, 0)
+    attitude = mavlink.MAVLink_attitude_message(0, 0, 0, 0, 0, 0, 0)
+    link.datagram_received(px4_bytes(ready, home, position, attitude), ("127.0.0.1", 18571))
+    assert link.state.armable(clock[0])
+    assert link.state.position == Position(45.467116, -73.757837, 5.0, 100.0)
+    other = px4_bytes(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3), system=3)
+    link.datagram_received(other, ("127.0.0.1", 18571))
+    assert link.state.armed  # another system's heartbeat is not this vehicle's
+    clock[0] += 5.0
+    assert not link.state.armable(clock[0]) and link.state.waiting_for(clock[0]) == "heartbeat lost"
+    transport.sent.clear()
+    link.poll()  # ATTITUDE was still heard: asked for again, and only it
+    again = mavlink.MAVLink(None).parse_buffer(b"".join(transport.sent))
+    assert [int(m.param1) for m in again] == [mavlink.MAVLINK_MSG_ID_ATTITUDE]
+
+
+HOMES = [(lat * 1e-7, lon * 1e-7) for lat, lon in map(home_e7, range(3))]
+
+
+def positions(server, now, up_m=5.0):
+    frame = server.frame
+    out = []
+    for lat, lon in HOMES:
+        out.append(Position(lat, lon, up_m, now))
+    return out, np.array([[*frame.to_ned(lat, lon)[:2], -up_m] for lat, lon in HOMES])
+
+
+def test_uwb_ranges_are_the_distances_between_px4s_positions_and_to_the_moving_tag():
+    server = UwbServer(HOMES, 0, scenario="line", seed=3)
+    where, ned = positions(server, 10.0)
+    frame = server.ranges(where, 10.0)
+    true = np.linalg.norm(ned[:, None] - ned[None], axis=-1)
+    off = ~np.eye(3, dtype=bool)
+    assert np.allclose(frame.uwb_m[:, :3][off], true[off], atol=0.25)
+    assert np.all(np.isnan(np.diag(frame.uwb_m[:, :3])))
+    assert np.allclose(frame.uwb_m[:, 3], np.linalg.norm(ned, axis=1), atol=0.25)  # the tag: at the centre
+    stale = [where[0], Position(*HOMES[1], 5.0, 9.0), where[2]]  # px4-1 silent for 1 s
+    frame = server.ranges(stale, 10.0)
+    assert np.all(np.isnan(frame.uwb_m[1])) and np.all(np.isnan(frame.uwb_m[:, 1]))
+    assert np.isfinite(frame.uwb_m[0, 2]) and np.isfinite(frame.uwb_m[2, 3])
+
+
+def test_the_tag_waits_for_the_takeoff_moves_while_any_is_armed_and_starts_over_after_landing():
+    server = UwbServer(HOMES, 0, scenario="line", seed=3)
+    where, _ = positions(server, 0.0)
+    server.update(where, [False] * 3, 0.0)
+    server.update(where, [False] * 3, 5.0)
+    assert np.allclose(server.tag.pos_ned_m, 0.0)
+    server.update(where, [True, False, False], 6.0)
+    server.update(where, [True, False, False], 16.0)
+    assert np.allclose(server.tag.pos_ned_m[:2], 10.0 * np.array([math.cos(math.pi / 4)] * 2), atol=1e-6)
+    server.update(where, [False] * 3, 17.0)
+    assert np.allclose(server.tag.pos_ned_m, 0.0) and server.tag.t_s == 0.0
+    assert not UwbServer(HOMES, 0, scenario="hover").tag.present
+
+
+async def test_each_module_serves_linktrack_frames_a_decoder_reads_back():
+    server = UwbServer(HOMES, 0, scenario="circle", seed=1)
+    await server.start()
+    try:
+        port = int(server.url(1).rsplit(":", 1)[1])
+        reader, writer = await asyncio.open_connection("127.0.0.1", port)
+        await asyncio.sleep(0.05)
+        loop = asyncio.get_running_loop()
+        for step in range(6):
+            now = loop.time()
+            where, ned = positions(server, now)
+            server.update(where, [True] * 3, now + 0.06 * step)
+            await asyncio.sleep(0.06)
+        data = await asyncio.wait_for(reader.read(4096), 2.0)
+        frames = LinkTrackDecoder().feed(data, 0.0)
+        assert frames and all(f.local_node == server.streams.node_ids[1] for f in frames)
+        ranges = {r.remote_node: r.distance_m for r in frames[-1].ranges}
+        assert set(ranges) == {server.streams.node_ids[0], server.streams.node_ids[2], server.streams.target_node}
+        assert ranges[server.streams.node_ids[0]] == pytest.approx(np.linalg.norm(ned[1] - ned[0]), abs=0.25)
+        writer.close()
+    finally:
+        await server.stop()
