@@ -74,7 +74,7 @@ def scaled_range_m2(n: int, spacing_m: float, a: float = 0.1, b: float = 1.5) ->
 def potential_scaled(n: int, spacing_m: float) -> Law:
     a_n, c_n = 0.1 * 3.0 / max(n - 1, 1), scaled_range_m2(n, spacing_m)
 
-    def law(dist, unit, lat, lon, active, gains, state):
+    def law(dist, unit, lat, lon, active, gains, state, *_):
         return swarm_velocity_horizontal(dist, unit, a_n, 1.5, c_n, active), state
 
     return law
@@ -95,7 +95,7 @@ def alpha_lattice(n: int, spacing_m: float) -> Law:
     slope = 0.5 * (1 + ratio) * (1 + c * c) ** -1.5  # phi'(0) with a = 1, b = ratio
     scale = stiffness / (slope * d * d / (1 + eps * d * d))  # bond stiffness at d
 
-    def law(dist, unit, lat, lon, active, gains, state):
+    def law(dist, unit, lat, lon, active, gains, state, *_):
         z = _sigma(dist)
         y = z - d_alpha + c
         phi = 0.5 * ((1 + ratio) * y / np.sqrt(1 + y * y) + (1 - ratio))
@@ -113,7 +113,7 @@ def alpha_lattice(n: int, spacing_m: float) -> Law:
 
 
 def gnss_slots(n: int, spacing_m: float) -> Law:
-    def law(dist, unit, lat, lon, active, gains, state):
+    def law(dist, unit, lat, lon, active, gains, state, *_):
         _, state = lattice_velocity_ne(dist, unit, lat, lon, active, gains, state)  # the template and slots
         p = _positions(lat, lon, active)
         v = 0.4 * (p[active].mean(axis=0) + np.nan_to_num(state.slot_ne_m) - p)
@@ -149,18 +149,23 @@ def fly_candidate(name: str, n: int, seed: int, duration_s: float, tmp: Path, **
     return formation_metrics(log, config.swarm.spacing_m)
 
 
+def _settled(t_s: float) -> str:
+    return f"{t_s:.1f}" if math.isfinite(t_s) else "never"
+
+
 def _row(name: str, n: int, runs: list[FormationMetrics]) -> list[str]:
     held = sum(m.holds(5.0, 2.0) for m in runs)
     return [
         name, str(n), f"{min(m.min_pair_m for m in runs):.2f}",
         f"{min(m.nn_min_m for m in runs):.2f} .. {max(m.nn_max_m for m in runs):.2f}",
-        f"{100 * max(m.nn_error_max for m in runs):.1f}", str(sum(m.separation_events for m in runs)),
+        f"{100 * max(m.nn_error_max for m in runs):.1f}", _settled(max(m.settled_s for m in runs)),
+        str(sum(m.separation_events for m in runs)),
         f"{held}/{len(runs)}",
     ]
 
 
 COLUMNS = ["law", "N", "min pair, whole flight m", "nearest neighbour, last 30 s m", "worst nn error %",
-           "separation events", "issue 13 holds"]
+           "within 10 % from s (worst)", "separation events", "issue 13 holds"]
 
 
 def compare(sizes: list[int], seeds: list[int], duration_s: float, laws: tuple[str, ...] = LAWS) -> str:
@@ -168,19 +173,31 @@ def compare(sizes: list[int], seeds: list[int], duration_s: float, laws: tuple[s
     GNSS), then the lattice and GNSS slots with standard GNSS (1 m, correlated over 30 s), N = 16."""
     from bench.formations import markdown
 
-    rows, gnss_rows = [], []
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in laws:
             for n in sizes:
                 runs = [fly_candidate(name, n, seed, duration_s, Path(tmp)) for seed in seeds]
                 rows.append(_row(name, n, runs))
                 print(" | ".join(rows[-1]), flush=True)
-        for name in ("GNSS slots", "lattice"):
-            runs = [fly_candidate(name, 16, seed, duration_s, Path(tmp), sim={"gnss": "standard"}) for seed in seeds]
-            gnss_rows.append(_row(name, 16, runs))
-            print(" | ".join(gnss_rows[-1]), "(standard GNSS)", flush=True)
-    standard = '\n\nWith standard GNSS (`[sim] gnss = "standard"`):\n\n'
+        gnss_rows = standard_gnss_rows(seeds, duration_s, Path(tmp))
+    standard = ('\n\nWith standard GNSS (`[sim] gnss = "standard"`, 1 m, correlated over 30 s; the guard '
+                "relaxed to `min_separation_m = 1`, `separation_floor_m = 0.3`, see below):\n\n")
     return markdown(COLUMNS, rows) + standard + markdown(COLUMNS, gnss_rows)
+
+
+def standard_gnss_rows(seeds: list[int], duration_s: float, tmp: Path) -> list[list[str]]:
+    """GNSS slots and the lattice, N = 16, with standard GNSS. The separation guard takes the
+    smaller of the GNSS and UWB distances; with 1 m GNSS it trips on vehicles that start 4 m apart,
+    on the ground, so it is relaxed here: these flights compare the laws, not the guard."""
+    safety = {"min_separation_m": 1.0, "separation_floor_m": 0.3}
+    rows = []
+    for name in ("GNSS slots", "lattice"):
+        runs = [fly_candidate(name, 16, seed, duration_s, tmp, sim={"gnss": "standard"}, safety=safety)
+                for seed in seeds]
+        rows.append(_row(name, 16, runs))
+        print(" | ".join(rows[-1]), "(standard GNSS)", flush=True)
+    return rows
 
 
 __all__ = ["CANDIDATES", "LAWS", "LatticeGains", "compare", "fly_candidate"]

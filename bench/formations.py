@@ -86,6 +86,7 @@ class FormationMetrics:
     nn_error_max: float  # steady: max |nearest-neighbour distance / spacing - 1|
     separation_events: int  # the guard's warnings and floor failsafes
     reason: str  # why the mission ended
+    settled_s: float  # mission time from which every nearest neighbour stays within 10 % of spacing
 
     def holds(self, spacing_m: float, min_separation_m: float) -> bool:
         """Issue 13's criteria: never below min_separation_m, steady within 10 %, no pair < 0.8 x."""
@@ -105,7 +106,12 @@ def formation_metrics(log: FlightLog, spacing_m: float, window_s: float = WINDOW
     whole = flight_arrays(log, phase=None)
     mission = flight_arrays(log)
     steady = mission.t_s >= mission.t_s[-1] - window_s
-    nn = pair_distances(mission.pos_ned_m[steady]).min(axis=2)
+    all_nn = np.concatenate([pair_distances(mission.pos_ned_m[k : k + 200]).min(axis=2)
+                             for k in range(0, len(mission.t_s), 200)])
+    nn = all_nn[steady]
+    off = np.flatnonzero(np.abs(all_nn / spacing_m - 1).max(axis=1) > 0.1)
+    t = mission.t_s - mission.t_s[0]
+    settled = 0.0 if not len(off) else (float(t[off[-1] + 1]) if off[-1] + 1 < len(t) else math.inf)
     closest = min(float(pair_distances(whole.pos_ned_m[k : k + 200]).min()) for k in range(0, len(whole.t_s), 200))
     events = [e for e in log.events if "apart" in e["text"] or "floor" in e["text"]]
     ended = next((e["text"] for e in log.events if e["text"].startswith("mission ended")), "no end")
@@ -117,6 +123,7 @@ def formation_metrics(log: FlightLog, spacing_m: float, window_s: float = WINDOW
         nn_error_max=float(np.abs(nn / spacing_m - 1).max()),
         separation_events=len(events),
         reason=ended,
+        settled_s=settled,
     )
 
 
@@ -151,7 +158,7 @@ def hover_rows(sizes: list[int], seeds: list[int], duration_s: float, tmp: Path,
             m = formation_metrics(log, spacing)
             rows.append([
                 str(n), str(seed), _f(m.min_pair_m), f"{_f(m.nn_min_m)} .. {_f(m.nn_max_m)}",
-                _f(100 * m.nn_error_max, 1), str(m.separation_events),
+                _f(100 * m.nn_error_max, 1), _f(m.settled_s, 1), str(m.separation_events),
                 "yes" if m.holds(spacing, sep) else "**no**", _f(wall, 1),
             ])
             print(f"hover N={n:<3} seed {seed}: {rows[-1]}", file=sys.stderr)
@@ -194,7 +201,7 @@ def markdown(columns: list[str], rows: list[list[str]]) -> str:
 
 
 HOVER_COLUMNS = ["N", "seed", "min pair, whole flight m", "nearest neighbour, last 30 s m", "worst nn error %",
-                 "separation events", "issue 13 holds", "wall s"]
+                 "within 10 % from s", "separation events", "issue 13 holds", "wall s"]
 MOTION_COLUMNS = ["flight", "N", "seed", "result", "min pair, whole flight m", "closest pair at the end m",
                   "worst nn error at the end %"]
 
@@ -209,7 +216,8 @@ other key the default (`[safety] min_separation_m = 2`); hover from the `far` st
 vehicles at least 4 m apart on the ground), {duration_s:g} s of mission after the climb, seeds
 {", ".join(map(str, seeds))}. From the simulator's truth: the closest any pair came over the whole
 flight, every vehicle's nearest-neighbour distance over the last 30 s and its worst error against
-`spacing_m`, the closest pair over the last 30 s, and the separation guard's events. Issue 13 asks
+`spacing_m`, the mission time from which every nearest neighbour stays within 10 % of `spacing_m`,
+the separation guard's events, and the wall-clock time of the flight (lockstep). Issue 13 asks
 for: never closer than `min_separation_m`, nearest neighbours within 10 % of `spacing_m`, no pair
 under 0.8 x `spacing_m`, no separation failsafe. Why this law, and the candidates it was measured
 against: [control.md](control.md#formations-for-any-n).

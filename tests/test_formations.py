@@ -99,12 +99,13 @@ def test_the_slots_of_a_shuffled_turned_and_moved_template_are_found_again():
     np.testing.assert_allclose(slots, placed - placed.mean(axis=0), atol=1e-6)
 
 
-def lattice_ne(points, active=None, state=None):
+def lattice_ne(points, active=None, state=None, max_speed=math.inf):
     n = len(points)
     lat, lon, _ = FRAME.to_geodetic(points[:, 0], points[:, 1], np.zeros(n))
     unit, dist = unit_and_distance(np.asarray(points, float))
     act = np.ones(n, bool) if active is None else np.asarray(active)
-    return lattice_velocity_ne(dist, unit, lat, lon, act, LatticeGains(SPACING, 0.15), state or LatticeState())
+    gains = LatticeGains(SPACING, 0.15)
+    return lattice_velocity_ne(dist, unit, lat, lon, act, gains, state or LatticeState(), max_speed)
 
 
 def test_the_lattice_at_rest_does_not_move_a_stretched_one_contracts_and_the_centre_stays():
@@ -140,6 +141,28 @@ def test_the_slots_are_assigned_again_when_a_vehicle_leaves():
     assert np.allclose(np.sort(np.linalg.norm(six[:, None] - six[None], axis=-1).ravel())[6:],
                        np.sort(np.linalg.norm(lattice_template_m(6, SPACING)[:, None]
                                               - lattice_template_m(6, SPACING)[None], axis=-1).ravel())[6:])
+
+
+def test_forming_flies_straight_synchronous_paths_that_keep_their_distance():
+    """From a row 4 m apart to the 5 m lattice: no pair closer than a b / sqrt(a^2 + b^2) = 3.12 m
+    (Turpin et al. 2014), every vehicle on a straight line to its slot, the fastest at the limit."""
+    points = np.column_stack([np.zeros(16), 4.0 * np.arange(16)])
+    v, state = lattice_ne(points, max_speed=5.0)
+    assert state.forming
+    goal = state.slot_ne_m + points.mean(axis=0)
+    closest, steps = np.inf, 0
+    while state.forming and steps < 2000:
+        to_slot = goal - points
+        cross = to_slot[:, 0] * v[:, 1] - to_slot[:, 1] * v[:, 0]
+        sine = cross / np.maximum(np.linalg.norm(to_slot, axis=1) * np.linalg.norm(v, axis=1), 1e-9)
+        assert np.abs(sine).max() < 1e-4 and np.all(np.einsum("ij,ij->i", to_slot, v) >= 0)  # straight at it
+        assert np.linalg.norm(v, axis=1).max() <= 5.0 + 1e-9
+        points = points + 0.05 * v
+        closest = min(closest, unit_and_distance(points)[1][np.triu_indices(16, 1)].min())
+        v, state = lattice_ne(points, state=state, max_speed=5.0)
+        steps += 1
+    assert not state.forming and closest >= 4 * 5 / math.hypot(4, 5)
+    assert np.abs(points - goal).max() < 0.25 * SPACING
 
 
 def test_the_formations_pair_distances_at_rest_by_law():
@@ -272,11 +295,12 @@ def many(n, **sections):
 _FLIGHTS: dict = {}
 
 
-def flight(tmp_path_factory, n, mode="hover", scenario="hover", seed=1, duration_s=60.0, goal=None, **sections):
-    key = (n, mode, scenario, seed, duration_s, repr(sections))
+def flight(tmp_path_factory, n, mode="hover", scenario="hover", seed=1, duration_s=60.0, goal=None, start="far",
+           **sections):
+    key = (n, mode, scenario, seed, duration_s, start, repr(sections))
     if key not in _FLIGHTS:
         config = config_from_mapping(many(n, **sections), "sim-many.toml")
-        fleet = build_sim_fleet(config, scenario, "far", seed)
+        fleet = build_sim_fleet(config, scenario, start, seed)
         path = tmp_path_factory.mktemp("formation") / "flight.jsonl"
         origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
         with FlightLogWriter(path) as log:
@@ -306,7 +330,17 @@ def assert_formation_held(log, window_s=30.0):
 
 @pytest.mark.parametrize(("n", "seed"), [(8, 1), (8, 2), (8, 3), (16, 1), (16, 2), (16, 3), (32, 2), (64, 3)])
 def test_hover_from_far_holds_the_spacing(tmp_path_factory, n, seed):
-    log = flight(tmp_path_factory, n, seed=seed)
+    log = flight(tmp_path_factory, n, seed=seed, duration_s=45.0 if n == 64 else 60.0)  # 64: ~0.7 s a second
+    assert len(log.ticks[0]["vehicles"]) == n
+    assert any(e["text"] == "mission ended (duration); end action: land" for e in log.events)
+    assert_formation_held(log)
+
+
+@pytest.mark.parametrize(("start", "n"), [("square", 32), ("line", 16), ("line", 3)])
+def test_hover_from_the_other_starts_holds_the_spacing(tmp_path_factory, start, n):
+    """From a ring (the default start) or a row, every vehicle must cross the fleet to its slot:
+    the forming phase's straight synchronous paths keep them apart (control/lattice.py)."""
+    log = flight(tmp_path_factory, n, start=start)
     assert len(log.ticks[0]["vehicles"]) == n
     assert any(e["text"] == "mission ended (duration); end action: land" for e in log.events)
     assert_formation_held(log)

@@ -169,14 +169,6 @@ def control_step(
     active = state.active
     unit = unit_vectors_ne(bearing_matrix_deg(state.lat_deg, state.lon_deg))
     distance, fallback = pair_distances_m(state)
-    formation = laws.formation
-    if sw.law == "lattice" and sw.lattice is not None:
-        horizontal, formation = lattice_velocity_ne(
-            distance, unit, state.lat_deg, state.lon_deg, active, sw.lattice, laws.formation
-        )
-    else:
-        horizontal = swarm_velocity_horizontal(distance, unit, sw.a, sw.b, sw.c, active)
-    swarm = np.column_stack([horizontal, -altitude_velocity_up(state.height_m, sw.h_des, sw.k_h)])
 
     tracking = laws.tracking
     goal_distance = float("nan")
@@ -192,6 +184,16 @@ def control_step(
         track, tracking = tracking_velocity_ne(p, laws.tracking, tr.gamma, tr.v_max, ranges_ok)
     else:
         track = np.zeros(2)
+
+    formation = laws.formation
+    if sw.law == "lattice" and sw.lattice is not None:
+        room = max(sf.max_speed_h_m_s - float(np.linalg.norm(track)), 0.2 * sf.max_speed_h_m_s)
+        horizontal, formation = lattice_velocity_ne(
+            distance, unit, state.lat_deg, state.lon_deg, active, sw.lattice, laws.formation, room
+        )
+    else:
+        horizontal = swarm_velocity_horizontal(distance, unit, sw.a, sw.b, sw.c, active)
+    swarm = np.column_stack([horizontal, -altitude_velocity_up(state.height_m, sw.h_des, sw.k_h)])
 
     desired = swarm + np.append(track, 0.0)[None, :]
     command = limit_velocity_command(desired, laws.command_ned_m_s, dt_s, sf)

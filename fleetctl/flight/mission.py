@@ -34,7 +34,7 @@ from fleetctl.flight.phase import Phase
 from fleetctl.flight.plan import FleetHandle, FlightPlan, MissionAborted, MissionResult
 from fleetctl.flight.recorder import TickRecorder
 from fleetctl.flight.schedule import TickSchedule
-from fleetctl.flight.supervision import OffboardSupervisor, commandable
+from fleetctl.flight.supervision import OffboardSupervisor, commandable, out_of_offboard_on_the_ground
 from fleetctl.flightlog import FlightLogWriter
 from fleetctl.geo import LocalFrame
 from fleetctl.vehicle import Vehicle
@@ -112,6 +112,7 @@ class Mission:
             self._narrator.status_texts()
             self._narrator.library_lines(self.fleet.library_logs)
             if self.phase not in (Phase.CONNECT, Phase.ARM):
+                await out_of_offboard_on_the_ground(self.vehicles, self._orders)
                 report_final_states(self.vehicles, self._events, self.config.safety.link_timeout_s)
 
     # --- the ticks -------------------------------------------------------------------------

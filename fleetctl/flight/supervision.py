@@ -60,10 +60,18 @@ class OffboardSupervisor:
                 if not self._pilot_said[i] and t.armed:
                     self.events("warning", "in a pilot's mode: the pilot flies it, fleetctl leaves it alone", v.id)
                     self._pilot_said[i] = True
-            elif t.mode is FlightMode.OFFBOARD:
+            elif t.mode is FlightMode.OFFBOARD and t.armed:  # disarmed in Offboard: PX4 after a landing
                 action = "Land" if fleet_landing else "Hold"
                 self.events("warning", f"{back}in Offboard without fleetctl's setpoints: commanding {action}", v.id)
                 await (self.orders.land if fleet_landing else self.orders.hold)([v])
             elif fleet_landing and t.armed and t.in_air and t.mode is not FlightMode.LAND:
                 self.events("info", f"in {t.mode}, in the air: landing it with the fleet", v.id)
                 await self.orders.land([v])
+
+
+async def out_of_offboard_on_the_ground(vehicles: Sequence[Vehicle], orders: FleetOrders) -> None:
+    """After landing and disarming, PX4 goes back to the mode last asked for, Offboard, where it
+    reports itself not armable: the next flight's preflight would fail (real PX4 SITL). Hold."""
+    grounded = [v for v in vehicles if (t := v.telemetry()).mode is FlightMode.OFFBOARD and not t.armed]
+    if grounded:
+        await orders.hold(grounded)

@@ -58,6 +58,7 @@ class SitlOptions:
     seed: int = 1
     timeout_s: float = 120.0  # for every vehicle to become armable
     workdir: Path | None = None  # kept; default a temporary folder, removed at the end
+    px4_logs: bool = True  # False: stop PX4's logger once armable (about 0.25 MB/s of ULog each)
 
 
 def run_sitl_command(options: SitlOptions) -> int:
@@ -66,6 +67,9 @@ def run_sitl_command(options: SitlOptions) -> int:
         instances = pick_instances(options.vehicles, options.base_instance)
     except SitlError as exc:
         raise ConfigError(f"sitl: {exc}") from None
+    target = options.write_config
+    if target is not None and not target.expanduser().resolve().parent.is_dir():
+        raise ConfigError(f"sitl: --write-config {target}: its folder does not exist")
     say = _Say()
     for instance in instances:
         if not _udp_free(14540 + instance):
@@ -137,6 +141,9 @@ class _Session:
             code = await self._boot()
             if code is not None:
                 return code
+            if not self.options.px4_logs:
+                for v in self.vehicles:
+                    v.client("logger", "stop")
             self._publish()
             if self.uwb is None:
                 for link in self.links:
@@ -191,7 +198,8 @@ class _Session:
                     heard[k] = True
                     self.say(f"{v.vehicle_id}: heartbeat; waiting for PX4's arming checks (EKF2, GPS: 30-40 s)")
                 since[k] = (since[k] if since[k] is not None else now) if link.state.armable(now) else None
-                if not armable[k] and since[k] is not None and now - since[k] >= SETTLE_S:
+                settled_since = since[k]
+                if not armable[k] and settled_since is not None and now - settled_since >= SETTLE_S:
                     armable[k] = True
                     self.say(f"{v.vehicle_id}: armable after {now - t0:.1f} s ({sum(armable)}/{len(armable)})")
             if now >= t0 + self.options.timeout_s:

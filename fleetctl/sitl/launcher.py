@@ -39,6 +39,7 @@ import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 __all__ = [
     "API_PORT_BASE",
@@ -200,6 +201,7 @@ def _die_with_parent() -> None:  # pragma: no cover (runs in the child between f
     _prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
+_prctl: Any
 try:
     _prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved before fork: the child only calls it
 except (OSError, AttributeError):  # pragma: no cover (not Linux)

@@ -49,6 +49,12 @@ def sitl(
     timeout: Annotated[
         float, typer.Option("--timeout", min=1.0, help="Seconds for every vehicle to become armable.")
     ] = 120.0,
+    px4_logs: Annotated[
+        bool,
+        typer.Option(
+            "--px4-logs/--no-px4-logs", help="Keep PX4's own ULog logging (--no-px4-logs: stop it once armable)."
+        ),
+    ] = True,
     workdir: Annotated[
         Path | None,
         typer.Option(
@@ -63,5 +69,6 @@ def sitl(
         SitlOptions(
             vehicles=vehicles, px4=px4, write_config=write_config, uwb=uwb, base_instance=base_instance,
             uwb_port=uwb_port, scenario=str(scenario.value), seed=seed, timeout_s=timeout, workdir=workdir,
+            px4_logs=px4_logs,
         )
     )
