@@ -94,12 +94,11 @@ async def test_one_interrupt_holds_then_lands_after_the_held_timeout_and_says_so
     assert 3.9 <= held_ticks[-1] - held_ticks[0] <= 4.1
 
 
-class Failing:
-    """A vehicle that behaves until ``after_s`` of simulated time, then fails as told."""
+class Wrapped:
+    """A simulated vehicle seen through a test's wrapper: everything not overridden is the inner one's."""
 
-    def __init__(self, inner, world, after_s=math.inf, arm=None, offboard=None, crash=False, freeze=False):
-        self.inner, self.world, self.after_s = inner, world, after_s
-        self.arm_error, self.offboard_error, self.crash, self.freeze = arm, offboard, crash, freeze
+    def __init__(self, inner, world):
+        self.inner, self.world = inner, world
         self._frozen = None
 
     def __getattr__(self, name):
@@ -108,6 +107,15 @@ class Failing:
     @property
     def id(self):
         return self.inner.id
+
+
+class Failing(Wrapped):
+    """A vehicle that behaves until ``after_s`` of simulated time, then fails as told."""
+
+    def __init__(self, inner, world, after_s=math.inf, arm=None, offboard=None, crash=False, freeze=False):
+        super().__init__(inner, world)
+        self.after_s = after_s
+        self.arm_error, self.offboard_error, self.crash, self.freeze = arm, offboard, crash, freeze
 
     async def arm(self):
         if self.arm_error:
@@ -303,21 +311,14 @@ def test_the_console_shows_px4_warnings_but_not_its_info_texts():
     ]
 
 
-class FrozenLink:
+class FrozenLink(Wrapped):
     """A vehicle whose link freezes from ``at_s`` to ``until_s`` (PX4 SIGSTOPped, then SIGCONT)
     while, as MAVSDK does, the last offboard setpoint keeps reaching its autopilot."""
 
     def __init__(self, inner, world, at_s, until_s):
-        self.inner, self.world, self.at_s, self.until_s = inner, world, at_s, until_s
+        super().__init__(inner, world)
+        self.at_s, self.until_s = at_s, until_s
         self.setpoints = []  # (time, setpoint) of every setpoint fleetctl sent
-        self._frozen = None
-
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
-    @property
-    def id(self):
-        return self.inner.id
 
     async def set_velocity_ned(self, *setpoint):
         self.setpoints.append((self.world.t_s, setpoint))
