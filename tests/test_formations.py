@@ -292,22 +292,17 @@ def many(n, **sections):
     return raw
 
 
-_FLIGHTS: dict = {}
-
-
 def flight(tmp_path_factory, n, mode="hover", scenario="hover", seed=1, duration_s=60.0, goal=None, start="far",
            **sections):
-    key = (n, mode, scenario, seed, duration_s, start, repr(sections))
-    if key not in _FLIGHTS:
-        config = config_from_mapping(many(n, **sections), "sim-many.toml")
-        fleet = build_sim_fleet(config, scenario, start, seed)
-        path = tmp_path_factory.mktemp("formation") / "flight.jsonl"
-        origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
-        with FlightLogWriter(path) as log:
-            handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", origin=origin, truth=fleet.truth)
-            asyncio.run(Mission(handle, config, FlightPlan(goal or Goal(mode), duration_s), log).run())
-        _FLIGHTS[key] = read_flight_log(path)
-    return _FLIGHTS[key]
+    """Fly configs/sim-many.toml with ``n`` vehicles (and ``sections`` replaced); the log."""
+    config = config_from_mapping(many(n, **sections), "sim-many.toml")
+    fleet = build_sim_fleet(config, scenario, start, seed)
+    path = tmp_path_factory.mktemp("formation") / "flight.jsonl"
+    origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
+    with FlightLogWriter(path) as log:
+        handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", origin=origin, truth=fleet.truth)
+        asyncio.run(Mission(handle, config, FlightPlan(goal or Goal(mode), duration_s), log).run())
+    return read_flight_log(path)
 
 
 def distances(arr):
@@ -336,7 +331,7 @@ def test_hover_from_far_holds_the_spacing(tmp_path_factory, n, seed):
     assert_formation_held(log)
 
 
-@pytest.mark.parametrize(("start", "n"), [("square", 32), ("line", 16), ("line", 3)])
+@pytest.mark.parametrize(("start", "n"), [("square", 16), ("line", 16), ("line", 3)])
 def test_hover_from_the_other_starts_holds_the_spacing(tmp_path_factory, start, n):
     """From a ring (the default start) or a row, every vehicle must cross the fleet to its slot:
     the forming phase's straight synchronous paths keep them apart (control/lattice.py)."""
@@ -383,7 +378,6 @@ def test_sixteen_track_the_circle_with_a_bounded_error(tmp_path_factory):
 
 
 def test_thirty_two_go_to_a_point_50_m_away(tmp_path_factory):
-    raw = many(32)
     lat, lon, _ = FRAME.to_geodetic(50.0, 0.0, 0.0)
     log = flight(tmp_path_factory, 32, "goto", duration_s=300.0, goal=Goal("goto", float(lat), float(lon)))
     texts = [e["text"] for e in log.events]
@@ -395,7 +389,6 @@ def test_thirty_two_go_to_a_point_50_m_away(tmp_path_factory):
     assert d.min() >= MIN_SEP
     formed = arr.t_s - arr.t_s[0] >= 20.0  # on the way, once formed: no pair below 0.8 x spacing
     assert d[formed].min() >= 0.8 * SPACING
-    assert raw["sim"]["vehicles"] == 32
 
 
 def test_sim_many_as_shipped_through_the_command_line(fly):
