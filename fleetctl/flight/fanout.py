@@ -11,7 +11,7 @@ these. One rule per action for partial failure:
   vehicle fails, every vehicle is sent to Hold (in the air that stops it where it is), and every
   vehicle still on the ground is then disarmed (no spinning propellers left beside the operator).
 - :func:`connect_all`, :func:`hold_all`, :func:`land_all`, :func:`disarm_all`,
-  :func:`stop_offboard_all`, :func:`close_all`: no undo, a result per vehicle.
+  :func:`close_all`: no undo, a result per vehicle.
 
 Timeouts belong to the driver: a backend bounds each of its commands (``MavsdkVehicle.arm`` waits
 up to ``ready_timeout_s`` for PX4's readiness and retries a denied first arm), so a fan-out adds
@@ -38,7 +38,6 @@ __all__ = [
     "hold_all",
     "land_all",
     "start_offboard_all",
-    "stop_offboard_all",
 ]
 
 
@@ -171,10 +170,6 @@ async def land_all(vehicles: Sequence[Vehicle], timeout_s: float | None = None) 
 
 async def disarm_all(vehicles: Sequence[Vehicle], timeout_s: float | None = None) -> FleetResult:
     return await fan_out(vehicles, "disarm", lambda v: v.disarm(), timeout_s)
-
-
-async def stop_offboard_all(vehicles: Sequence[Vehicle], timeout_s: float | None = None) -> FleetResult:
-    return await fan_out(vehicles, "stop offboard", lambda v: v.stop_offboard(), timeout_s)
 
 
 async def close_all(vehicles: Sequence[Vehicle]) -> FleetResult:

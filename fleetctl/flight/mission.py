@@ -231,7 +231,12 @@ class Mission:
     # --- failsafes and fleet-wide actions ----------------------------------------------------
 
     async def _apply_failsafes(
-        self, now: float, inputs: TickInputs, uwb_distance_m: np.ndarray, tracking_ok: bool | None, guarding=True
+        self,
+        now: float,
+        inputs: TickInputs,
+        uwb_distance_m: np.ndarray,
+        tracking_ok: bool | None,
+        guarding: bool = True,
     ) -> bool:
         """Carry out this tick's failsafe decisions; True if the fleet now holds or lands."""
         assert self._start_frame is not None
