@@ -2,13 +2,15 @@
 
     python -m bench.formations [--duration 60] [--seeds 1,2,3] [--sizes 2,4,8,16,32,64] [--out docs]
     python -m bench.formations --compare      # the candidate laws side by side (docs/control.md)
+    python -m bench.formations --emulate 16   # fleetctl emulate -n 16 through MAVSDK (bench/formation_emulated.py)
 
 The sweep flies ``configs/sim-many.toml`` with only ``[sim] vehicles`` changed: hover from the
 ``far`` start for every size and seed, tracking the ``line`` and ``circle`` bodies with 16
 vehicles, and a 50 m go-to with 32; every number from the log's truth. It writes its table and one
 top-view figure per size (the ``fleetctl report`` trajectories of the first seed) between the
-``any-N`` markers of ``<out>/results.md``, leaving the rest of the file (``python -m bench.scenarios``)
-as it is. About 15 minutes on 2 cores, most of it N = 64 (the flight log's writing, not the laws).
+``any-N`` markers of ``<out>/results.md`` (keeping the ``--emulate`` block inside them), leaving the
+rest of the file (``python -m bench.scenarios``) as it is. About 15 minutes on 2 cores, most of it
+N = 64 (the flight log's writing, not the laws).
 
 ``--compare`` flies the candidates of docs/control.md "Formations for any N" from the far start,
 N = 8, 16, 32, 64, three seeds each: the thesis potential (table 5.1), the potential with its
@@ -32,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from bench.results_blocks import write_block
 from fleetctl.analysis.arrays import FlightArrays, flight_arrays
 from fleetctl.config import FleetConfig, config_from_mapping
 from fleetctl.control.step import Goal
@@ -237,17 +240,6 @@ One flight per N seen from above (seed {seeds[0]}; the `fleetctl report` traject
 """
 
 
-def write_section(results_md: Path, text: str) -> None:
-    """Put ``text`` between the markers of ``results_md`` (appended the first time)."""
-    old = results_md.read_text(encoding="utf-8") if results_md.exists() else ""
-    if BEGIN in old and END in old:
-        head, rest = old.split(BEGIN, 1)
-        new = head + text.strip() + rest.split(END, 1)[1]
-    else:
-        new = old.rstrip() + "\n\n" + text.strip() + "\n"
-    results_md.write_text(new, encoding="utf-8")
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=60.0, help="mission seconds per hover")
@@ -255,9 +247,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sizes", default="2,4,8,16,32,64")
     parser.add_argument("--out", type=Path, default=ROOT / "docs", help="updates OUT/results.md, OUT/figures/")
     parser.add_argument("--compare", action="store_true", help="the candidate laws side by side instead")
+    parser.add_argument("--emulate", type=int, metavar="N", default=0,
+                        help="instead: N vehicles of fleetctl emulate through the real MAVSDK path, in real time")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
     sizes = [int(s) for s in args.sizes.split(",")]
+    if args.emulate:
+        from bench.formation_emulated import run_emulated
+
+        block = run_emulated(args.emulate, args.duration)
+        print(block)
+        write_block(args.out / "results.md", block, inside="any-N")
+        print(f"updated {args.out / 'results.md'}", file=sys.stderr)
+        return 0
     if args.compare:
         from bench.formation_candidates import compare
 
@@ -275,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
             figures[n].write_bytes(p.read_bytes())
     text = section(hover, motion, figures, args.duration, seeds)
     print(text)
-    write_section(args.out / "results.md", text)
+    write_block(args.out / "results.md", text)
     print(f"updated {args.out / 'results.md'} ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
     return 0
 

@@ -1,6 +1,6 @@
 """The scenario results of thesis chapter 5.2, flown in the simulator: ``docs/results.md``.
 
-    python -m bench.scenarios [--duration 60] [--seed 1] [--out docs]
+    python -m bench.scenarios [--duration 60] [--seed 1] [--out docs] [--any-n]
 
 Flies every scenario (hover, line, broken, random, circle) from every start (square, line, far)
 with one fixed seed (``hover`` in mode hover, the others in mode track), computes each flight's
@@ -8,6 +8,12 @@ numbers with ``fleetctl report``'s engine (:func:`fleetctl.analysis.flight_repor
 the table and writes it to ``<out>/results.md`` beside what the thesis reports for the case, with
 the figures of the ``square`` run of each scenario under ``<out>/figures/``. About a minute on a
 laptop.
+
+The marked blocks other benches own in ``results.md`` (``<!-- NAME: ... -->`` ... ``<!-- /NAME -->``
+or ``<!-- NAME:begin -->`` ... ``<!-- NAME:end -->``: the "any N" block of ``bench.formations``, a
+``tracking-laws`` block) are kept as they are, after the scenarios' part (``bench/results_blocks.py``).
+``--any-n`` then reruns ``python -m bench.formations`` as well, so that one command regenerates
+every table and figure of the file (about 15 minutes more on 2 cores).
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.results_blocks import keep_marked_blocks, marked_blocks
 from fleetctl.analysis.flight_report import FlightReport, analyze
 from fleetctl.config import default_config
 from fleetctl.control.step import Goal
@@ -209,6 +216,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=60.0, help="mission seconds per flight")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=Path("docs"), help="writes OUT/results.md and OUT/figures/")
+    parser.add_argument("--any-n", action="store_true",
+                        help="then regenerate the any-N block too (python -m bench.formations, ~15 min)")
     args = parser.parse_args(argv)
     from fleetctl.analysis.figures import write_figures
 
@@ -237,8 +246,16 @@ def main(argv: list[str] | None = None) -> int:
     table = markdown_table(rows)
     print(f"# scenario results ({platform.python_version()}, {time.perf_counter() - started:.0f} s)\n")
     print(table)
-    (out / "results.md").write_text(document(table, args.duration, args.seed, figures, out), encoding="utf-8")
-    print(f"\nwrote {out / 'results.md'} and {len(sum(figures.values(), []))} figures under {fig_dir}")
+    results = out / "results.md"
+    old = results.read_text(encoding="utf-8") if results.exists() else ""
+    results.write_text(keep_marked_blocks(document(table, args.duration, args.seed, figures, out), old),
+                       encoding="utf-8")
+    kept = ", ".join(name for name, _ in marked_blocks(old)) or "none"
+    print(f"\nwrote {results} and {len(sum(figures.values(), []))} figures under {fig_dir} (kept blocks: {kept})")
+    if args.any_n:
+        from bench.formations import main as formations
+
+        return formations(["--out", str(out)])
     return 0
 
 

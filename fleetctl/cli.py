@@ -7,9 +7,7 @@ operator interrupted it.
 
 from __future__ import annotations
 
-import inspect
 import sys
-from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -24,8 +22,8 @@ except ImportError:  # pragma: no cover
 
 from fleetctl import __version__
 from fleetctl.config import ConfigError
-from fleetctl.control.step import Goal
-from fleetctl.flight.run import fly_command
+from fleetctl.flight import logs_command
+from fleetctl.flight.options import ConfigOpt, Scenario, SeedOpt, Start, StartOpt, flight_command, scenario_opt
 from fleetctl.flightlog import FlightLogError
 from fleetctl.sitl import options as sitl_options
 
@@ -80,6 +78,8 @@ app = typer.Typer(cls=OneLineErrors, no_args_is_help=True, pretty_exceptions_ena
 config_app = typer.Typer(cls=QuietFlags, no_args_is_help=True, help="The fleet file, without vehicles.")
 app.add_typer(config_app, name="config")
 app.add_typer(params_app := typer.Typer(cls=QuietFlags, no_args_is_help=True, help="PX4 parameters."), name="params")
+logs_app = typer.Typer(cls=QuietFlags, no_args_is_help=True, help="PX4's own flight logs (ULog).")
+app.add_typer(logs_app, name="logs")
 
 
 def _print_version(value: bool) -> None:
@@ -97,101 +97,12 @@ def _root(
     """Fly a small fleet of PX4 quadcopters as one formation (thesis: UWB swarm tracking)."""
 
 
-Scenario = StrEnum("Scenario", "hover line broken random circle")
-Start = StrEnum("Start", "square line far")
-EndAction = StrEnum("EndAction", "land hold")
-
-
-ConfigOpt = Annotated[
-    Path | None,
-    typer.Option("--config", "-c", help="Fleet file (TOML).", dir_okay=False, show_default="the built-in defaults"),
-]
-SimOpt = Annotated[bool, typer.Option("--sim", help="Fly the built-in simulator, no hardware.")]
-DurationOpt = Annotated[
-    float | None,
-    typer.Option(
-        "--duration", min=0.1, help="Mission time in seconds, after the climb.", show_default="60; goto: 600, a limit"
-    ),
-]
-LogOpt = Annotated[
-    Path | None,
-    typer.Option("--log", help="Flight log path.", dir_okay=False, show_default="flights/<UTC time>-<mode>.jsonl"),
-]
-YesOpt = Annotated[bool, typer.Option("--yes", "-y", help="Arm real vehicles without asking.")]
-StartOpt = Annotated[Start, typer.Option("--start", help="Simulator: where the vehicles start.")]
-SeedOpt = Annotated[int, typer.Option("--seed", help="Simulator: random seed; one seed, one flight.")]
-RealtimeOpt = Annotated[
-    bool,
-    typer.Option(
-        "--realtime", help="Simulator: run at wall-clock speed (default: lockstep, as fast as the CPU allows)."
-    ),
-]
-SkipPreflightOpt = Annotated[
-    bool, typer.Option("--skip-preflight", help="Real vehicles: fly without the preflight checks (logged).")
-]
-EndOpt = Annotated[
-    EndAction | None,
-    typer.Option("--end-action", help="What the fleet does at the end.", show_default="the fleet file's, land"),
-]
-
-
-def _scenario_opt() -> Any:
-    return typer.Option("--scenario", help="Simulator: the reference body's motion (thesis 5.2).")
-
-
-def _flight_options(
-    config: ConfigOpt = None,
-    sim: SimOpt = False,
-    duration: DurationOpt = None,
-    log: LogOpt = None,
-    yes: YesOpt = False,
-    scenario: Annotated[Scenario, _scenario_opt()] = Scenario.hover,
-    start: StartOpt = Start.square,
-    seed: SeedOpt = 1,
-    realtime: RealtimeOpt = False,
-    end_action: EndOpt = None,
-    skip_preflight: SkipPreflightOpt = False,
-) -> None:
-    """The options of every flying command: only its signature is used (see _flight_command)."""
-
-
-_GOAL_POINT = [
-    inspect.Parameter(
-        name,
-        inspect.Parameter.POSITIONAL_OR_KEYWORD,
-        annotation=Annotated[float, typer.Argument(help=text, min=-limit, max=limit)],
-    )
-    for name, text, limit in (("lat", "Goal latitude, degrees.", 90), ("lon", "Goal longitude, degrees.", 180))
-]
-
-
-def _flight_command(mode: str, default_scenario: Scenario, doc: str) -> Any:
-    """``hover``, ``goto`` and ``track``: the same options (typer reads them from the signature
-    given here), a different goal; ``goto`` takes its point first."""
-    takes_point = mode == "goto"
-
-    def command(**options: Any) -> int:
-        goal = Goal(mode, options.pop("lat"), options.pop("lon")) if takes_point else Goal(mode)
-        options["scenario"] = options["scenario"].value
-        options["start"] = options["start"].value
-        options["end_action"] = options["end_action"].value if options["end_action"] else None
-        return fly_command(goal, **options)
-
-    options = inspect.signature(_flight_options, eval_str=True).parameters.values()
-    params = [p.replace(default=default_scenario) if p.name == "scenario" else p for p in options]
-    command.__signature__ = inspect.Signature([*(_GOAL_POINT if takes_point else ()), *params])  # type: ignore[attr-defined]
-    command.__doc__ = doc
-    return command
-
-
-app.command("hover")(_flight_command("hover", Scenario.hover, "Take off, form the swarm at h_des and hold it."))
+app.command("hover")(flight_command("hover", Scenario.hover, "Take off, form the swarm at h_des and hold it."))
 # a negative latitude or longitude ("goto 45.46 -73.75") is not an option: click then passes it on
 app.command("goto", context_settings={"ignore_unknown_options": True})(
-    _flight_command("goto", Scenario.hover, "Fly the formation's centre to a GNSS point, then the end action.")
+    flight_command("goto", Scenario.hover, "Fly the formation's centre to a GNSS point, then the end action.")
 )
-app.command("track")(
-    _flight_command("track", Scenario.line, "Follow the UWB-tagged reference body, from ranges alone.")
-)
+app.command("track")(flight_command("track", Scenario.line, "Follow the UWB-tagged reference body, from ranges alone."))
 
 
 @app.command()
@@ -270,7 +181,7 @@ def emulate(
     sensor_port: Annotated[
         int, typer.Option("--sensor-port", min=1024, max=65000, help="Laser i on TCP port+i, UWB i on port+100+i.")
     ] = 7001,
-    scenario: Annotated[Scenario, _scenario_opt()] = Scenario.line,
+    scenario: Annotated[Scenario, scenario_opt()] = Scenario.line,
     seed: SeedOpt = 1,
     no_sensors: Annotated[bool, typer.Option("--no-sensors", help="MAVLink only; lasers via PX4.")] = False,
     sensors_only: Annotated[bool, typer.Option("--sensors-only", help="Lasers and UWB only, no MAVLink.")] = False,
@@ -286,6 +197,7 @@ def emulate(
 
 
 app.command("sitl")(sitl_options.sitl)  # N real PX4 SITL vehicles; options in fleetctl/sitl/options.py
+logs_app.command("pull")(logs_command.pull)  # options in fleetctl/flight/logs_command.py
 app.command("version", help="Print fleetctl's version.")(lambda: typer.echo(__version__))
 
 

@@ -21,6 +21,7 @@ RANKS = {
     "flightlog": 0,
     "geo": 0,
     "clock": 0,
+    "formation_geometry": -1,  # under the bottom floor (numpy only): the formation at rest, for config/ and control/
     "control": 1,
     "estimation": 1,
     "sensors": 1,
@@ -120,7 +121,7 @@ def test_every_package_has_a_rank() -> None:
 
 
 def test_control_imports_only_itself_and_the_bottom_floor() -> None:
-    allowed = {"fleetctl.vehicle", "fleetctl.geo"}
+    allowed = {"fleetctl.vehicle", "fleetctl.geo", "fleetctl.formation_geometry"}
     wrong = [
         f"{m} -> {d}"
         for m in GRAPH

@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 
 from fleetctl.cli import app
 from fleetctl.config import ConfigError, config_from_mapping, load_config
-from fleetctl.config.rules import formation_geometry_m
 from fleetctl.control.swarm import equilibrium_polygon_distances
+from fleetctl.formation_geometry import polygon_equilibrium_m as formation_geometry_m
 
 CONFIGS = sorted((Path(__file__).parent.parent / "configs").glob("*.toml"))
 VEHICLE = '[[vehicles]]\nid = "a1"\nurl = "udpin://0.0.0.0:14541"\n'
@@ -35,7 +35,7 @@ CROSS_FIELD = [
     ("[safety]\nmax_altitude_m = 5.2\n", "[swarm] h_des: expected h_des + [mission] climb_tolerance_m"),
     ("[safety]\ngeofence_radius_m = 7\n", "[safety] geofence_radius_m: expected more than the radius of the "
      "4-vehicle formation at equilibrium ([swarm] a, b, c: side 10.31 m, radius 7.29 m); got 7"),
-    ("[sim]\nvehicles = 8\n[safety]\ngeofence_radius_m = 7.5\n", "radius of the 8-vehicle formation"),
+    ("[sim]\nvehicles = 7\n[safety]\ngeofence_radius_m = 7.5\n", "radius of the 7-vehicle formation"),
     ("[safety]\nmin_separation_m = 10.5\n", "[swarm] law: the potential (a = 0.1, b = 1.5, c = 50) packs 4 "
      "vehicles to 10.31 m (the 4-gon at equilibrium, eq. 4.10), below [safety] min_separation_m = 10.5 m"),
     ("[safety]\nseparation_floor_m = 2.5\n", "[safety] separation_floor_m: expected < min_separation_m"),

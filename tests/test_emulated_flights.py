@@ -82,7 +82,8 @@ async def test_a_vehicle_that_goes_silent_leaves_and_the_others_hold(emulator, t
 async def test_a_pilot_takeover_releases_that_vehicle_and_the_others_hold(emulator, tmp_path):
     result, log = await fly(emulator, tmp_path, duration_s=30.0)
     assert result.reason == "failsafe: mode_change"
-    event = next(e for e in log.events if e["vehicle"] == "v3")
+    # fleetctl's own word on v3 (PX4's status text "Pilot took over" may come first: it is v3's too)
+    event = next(e for e in log.events if e["vehicle"] == "v3" and "px4_severity" not in e)
     assert event["text"].startswith("left offboard (now ") and event["text"].endswith("released, the others hold")
     mode, _ = modes(emulator)
     assert mode[:3] == [FlightMode.HOLD] * 3 and mode[3] is not FlightMode.OFFBOARD

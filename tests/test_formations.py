@@ -13,9 +13,11 @@ import pytest
 from typer.testing import CliRunner
 
 from fleetctl.analysis.arrays import flight_arrays
+from fleetctl.analysis.metrics import expected_pair_distances_m, summarize
 from fleetctl.cli import app
 from fleetctl.config import ConfigError, config_from_mapping, default_config, load_config
-from fleetctl.config.formation import lattice_radius_m
+from fleetctl.config.check import derived_values
+from fleetctl.config.formation import POTENTIAL_MAX_N
 from fleetctl.control.geometry import gnss_distance_matrix_m
 from fleetctl.control.lattice import (
     LatticeGains,
@@ -32,6 +34,8 @@ from fleetctl.flight.control_params import control_params
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
 from fleetctl.geo import LocalFrame
+from fleetctl.preflight.fleet_checks import formation_check
+from fleetctl.sim.emulate.emulator import emulated_fleet_toml
 
 ROOT = Path(__file__).resolve().parent.parent
 MANY = ROOT / "configs" / "sim-many.toml"
@@ -83,11 +87,28 @@ def test_the_template_is_a_symmetric_rigid_lattice_patch_for_every_n(n):
     assert rigidity_rank(slots, edge_lengths_m(slots, SPACING)) == 2 * n - 3
 
 
-def test_the_fleet_files_lattice_radius_bounds_the_template():
-    for n in range(1, 201):
-        slots = lattice_template_m(n, SPACING)
-        exact = float(np.linalg.norm(slots, axis=1).max())
-        assert exact <= lattice_radius_m(n, SPACING) <= exact + SPACING, n
+def test_the_fleet_file_preflight_and_the_report_read_the_laws_own_formation(tmp_path):
+    """One geometry (fleetctl/formation_geometry.py) for the loader's fence rule, config check,
+    preflight and the flight summary: the lattice's template, not the potential's N-gon."""
+    config = load_config(MANY)
+    slots = lattice_template_m(16, SPACING)
+    radius = float(np.linalg.norm(slots, axis=1).max())
+    assert radius == pytest.approx(10.0)
+    derived = derived_values(config)
+    assert (derived["law"], derived["formation_side_m"], derived["formation_radius_m"]) == ("lattice", 5.0, 10.0)
+    check = formation_check(config)
+    assert check.status == "pass" and "the 16-vehicle lattice at rest: spacing 5.00 m, radius 10.00 m" in check.detail
+    fence = '[swarm]\nlaw = "lattice"\n[sim]\nvehicles = 16\n[safety]\ngeofence_radius_m = '
+    with pytest.raises(ConfigError, match=r"geofence_radius_m: expected more than the radius of the 16-vehicle "
+                       r'formation at rest \(\[swarm\] law = "lattice", spacing_m = 5: radius 10.00 m\); got 10$'):
+        load_config(write(tmp_path, fence + "10\n"))
+    assert load_config(write(tmp_path, fence + "10.5\n")).swarm.law == "lattice"
+    i, j = np.triu_indices(16, 1)
+    logged = {"law": "lattice", "a": 0.1, "b": 1.5, "c": 50.0, "spacing_m": SPACING}
+    np.testing.assert_allclose(expected_pair_distances_m(16, logged),
+                               np.sort(np.linalg.norm(slots[i] - slots[j], axis=1)), atol=1e-9)
+    before_law = {"a": 0.1, "b": 1.5, "c": 50.0}  # a log written before [swarm] law existed
+    np.testing.assert_allclose(expected_pair_distances_m(4, before_law), [10.314] * 4 + [14.586] * 2, atol=1e-3)
 
 
 def test_the_slots_of_a_shuffled_turned_and_moved_template_are_found_again():
@@ -201,16 +222,29 @@ def test_a_pair_beyond_uwb_range_uses_gnss_and_a_near_one_uwb():
     assert distance[0, 2] == pytest.approx(150.0, abs=1e-3) and fallback[0, 2] and fallback[1, 2]
 
 
-def test_the_simulated_uwb_does_not_reach_beyond_its_range(monkeypatch):
-    import fleetctl.sim.sensors as sensors
-
-    monkeypatch.setattr(sensors, "UWB_MAX_RANGE_M", 12.0)
-    fleet = build_sim_fleet(config_from_mapping({"sim": {"vehicles": 8}}, "t"), "line", "far", 1)
+def test_the_simulated_uwb_does_not_reach_beyond_its_range():
+    """[sim] uwb_max_range_m, 100 m by default (an assumed reach: fleetctl/sim/sensors.py says why)."""
+    assert default_config().sim.uwb_max_range_m == 100.0
+    assert "uwb_max_range_m = 100.0" in (ROOT / "configs" / "sim.toml").read_text(encoding="utf-8")
+    raw = {"swarm": {"law": "lattice"}, "sim": {"vehicles": 8, "uwb_max_range_m": 12.0}}
+    fleet = build_sim_fleet(config_from_mapping(raw, "t"), "line", "far", 1)
     frame = fleet.sensors.frame()
     pos = fleet.world.pos_ned_m
     true = np.linalg.norm(pos[:, None] - np.vstack([pos, fleet.world.body_pos_ned_m])[None], axis=-1)
     measured = np.isfinite(frame.uwb_m[:, : true.shape[1]])
     assert measured[true <= 12.0].sum() > 8 and not measured[true > 12.0].any()
+
+
+def test_gnss_pair_distances_leave_out_a_vehicle_without_a_position():
+    """One GNSS distance matrix for the laws and preflight (control.geometry): NaN for a vehicle
+    with no fix, the others' distances unchanged."""
+    points = np.array([[0.0, 0.0], [0.0, 5.0], [30.0, 0.0]])
+    lat, lon, _ = FRAME.to_geodetic(points[:, 0], points[:, 1], np.zeros(3))
+    full = gnss_distance_matrix_m(lat, lon)
+    lat[1] = np.nan
+    part = gnss_distance_matrix_m(lat, lon)
+    assert np.isnan(part[1]).all() and np.isnan(part[:, 1]).all()
+    assert part[0, 2] == pytest.approx(full[0, 2], abs=1e-6) == pytest.approx(30.0, abs=1e-3)
 
 
 # --- the fleet file ----------------------------------------------------------------------------
@@ -248,15 +282,40 @@ def write(tmp_path, text):
     return path
 
 
-def test_a_potential_that_would_pack_the_fleet_is_refused_at_load_with_the_fix(tmp_path):
-    path = write(tmp_path, "[sim]\nvehicles = 32\n")
+def test_a_potential_beyond_seven_vehicles_is_refused_at_load_with_the_fix(tmp_path):
+    """Beyond 7 vehicles the potential's N-gon is not what flies (config/formation.py: measured,
+    8 pack one inside the ring, 10 come to 1.39 m, 16 collapse onto the floor): refused, whatever
+    min_separation_m says, with the fix."""
+    assert POTENTIAL_MAX_N == 7
+    for n, safety in ((8, ""), (32, ""), (16, "[safety]\nmin_separation_m = 0.0002\nseparation_floor_m = 0.0001\n")):
+        path = write(tmp_path, f"[sim]\nvehicles = {n}\n{safety}")
+        with pytest.raises(ConfigError) as err:
+            load_config(path)
+        text = str(err.value)
+        assert text.startswith(f"{path}: [swarm] law: the potential (a = 0.1, b = 1.5, c = 50) keeps no spacing "
+                               f"with {n} vehicles: beyond 7 it packs vehicles inside its ring") and "\n" not in text
+        assert "10 vehicles come to 1.39 m, 16 collapse onto the 1 m separation floor" in text
+        assert text.endswith("; fly law = \"lattice\" with spacing_m >= " + ("2.5" if not safety else "0.00025")
+                             + " (as configs/sim-many.toml), or at most 7 vehicles with the potential")
+    assert load_config(write(tmp_path, "[sim]\nvehicles = 7\n")).swarm.law == "potential"
+
+
+def test_a_potential_whose_n_gon_is_tighter_than_the_separation_is_refused_with_the_n_that_fits(tmp_path):
+    path = write(tmp_path, "[sim]\nvehicles = 7\n[safety]\nmin_separation_m = 7\n")  # the 7-gon's side: 6.75 m
     with pytest.raises(ConfigError) as err:
         load_config(path)
-    text = str(err.value)
-    assert text.startswith(f"{path}: [swarm] law: the potential") and "\n" not in text
-    assert "packs 32 vehicles to 1.53 m" in text and "min_separation_m = 2 m" in text
-    assert 'law = "lattice" with spacing_m >= 2.5' in text and "at most 24 vehicles" in text
-    assert load_config(write(tmp_path, "[sim]\nvehicles = 24\n")).swarm.law == "potential"
+    assert str(err.value) == (
+        f"{path}: [swarm] law: the potential (a = 0.1, b = 1.5, c = 50) packs 7 vehicles to 6.75 m (the 7-gon at "
+        "equilibrium, eq. 4.10), below [safety] min_separation_m = 7 m; fly law = \"lattice\" with spacing_m >= "
+        "8.75 (as configs/sim-many.toml), or at most 6 vehicles with this potential")
+
+
+def test_generated_fleet_files_fly_the_lattice_beyond_seven_vehicles():
+    """fleetctl emulate (and fleetctl sitl) write the fleet file: for more than 7 vehicles it must
+    load, so it names the lattice law; up to 7 it stays the thesis's default."""
+    for n, law in ((4, "potential"), (7, "potential"), (8, "lattice"), (16, "lattice")):
+        config = config_from_mapping(tomllib.loads(emulated_fleet_toml(n, 14540)), "emulate")
+        assert (len(config.vehicles), config.swarm.law, config.swarm.spacing_m) == (n, law, SPACING)
 
 
 def test_a_lattice_too_tight_for_the_separation_guard_is_refused(tmp_path):
@@ -277,7 +336,7 @@ def test_the_command_line_exits_2_on_a_packing_fleet_file(tmp_path):
     path = write(tmp_path, "[sim]\nvehicles = 40\n")
     result = CliRunner().invoke(app, ["hover", "--sim", "-c", str(path), "--log", str(tmp_path / "f.jsonl")])
     assert result.exit_code == 2
-    assert "[swarm] law: the potential" in result.output and "packs 40 vehicles" in result.output
+    assert "[swarm] law: the potential" in result.output and "keeps no spacing with 40 vehicles" in result.output
     assert not (tmp_path / "f.jsonl").exists()
 
 
@@ -329,6 +388,8 @@ def test_hover_from_far_holds_the_spacing(tmp_path_factory, n, seed):
     assert len(log.ticks[0]["vehicles"]) == n
     assert any(e["text"] == "mission ended (duration); end action: land" for e in log.events)
     assert_formation_held(log)
+    summary = summarize(log, window_s=30.0)  # fleetctl report judges the pairs against the lattice
+    assert summary.expected_distances_m[0] == pytest.approx(SPACING) and summary.distance_error_max_m < 0.3
 
 
 @pytest.mark.parametrize(("start", "n"), [("square", 16), ("line", 16), ("line", 3)])
@@ -341,13 +402,9 @@ def test_hover_from_the_other_starts_holds_the_spacing(tmp_path_factory, start, 
     assert_formation_held(log)
 
 
-def test_hover_with_a_short_uwb_reach_ranges_near_pairs_and_falls_back_to_gnss_for_far_ones(
-    tmp_path_factory, monkeypatch
-):
-    import fleetctl.sim.sensors as sensors
-
-    monkeypatch.setattr(sensors, "UWB_MAX_RANGE_M", 12.0)  # the 16-lattice is ~19 m across
-    log = flight(tmp_path_factory, 16, seed=4, duration_s=50.0, sim={"uwb_dropout_prob": 0.0})
+def test_hover_with_a_short_uwb_reach_ranges_near_pairs_and_falls_back_to_gnss_for_far_ones(tmp_path_factory):
+    # the 16-lattice is ~19 m across
+    log = flight(tmp_path_factory, 16, seed=4, duration_s=50.0, sim={"uwb_dropout_prob": 0.0, "uwb_max_range_m": 12.0})
     assert_formation_held(log)
     last = [t for t in log.ticks if t["phase"] == "mission"][-1]
     ranged = {(i, j) for i, j, _ in last["uwb"]["pairs"]}

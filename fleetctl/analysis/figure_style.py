@@ -8,7 +8,11 @@
   phase on ``flight time [s]`` with the phases other than the mission shaded and named.
 - Titles are short; what flight it was (mode, backend, scenario, seed, log file, start time) goes
   into the file's metadata (PNG ``Description``, PDF ``Subject``, SVG ``Description``).
-- Legends sit outside the axes, to the right, where they cover nothing.
+- Legends sit outside the axes, to the right, where they cover nothing. Beyond
+  :data:`MAX_LEGEND_SERIES` vehicles (or pairs) a legend entry each would run off the figure and
+  twelve colours no longer tell them apart: the curves then take a colour map by index (viridis,
+  first dark to last light), solid and thin, and the legend has one entry for all of them
+  (``64 vehicles, v0 (dark) to v63 (light)``).
 
 matplotlib's object API on the Agg canvas: no pyplot, no global backend switch, no display.
 """
@@ -20,9 +24,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from numpy.typing import NDArray
 
 from fleetctl import __version__
@@ -31,11 +37,14 @@ from fleetctl.analysis.flight_report import FlightReport
 __all__ = [
     "ESTIMATE",
     "FORMATS",
+    "MAX_LEGEND_SERIES",
     "TRUTH",
     "Timeline",
     "legend_outside",
+    "many_vehicles",
     "new_figure",
     "save_figure",
+    "series_label",
     "series_style",
     "shade_phases",
     "timeline",
@@ -49,13 +58,29 @@ ESTIMATE: dict[str, Any] = {"color": "#D55E00", "ls": "--", "lw": 1.6, "zorder":
 _COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#882255")
 _DASHES = ("-", "--", "-.", ":")
 _PHASE_NAMES = {"climb": "climb", "held": "hold", "land": "landing"}
+MAX_LEGEND_SERIES = 12  # distinct colour and dash pairs; beyond, one legend entry and a colour map
+_MANY = colormaps["viridis"]
+_MANY_SPAN = 0.9  # viridis' last tenth is a yellow too pale on white
 
 
-def series_style(k: int, stacked: bool = False) -> dict[str, Any]:
-    """Colour and line style of the ``k``-th vehicle or pair (distinct up to 12). ``stacked``: the
-    first curves are drawn wider, so that curves lying on each other still all show."""
+def _many(k: int, n: int) -> Any:
+    return _MANY(_MANY_SPAN * k / max(n - 1, 1))
+
+
+def series_style(k: int, stacked: bool = False, n: int = 0) -> dict[str, Any]:
+    """Colour and line style of the ``k``-th of ``n`` vehicles or pairs (distinct up to 12; beyond
+    :data:`MAX_LEGEND_SERIES`, a colour map by index). ``stacked``: the first curves are drawn wider,
+    so that curves lying on each other still all show."""
+    if n > MAX_LEGEND_SERIES:
+        return {"color": _many(k, n), "ls": "-", "lw": 0.7}
     width = 2.8 - 0.6 * (k % 4) if stacked else 1.2
     return {"color": _COLOURS[k % len(_COLOURS)], "ls": _DASHES[k % len(_DASHES)], "lw": width}
+
+
+def series_label(label: str, n: int) -> str:
+    """The curve's legend label; none of its own beyond :data:`MAX_LEGEND_SERIES` (matplotlib leaves
+    labels starting with ``_`` out of legends)."""
+    return f"_{label}" if n > MAX_LEGEND_SERIES else label
 
 
 def new_figure(rows: int = 1, height_in: float = PANEL_HEIGHT_IN, sharex: bool = True) -> tuple[Figure, list[Axes]]:
@@ -68,8 +93,21 @@ def new_figure(rows: int = 1, height_in: float = PANEL_HEIGHT_IN, sharex: bool =
     return fig, axes
 
 
-def legend_outside(ax: Axes, **kwargs: Any) -> None:
-    """The legend to the right of the axes, outside them (the constrained layout makes room)."""
+def many_vehicles(ids: list[str]) -> str:
+    """What the one legend entry of many vehicles says they are."""
+    return f"{len(ids)} vehicles,\n{ids[0]} (dark) to {ids[-1]} (light)" if ids else "vehicles"
+
+
+def legend_outside(ax: Axes, many: tuple[int, str] | None = None, **kwargs: Any) -> None:
+    """The legend to the right of the axes, outside them (the constrained layout makes room).
+    ``many``: (n, their one label) of the n series drawn with :func:`series_style`; beyond
+    :data:`MAX_LEGEND_SERIES` they get that one entry, first in the legend."""
+    if many is not None and many[0] > MAX_LEGEND_SERIES:
+        handles, labels = kwargs.pop("handles", None), kwargs.pop("labels", None)
+        if handles is None or labels is None:
+            handles, labels = ax.get_legend_handles_labels()
+        proxy = Line2D([], [], color=_many(many[0] // 2, many[0]), lw=2.0)
+        kwargs["handles"], kwargs["labels"] = [proxy, *handles], [many[1], *labels]
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize="small", frameon=False,
               **kwargs)
 

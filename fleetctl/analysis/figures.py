@@ -26,11 +26,14 @@ from matplotlib.patches import Circle
 from fleetctl.analysis.figure_style import (
     ESTIMATE,
     FORMATS,
+    MAX_LEGEND_SERIES,
     TRUTH,
     Timeline,
     legend_outside,
+    many_vehicles,
     new_figure,
     save_figure,
+    series_label,
     series_style,
     timeline,
 )
@@ -82,12 +85,14 @@ def write_figures(
 def _trajectories(report: FlightReport, tl: Timeline) -> Figure:
     arr, keep = report.whole, tl.keep
     fig, (ax,) = new_figure(height_in=5.2)
+    n = len(report.ids)
+    mark = 4 if n <= MAX_LEGEND_SERIES else 2
     for k, vid in enumerate(report.ids):
-        style = series_style(k)
+        style = series_style(k, n=n)
         north, east = arr.pos_ned_m[keep, k, 0], arr.pos_ned_m[keep, k, 1]
-        ax.plot(east, north, label=vid, **style)
-        ax.plot(east[0], north[0], "o", color=style["color"], ms=4)
-        ax.plot(east[-1], north[-1], "s", color=style["color"], ms=4)
+        ax.plot(east, north, label=series_label(vid, n), **style)
+        ax.plot(east[0], north[0], "o", color=style["color"], ms=mark)
+        ax.plot(east[-1], north[-1], "s", color=style["color"], ms=mark)
     if report.target is not None:
         ax.plot(report.target.ne_m[keep, 1], report.target.ne_m[keep, 0], label="body (estimate)", **ESTIMATE)
     if arr.target_ned_m is not None:
@@ -105,7 +110,8 @@ def _trajectories(report: FlightReport, tl: Timeline) -> Figure:
     ax.set_title("Trajectories")
     handles, labels = ax.get_legend_handles_labels()
     marks: list[Artist] = [Line2D([], [], ls="", marker=m, color="0.3", ms=4) for m in "os"]
-    legend_outside(ax, handles=[*handles, *marks], labels=[*labels, "start", "end"])
+    legend_outside(ax, many=(n, many_vehicles(report.ids)), handles=[*handles, *marks],
+                   labels=[*labels, "start", "end"])
     return fig
 
 

@@ -13,7 +13,15 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from fleetctl.analysis.arrays import pair_distances_m
-from fleetctl.analysis.figure_style import Timeline, legend_outside, new_figure, series_style, shade_phases
+from fleetctl.analysis.figure_style import (
+    Timeline,
+    legend_outside,
+    many_vehicles,
+    new_figure,
+    series_label,
+    series_style,
+    shade_phases,
+)
 from fleetctl.analysis.flight_report import FlightReport
 from fleetctl.control.yaw import desired_heading_deg, wrap_deg
 
@@ -28,25 +36,40 @@ def _time_axes(fig: Figure, report: FlightReport, tl: Timeline) -> None:
     fig.axes[-1].set_xlabel(tl.label)
 
 
+MAX_PANELS = 4  # pair-distance panels, one per equilibrium length; the shortest when there are more
+
+
 def _pair_label(report: FlightReport, k: int) -> str:
     p = report.pairs[k]
-    return f"{p.a}-{p.b}"
+    return series_label(f"{p.a}-{p.b}", len(report.pairs))
+
+
+def _many_pairs(report: FlightReport) -> tuple[int, str]:
+    pairs = report.pairs
+    return len(pairs), (f"{len(pairs)} pairs,\n{pairs[0].a}-{pairs[0].b} (dark) to {pairs[-1].a}-{pairs[-1].b} (light)"
+                        if pairs else "pairs")
 
 
 def pair_distance_figure(report: FlightReport, tl: Timeline) -> Figure:
-    """One panel per equilibrium length (sides, diagonals), each on its own scale."""
+    """One panel per equilibrium length (sides, diagonals), each on its own scale; with more than
+    :data:`MAX_PANELS` lengths (a large formation), the shortest ones: the neighbours, whose
+    spacing is what keeps the fleet apart (every pair's error is in the pair-error figure)."""
     _, _, dist = pair_distances_m(report.whole)
-    roles = list(dict.fromkeys(p.role for p in report.pairs))
-    fig, axes = new_figure(rows=len(roles), height_in=2.3)
-    for ax, role in zip(axes, roles, strict=True):
+    lengths = {p.role: p.expected_m for p in report.pairs}
+    roles = sorted(lengths, key=lengths.__getitem__)
+    shown = roles[:MAX_PANELS]
+    fig, axes = new_figure(rows=len(shown), height_in=2.3)
+    for ax, role in zip(axes, shown, strict=True):
         ks = [k for k, p in enumerate(report.pairs) if p.role == role]
         for k in ks:
-            ax.plot(tl.x_s[tl.keep], dist[tl.keep, k], label=_pair_label(report, k), **series_style(k))
+            ax.plot(tl.x_s[tl.keep], dist[tl.keep, k], label=_pair_label(report, k),
+                    **series_style(k, n=len(report.pairs)))
         expected = report.pairs[ks[0]].expected_m
         ax.axhline(expected, color="black", ls="--", lw=0.9, label=f"equilibrium {expected:.3f} m")
         ax.set_ylabel(f"{role} [m]")
-        legend_outside(ax)
-    axes[0].set_title("Pair distances")
+        legend_outside(ax, many=(len(report.pairs), f"{len(ks)} {role} pairs"))
+    more = f" (the {len(shown)} shortest of {len(roles)} equilibrium lengths)" if len(roles) > len(shown) else ""
+    axes[0].set_title(f"Pair distances{more}")
     _time_axes(fig, report, tl)
     return fig
 
@@ -62,14 +85,14 @@ def pair_error_figure(report: FlightReport, tl: Timeline) -> Figure:
     fig, axes = new_figure(rows=2, height_in=2.4, sharex=False)
     for ax, keep in zip(axes, (tl.keep, steady), strict=True):
         for k in range(err.shape[1]):
-            ax.plot(tl.x_s[keep], err[keep, k], label=_pair_label(report, k), **series_style(k))
+            ax.plot(tl.x_s[keep], err[keep, k], label=_pair_label(report, k), **series_style(k, n=err.shape[1]))
         ax.axhline(0.0, color="black", lw=0.8)
         shown = np.abs(err[keep])
         span = float(np.nanmax(shown)) * 1.1 if np.isfinite(shown).any() else 1.0
         ax.set_ylim(-max(span, 0.005), max(span, 0.005))
     axes[0].set_ylabel("d - d_eq [m]")
     axes[0].set_title("Formation error of every pair")
-    legend_outside(axes[0])
+    legend_outside(axes[0], many=_many_pairs(report))
     _time_axes(fig, report, tl)
     axes[1].set_xlim(float(tl.x_s[steady][0]), float(tl.x_s[steady][-1]))
     axes[1].set_ylabel(f"last {window:.3g} s [m]")
@@ -125,11 +148,12 @@ def heading_error_figure(report: FlightReport, tl: Timeline) -> Figure | None:
     if not np.isfinite(err[tl.keep]).any():
         return None  # no tracking velocity above v_th: headings are held, nothing to compare
     fig, (ax,) = new_figure()
+    n = len(report.ids)
     for k, vid in enumerate(report.ids):
-        ax.plot(tl.x_s[tl.keep], err[tl.keep, k], label=vid, **series_style(k, stacked=True))
+        ax.plot(tl.x_s[tl.keep], err[tl.keep, k], label=series_label(vid, n), **series_style(k, stacked=True, n=n))
     ax.axhline(0.0, color="black", lw=0.8)
     ax.set_ylabel("heading error [deg]")
     ax.set_title("Heading against the tracking direction")
-    legend_outside(ax)
+    legend_outside(ax, many=(n, many_vehicles(list(report.ids))))
     _time_axes(fig, report, tl)
     return fig

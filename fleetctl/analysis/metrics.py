@@ -20,17 +20,17 @@ from numpy.typing import NDArray
 from fleetctl.analysis.arrays import flight_arrays, pair_distances_m
 from fleetctl.analysis.goto_result import GotoResult, goto_result
 from fleetctl.analysis.target_estimates import localization_error_m, target_track
-from fleetctl.control.swarm import equilibrium_polygon_distances
 from fleetctl.control.yaw import desired_heading_deg, wrap_deg
 from fleetctl.flightlog import FlightLog
+from fleetctl.formation_geometry import rest_pair_distances_m
 
-__all__ = ["FlightSummary", "missed_ticks", "summarize"]
+__all__ = ["FlightSummary", "expected_pair_distances_m", "missed_ticks", "summarize"]
 
 
 @dataclass(frozen=True)
 class FlightSummary:
     mission_s: float
-    expected_distances_m: NDArray[np.float64]  # sorted pair distances of the equilibrium polygon
+    expected_distances_m: NDArray[np.float64]  # sorted pair distances of the formation at rest (the law's)
     distance_error_mean_m: float  # steady state: mean |sorted pair distance - expected|
     distance_error_max_m: float
     side_range_m: tuple[float, float]  # steady state: min and max of the N shortest pairs
@@ -70,6 +70,14 @@ class FlightSummary:
         return self.mission_s >= self.settle_s
 
 
+def expected_pair_distances_m(n: int, swarm: dict[str, Any]) -> NDArray[np.float64]:
+    """The sorted pair distances of ``n`` vehicles at rest under the logged ``[swarm]`` section's law:
+    the potential's N-gon at equilibrium (eq. 4.9-4.10), or the lattice law's template (a log
+    written before ``law`` existed flew the potential)."""
+    law = str(swarm.get("law", "potential"))
+    return rest_pair_distances_m(n, law, swarm["a"], swarm["b"], swarm["c"], float(swarm.get("spacing_m", 0.0)))
+
+
 def missed_ticks(log: FlightLog) -> int:
     """Ticks the loop skipped to keep its schedule, from the gaps between logged tick times."""
     rate = float(((log.header.get("config") or {}).get("mission") or {}).get("rate_hz", 20.0))
@@ -93,7 +101,7 @@ def summarize(
     cfg = log.header["config"]
     sw, yaw = cfg["swarm"], cfg["yaw"]
     n = arr.pos_ned_m.shape[1]
-    expected = equilibrium_polygon_distances(n, sw["a"], sw["b"], sw["c"])
+    expected = expected_pair_distances_m(n, sw)
     t = arr.t_s
     steady = t >= t[-1] - window_s
     _, _, pair = pair_distances_m(arr)

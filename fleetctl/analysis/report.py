@@ -8,7 +8,8 @@ mission loop would have, and the table says so.
 A log cut short (its last line incomplete) is read to its last complete line and the report says
 so, and where it ends (which phase, when); lines in the middle that are not records are skipped and
 counted. A window longer than the mission is said to be the whole mission. A file that is not a
-flight log raises :class:`fleetctl.flightlog.FlightLogError`.
+flight log raises :class:`fleetctl.flightlog.FlightLogError`. PX4's own logs of the flight, pulled
+beside it (``analysis/ulogs.py``), are listed by path.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from fleetctl.analysis.flight_report import (
     describe_flight,
 )
 from fleetctl.analysis.summary import events_table, goto_rows, metric_table, steady_window
+from fleetctl.analysis.ulogs import linked_ulogs, ulog_dir
 from fleetctl.flightlog import FlightLog, FlightLogError, read_flight_log
 
 __all__ = ["default_out_dir", "metric_rows", "run_report"]
@@ -201,4 +203,15 @@ def run_report(
         out.print(f"csv: {csv_path} ({rows} rows: one per tick and vehicle)", markup=False)
     for p in written:
         out.print(f"figure: {p}", markup=False)
+    _print_ulogs(out, path, log)
     return 0
+
+
+def _print_ulogs(out: Console, path: Path, log: FlightLog) -> None:
+    """The PX4 logs of this flight, pulled beside it (``fleetctl logs pull --flight``, ``--pull-logs``)."""
+    ulogs = linked_ulogs(path)
+    for p in ulogs:
+        out.print(f"PX4 log (ULog): {p}", markup=False)
+    if not ulogs and log.header.get("backend") == "mavsdk":
+        out.print(f"PX4 logs: none pulled into {ulog_dir(path)}/ (fleetctl logs pull FLEET.toml --flight {path})",
+                  markup=False)

@@ -18,22 +18,18 @@ from pathlib import Path
 from typing import Any
 
 from fleetctl.config.fields import ConfigError
-from fleetctl.config.formation import lattice_radius_m
 from fleetctl.config.loading import load_config
-from fleetctl.config.rules import formation_geometry_m
+from fleetctl.config.rules import formation_shape
 from fleetctl.config.schema import SECTIONS, FleetConfig
 
 __all__ = ["derived_values", "resolved_toml", "run_config_check"]
 
 
 def derived_values(config: FleetConfig) -> dict[str, Any]:
-    """What the rules computed from the file: the fleet's size, the formation (the potential's N-gon at
-    equilibrium; for the lattice its spacing and a bound on its radius), the control period."""
-    n, sw = len(config.vehicle_ids), config.swarm
-    if sw.law == "lattice":  # its nearest neighbours at spacing_m, within a bound on its radius
-        side, radius = (sw.spacing_m if n > 1 else 0.0), lattice_radius_m(n, sw.spacing_m)
-    else:
-        side, radius = formation_geometry_m(n, sw.a, sw.b, sw.c)
+    """What the rules computed from the file: the fleet's size, the formation at rest (the potential's
+    N-gon at equilibrium; the lattice's spacing and its template's radius), the control period."""
+    _, side, radius, _ = formation_shape(config)
+    sw = config.swarm
     return {
         "vehicles": list(config.vehicle_ids),
         "vehicles_from": "[[vehicles]]" if config.vehicles else "[sim] vehicles",

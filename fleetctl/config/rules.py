@@ -5,53 +5,33 @@ on its own; the first broken rule is a :class:`ConfigError` naming the file, the
 Each rule is a function of the whole :class:`FleetConfig` in :data:`RULES`, in the order the
 README lists them.
 
-The formation's size comes from :func:`formation_geometry_m`: the regular N-gon at the
-potential's equilibrium (thesis eq. 4.9-4.10). ``control/`` solves the same equilibrium for the
-laws (``control.swarm.equilibrium_polygon_distances``); the fleet file sits below ``control/`` in
-the layers, so it solves it here in its own way, and a test holds the two to 1e-9 m. The formation
-against ``[safety] min_separation_m``, and the lattice law's size, are ``formation.py``'s
-(``check_swarm``, run just before these rules).
+The formation's size comes from :func:`formation_shape`: the regular N-gon at the potential's
+equilibrium (thesis eq. 4.9-4.10) or the lattice law's template, from
+:mod:`fleetctl.formation_geometry`, the one solver the laws (``control/``) use too. The formation
+against ``[safety] min_separation_m`` is ``formation.py``'s (``check_swarm``, run just before
+these rules).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-
-import numpy as np
 
 from fleetctl.config.fields import ConfigError
 from fleetctl.config.schema import FleetConfig
+from fleetctl.formation_geometry import formation_extent_m
 
-__all__ = ["RULES", "check_rules", "formation_geometry_m"]
-
-
-def formation_geometry_m(n: int, a: float, b: float, c: float) -> tuple[float, float]:
-    """(side, circumradius) in metres of the regular ``n``-gon at equilibrium; (0, 0) for one vehicle.
-
-    On a circle of radius R the vehicles at chords d_k = 2 R s_k, s_k = sin(pi k / n), pull vehicle 0
-    inward with sum_k f(d_k) s_k, f(d) = d (a - b exp(-d^2 / c)) (eq. 4.6). It vanishes where
-    g(x) = sum_k s_k^2 (a - b exp(-4 x s_k^2 / c)) = 0, x = R^2; g rises with x, g(0) < 0 as b > a,
-    and g >= 0 from x = c ln(b / a) / (4 min s_k^2) on: bisection on that bracket.
-    """
-    if n < 2:
-        return 0.0, 0.0
-    s2 = np.sin(np.pi * np.arange(1, n) / n) ** 2
-    lo, hi = 0.0, c * math.log(b / a) / (4.0 * float(s2.min()))
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if float(np.sum(s2 * (a - b * np.exp(-4.0 * mid * s2 / c)))) < 0.0:
-            lo = mid
-        else:
-            hi = mid
-    radius = math.sqrt(0.5 * (lo + hi))
-    return 2.0 * radius * math.sin(math.pi / n), radius
+__all__ = ["RULES", "check_rules", "formation_shape"]
 
 
-def _formation(config: FleetConfig) -> tuple[int, float, float]:
-    n = len(config.vehicle_ids)
-    sw = config.swarm
-    return (n, *formation_geometry_m(n, sw.a, sw.b, sw.c))
+def formation_shape(config: FleetConfig) -> tuple[int, float, float, str]:
+    """(vehicles, nearest-neighbour distance m, radius m, what the shape is) of the fleet's
+    formation at rest, for either ``[swarm] law`` (:mod:`fleetctl.formation_geometry`)."""
+    n, sw = len(config.vehicle_ids), config.swarm
+    side, radius = formation_extent_m(n, sw.law, sw.a, sw.b, sw.c, sw.spacing_m)
+    if sw.law == "lattice":
+        lattice = f'[swarm] law = "lattice", spacing_m = {sw.spacing_m:g}'
+        return n, side, radius, f"at rest ({lattice}: radius {radius:.2f} m)"
+    return n, side, radius, f"at equilibrium ([swarm] a, b, c: side {side:.2f} m, radius {radius:.2f} m)"
 
 
 def _unless(ok: bool, problem: str) -> str | None:
@@ -72,13 +52,10 @@ def _climb_tolerance(config: FleetConfig) -> str | None:
 
 
 def _fence_holds_the_formation(config: FleetConfig) -> str | None:
-    if config.swarm.law != "potential":
-        return None  # the lattice's radius: config/formation.py
-    n, side, radius = _formation(config)
+    n, _, radius, shape = formation_shape(config)
     fence = config.safety.geofence_radius_m
     return _unless(radius < fence, f"[safety] geofence_radius_m: expected more than the radius of the {n}-vehicle "
-                   f"formation at equilibrium ([swarm] a, b, c: side {side:.2f} m, radius {radius:.2f} m); "
-                   f"got {fence:g}")
+                   f"formation {shape}; got {fence:g}")
 
 
 def _watchdog_after_a_tick(config: FleetConfig) -> str | None:

@@ -17,7 +17,7 @@ from fleetctl.config.preflight import PreflightConfig
 
 __all__ = [  # the whole file, then its sections in the order of SECTIONS
     "SECTIONS", "FleetConfig", "MissionConfig", "VehicleConfig", "TargetConfig", "SwarmConfig", "TrackConfig",
-    "YawConfig", "SafetyConfig", "SimConfig", "ACTIONS",
+    "YawConfig", "SafetyConfig", "SimConfig", "ACTIONS", "TRACK_LAWS",
 ]
 
 
@@ -72,15 +72,24 @@ class SwarmConfig:
     k_s: float = opt(0.15, POSITIVE)  # lattice: speed per metre of an edge's length error, 1/s
 
 
+TRACK_LAWS = ("thesis", "feedforward")  # [track] law: eq. 4.14-4.15, or control/feedforward.py
+
+
 @dataclass(frozen=True, slots=True)
 class TrackConfig:
-    """``[track]``: the goto gain k_p (eq. 4.13), UWB tracking's beta, gamma (eq. 4.14, 4.15), v_max."""
+    """``[track]``: the goto gain k_p (eq. 4.13), UWB tracking's beta, gamma (eq. 4.14, 4.15), v_max;
+    the tracking law, and when the feed-forward tracker trusts the body's estimate (docs/control.md)."""
 
     k_p: float = opt(0.05, POSITIVE)
     beta: float = opt(4.0, POSITIVE)
     gamma: float = opt(50.0, POSITIVE)
     v_max: float = opt(5.0, POSITIVE)
     min_vehicles: int = opt(3, at_least(3))
+    law: str = opt("thesis", choices=TRACK_LAWS)
+    ff_max_sigma_m: float = opt(0.15, POSITIVE)  # feedforward: a less certain estimate is not used
+    ff_nlos_holdoff_s: float = opt(0.5, NON_NEGATIVE)  # ... nor for this long after signs of NLOS ranges
+    ff_smoothing_s: float = opt(2.0, NON_NEGATIVE)  # time constant of the low-pass on the estimated velocity
+    ff_accel_lead_s: float = opt(2.0, NON_NEGATIVE)  # times the smoothed estimated acceleration, added (0: none)
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,6 +150,7 @@ class SimConfig:
     uwb_nlos_bias_min_m: float = opt(0.3, NON_NEGATIVE)
     uwb_nlos_bias_max_m: float = opt(1.5, NON_NEGATIVE)
     uwb_dropout_prob: float = opt(0.0, PROBABILITY)
+    uwb_max_range_m: float = opt(100.0, POSITIVE)  # no UWB reading between nodes farther apart (sim/sensors.py)
     velocity_tau_s: float = opt(0.3, POSITIVE)
     max_accel_m_s2: float = opt(4.0, POSITIVE)
     yaw_tau_s: float = opt(0.3, POSITIVE)

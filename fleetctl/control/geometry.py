@@ -83,12 +83,19 @@ def horizontal_distance_m(uwb_range_m: ArrayLike, height_i_m: ArrayLike, height_
 
 
 def gnss_distance_matrix_m(lat_deg: ArrayLike, lon_deg: ArrayLike) -> NDArray[np.float64]:
-    """``D[i, j]``: horizontal distance of vehicles i and j from their GNSS positions, metres.
+    """``D[i, j]``: horizontal distance of vehicles i and j from their GNSS positions, metres; NaN in
+    the rows and columns of a vehicle without a position (a NaN latitude or longitude).
 
-    Through a local NED frame at the fleet's mean position (pymap3d, ellipsoidal): over a fleet's
-    extent this agrees with the WGS84 geodesic to well under a millimetre, and it is vectorised.
+    Through a local NED frame at the mean position of the vehicles that have one (pymap3d,
+    ellipsoidal): over a fleet's extent this agrees with the WGS84 geodesic to well under a
+    millimetre, and it is vectorised.
     """
     lat, lon = np.asarray(lat_deg, float), np.asarray(lon_deg, float)
-    ned = LocalFrame(float(lat.mean()), float(lon.mean())).to_ned(lat, lon)
-    diff = ned[:, None, :2] - ned[None, :, :2]
-    return np.linalg.norm(diff, axis=-1)
+    n = len(lat)
+    out = np.full((n, n), np.nan)
+    ok = np.isfinite(lat) & np.isfinite(lon)
+    if ok.any():
+        ned = LocalFrame(float(lat[ok].mean()), float(lon[ok].mean())).to_ned(lat[ok], lon[ok])
+        placed = np.flatnonzero(ok)
+        out[np.ix_(placed, placed)] = np.linalg.norm(ned[:, None, :2] - ned[None, :, :2], axis=-1)
+    return out

@@ -6,7 +6,8 @@ the attraction of N - 1 neighbours outgrows the repulsion and the fleet packs it
 over a rigid graph (Anderson, Yu, Fidan, Hendrickx, IEEE Control Systems 2008; Oh, Park, Ahn,
 Automatica 2015), in four parts:
 
-1. The template (:func:`lattice_template_m`): the N points of a triangular lattice of side
+1. The template (:func:`~fleetctl.formation_geometry.lattice_template_m`, beside the potential's
+   N-gon, so that the fleet file's checks read the same shape): the N points of a triangular lattice of side
    ``spacing_m`` nearest a centre of rotational symmetry (a lattice point, an edge's midpoint or a
    triangle's centre, whichever gives the most compact patch), taking the outermost partial shell
    in whole orbits of a rotation by 180 or 120 degrees. Rotational symmetry about its centroid
@@ -43,6 +44,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
+from fleetctl.formation_geometry import lattice_template_m
 from fleetctl.geo import LocalFrame
 
 __all__ = [
@@ -61,8 +63,6 @@ FORMED_WITHIN = 0.25  # spacings: every vehicle this close to its slot ends form
 # template headings tried by the assignment: every template is symmetric under a half or a third
 # of a turn, so half a turn covers them all
 _HEADINGS_DEG = np.arange(0.0, 180.0, 10.0)
-# centres of rotational symmetry of the triangular lattice (unit side), and the orders used there
-_CENTRES = (((0.0, 0.0), (2, 3)), ((0.5, 0.0), (2,)), ((0.5, math.sqrt(3) / 6), (3,)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,57 +84,6 @@ class LatticeState:
     slot_ne_m: NDArray[np.float64] | None = None
     edge_m: NDArray[np.float64] | None = None
     forming: bool = True
-
-
-def lattice_template_m(n: int, spacing_m: float) -> NDArray[np.float64]:
-    """The template: ``n`` points (north, east metres) of a triangular lattice of side
-    ``spacing_m``, centred on their mean and symmetric under a rotation about it."""
-    if n <= 1:
-        return np.zeros((max(n, 0), 2))
-    best: tuple[float, NDArray[np.float64]] | None = None
-    for centre, orders in _CENTRES:
-        for order in orders:
-            patch = _symmetric_patch(n, np.array(centre), order)
-            if patch is None:
-                continue
-            moment = float(np.sum(patch * patch))
-            if best is None or moment < best[0] - 1e-9:
-                best = (moment, patch)
-    assert best is not None  # odd n around a lattice point, even n around an edge's midpoint
-    return best[1] * spacing_m
-
-
-def _symmetric_patch(n: int, centre: NDArray[np.float64], order: int) -> NDArray[np.float64] | None:
-    """The ``n`` lattice points nearest ``centre`` with whole shells, and the last shell's points in
-    whole orbits of the rotation by 360 / ``order`` degrees; None if ``n`` does not allow it."""
-    m = math.ceil(math.sqrt(n)) + 3
-    i, j = np.meshgrid(np.arange(-m, m + 1), np.arange(-m, m + 1))
-    points = np.stack([i + 0.5 * j, (math.sqrt(3) / 2) * j], axis=-1).reshape(-1, 2) - centre
-    radius = np.round(np.hypot(points[:, 0], points[:, 1]), 9)
-    chosen: list[int] = []
-    for r in np.unique(radius):
-        shell = np.flatnonzero(radius == r)
-        need = n - len(chosen)
-        if len(shell) <= need:
-            chosen.extend(int(k) for k in shell)
-            if len(chosen) == n:
-                break
-            continue
-        if need % order:
-            return None
-        step = 2 * math.pi / order
-        angle = np.arctan2(points[shell, 1], points[shell, 0]) % (2 * math.pi)
-        reps = shell[angle < step - 1e-9]
-        reps = reps[np.argsort(angle[angle < step - 1e-9])]
-        picks = reps[np.round(np.linspace(0, len(reps) - 1, need // order)).astype(int)]
-        for q in picks:
-            for t in range(order):
-                c, s = math.cos(t * step), math.sin(t * step)
-                turned = np.array([c * points[q, 0] - s * points[q, 1], s * points[q, 0] + c * points[q, 1]])
-                chosen.append(int(shell[np.argmin(np.hypot(*(points[shell] - turned).T))]))
-        break
-    patch = points[chosen]
-    return patch - patch.mean(axis=0)
 
 
 def edge_lengths_m(slot_ne_m: NDArray[np.float64], spacing_m: float) -> NDArray[np.float64]:

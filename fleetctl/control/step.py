@@ -11,6 +11,13 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from fleetctl.control.feedforward import (
+    FEEDFORWARD,
+    BodyEstimate,
+    FeedforwardGains,
+    FeedforwardState,
+    feedforward_tracking_ne,
+)
 from fleetctl.control.geometry import bearing_matrix_deg, horizontal_distance_m, unit_vectors_ne
 from fleetctl.control.goto import goto_velocity_ne, swarm_centre_deg
 from fleetctl.control.lattice import LatticeGains, LatticeState, lattice_template_m, lattice_velocity_ne
@@ -26,9 +33,11 @@ from fleetctl.control.tracking import (
 from fleetctl.control.yaw import YawState, yaw_rate_deg_s, yaw_setpoints_deg
 
 __all__ = [
+    "BodyEstimate",
     "CommandLimits",
     "ControlOutput",
     "ControlParams",
+    "FeedforwardGains",
     "FleetState",
     "Goal",
     "LatticeGains",
@@ -70,13 +79,16 @@ def formation_pair_distances_m(n: int, gains: SwarmGains) -> NDArray[np.float64]
 @dataclass(frozen=True, slots=True)
 class TrackGains:
     """Eq. 4.13-4.15: goto gain ``k_p``; UWB tracking ``beta``, ``gamma``; limit ``v_max``; and
-    how many fresh tag ranges tracking needs."""
+    how many fresh tag ranges tracking needs. ``law``: ``"thesis"`` (eq. 4.14-4.15) or
+    ``"feedforward"`` (control/feedforward.py, with ``feedforward``)."""
 
     k_p: float
     beta: float
     gamma: float
     v_max: float
     min_vehicles: int
+    law: str = "thesis"
+    feedforward: FeedforwardGains = field(default_factory=FeedforwardGains)
 
 
 @dataclass(frozen=True, slots=True)
@@ -104,7 +116,8 @@ class FleetState:
     laser has no valid reading). ``pair_range_m[i, j]``: fused UWB range of the pair, NaN where
     none is fresh. ``gnss_distance_m[i, j]``: horizontal distance from GNSS. ``target_range_m[i]``:
     UWB range from vehicle i to the body's tag, NaN where stale. ``active``: vehicles that take
-    part in the laws this tick (linked, in offboard).
+    part in the laws this tick (linked, in offboard). ``target_estimate``: the body's estimate
+    this tick (track; None without one), for the feed-forward tracker.
     """
 
     lat_deg: NDArray[np.float64]
@@ -115,6 +128,7 @@ class FleetState:
     gnss_distance_m: NDArray[np.float64]
     target_range_m: NDArray[np.float64]
     active: NDArray[np.bool_]
+    target_estimate: BodyEstimate | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,6 +146,7 @@ class LawState:
     yaw: YawState
     command_ned_m_s: NDArray[np.float64]  # the previous tick's commands, for eq. 2.19-2.20
     formation: LatticeState = field(default_factory=LatticeState)  # the lattice law's slots
+    feedforward: FeedforwardState = field(default_factory=FeedforwardState)  # the feed-forward tracker's
 
     @classmethod
     def initial(cls, heading_deg: NDArray[np.float64]) -> LawState:
@@ -150,6 +165,7 @@ class ControlOutput:
     separation_override: NDArray[np.bool_]  # N, vehicles whose command the separation guard replaced
     goal_distance_m: float  # goto: distance from the centre to the goal; NaN otherwise
     tracking_ranges_ok: bool  # track: enough fresh tag ranges to track
+    tracking_law: str = ""  # track: the law that acted this tick ("thesis" or "feedforward"); "" otherwise
 
 
 def pair_distances_m(state: FleetState) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
@@ -170,7 +186,7 @@ def control_step(
     unit = unit_vectors_ne(bearing_matrix_deg(state.lat_deg, state.lon_deg))
     distance, fallback = pair_distances_m(state)
 
-    tracking = laws.tracking
+    tracking, feedforward, law = laws.tracking, laws.feedforward, ""
     goal_distance = float("nan")
     ranges_ok = True
     if goal.mode == "goto" and active.any():
@@ -181,7 +197,14 @@ def control_step(
         ranges_ok = int(valid.sum()) >= tr.min_vehicles
         p = tracking_proportional_ne(state.target_range_m, unit, tr.beta, valid)
         p = p * tracking_pair_scale(int(active.sum()))
-        track, tracking = tracking_velocity_ne(p, laws.tracking, tr.gamma, tr.v_max, ranges_ok)
+        if tr.law == FEEDFORWARD:
+            track, tracking, feedforward = feedforward_tracking_ne(
+                p, tracking, feedforward, state.target_estimate, tr.feedforward, tr.gamma, tr.v_max, ranges_ok, dt_s
+            )
+            law = feedforward.law
+        else:
+            track, tracking = tracking_velocity_ne(p, laws.tracking, tr.gamma, tr.v_max, ranges_ok)
+            law = "thesis"
     else:
         track = np.zeros(2)
 
@@ -204,7 +227,10 @@ def control_step(
     )
     command[pushed, :2] = push[pushed]
     command[~active] = 0.0
-    rate = yaw_rate_deg_s(track, state.heading_deg, yw.rho, yw.v_th)
+    heading_from = track  # eq. 4.16; the feed-forward tracker: the smoothed body velocity it used
+    if law == FEEDFORWARD and feedforward.velocity_ne is not None:
+        heading_from = np.array(feedforward.velocity_ne)
+    rate = yaw_rate_deg_s(heading_from, state.heading_deg, yw.rho, yw.v_th)
     yaw = yaw_setpoints_deg(laws.yaw, np.where(active, rate, 0.0), dt_s)
     output = ControlOutput(
         command_ned_m_s=command,
@@ -216,8 +242,9 @@ def control_step(
         separation_override=pushed,
         goal_distance_m=goal_distance,
         tracking_ranges_ok=ranges_ok,
+        tracking_law=law,
     )
-    return output, LawState(tracking, yaw, command, formation)
+    return output, LawState(tracking, yaw, command, formation, feedforward)
 
 
 def climb_step(

@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq
+
+from fleetctl.formation_geometry import rest_pair_distances_m
 
 __all__ = [
     "altitude_velocity_up",
@@ -82,24 +83,7 @@ def equilibrium_side_square(a: float, b: float, c: float) -> float:
 
 
 def equilibrium_polygon_distances(n: int, a: float, b: float, c: float) -> NDArray[np.float64]:
-    """Pair distances of the regular n-gon at equilibrium, sorted ascending (n (n - 1) / 2 values).
-
-    Numeric generalisation of eq. 4.9-4.10: on a circle of radius R, the vehicle at angle 0 sees
-    vehicle k at chord d_k = 2 R sin(pi k / n), pulled inward with weight sin(pi k / n); the radius
-    where sum_k f(d_k) sin(pi k / n) = 0 is the equilibrium.
-    """
-    if n < 2:
-        return np.zeros(0)
-    k = np.arange(1, n)
-    s = np.sin(np.pi * k / n)
-
-    def radial(radius: float) -> float:
-        return float(np.sum(pair_force(2 * radius * s, a, b, c) * s))
-
-    # the force is repulsive near 0 and attractive far away; bracket the sign change
-    hi = math.sqrt(c) * 10
-    lo = 1e-6
-    radius = brentq(radial, lo, hi, xtol=1e-12)
-    i, j = np.triu_indices(n, 1)
-    chords = 2 * radius * np.abs(np.sin(np.pi * (j - i) / n))
-    return np.sort(chords)
+    """Pair distances of the regular n-gon at equilibrium, sorted ascending (n (n - 1) / 2 values):
+    the numeric generalisation of eq. 4.9-4.10, solved by
+    :func:`fleetctl.formation_geometry.polygon_equilibrium_m` (one solver for every layer)."""
+    return rest_pair_distances_m(n, "potential", a, b, c, 0.0)

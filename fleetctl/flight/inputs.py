@@ -6,21 +6,27 @@ fleet file says ``laser = "mavlink"``) and fall back to the autopilot's relative
 the laser has no fresh valid reading. UWB ranges pass the outlier gate
 (``estimation/ranging.py``), pairs are fused from both directions, and a vehicle takes part in
 the laws while its telemetry is fresh and it has not been released.
+
+In track mode, once the log's origin is known, the body's estimate (``estimation/localization.py``)
+is made here, once a tick, before the laws: the feed-forward tracker uses it and the recorder logs
+the same estimate.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.config import FleetConfig
 from fleetctl.control.geometry import gnss_distance_matrix_m
-from fleetctl.control.step import FleetState
+from fleetctl.control.step import BodyEstimate, FleetState
+from fleetctl.estimation.localization import LocalizerParams, LocalizerState, TargetEstimate, estimate_target
 from fleetctl.estimation.ranging import RangeGate, fused_pair_ranges
+from fleetctl.geo import LocalFrame
 from fleetctl.sensors.base import SensorSource
 from fleetctl.vehicle import Telemetry, Vehicle
 
@@ -33,10 +39,18 @@ class TickInputs:
     telemetry: list[Telemetry]
     linked: NDArray[np.bool_]  # telemetry valid and fresher than link_timeout_s
     laser_fallback: NDArray[np.bool_]  # height from the autopilot's altitude this tick
+    target_estimate: TargetEstimate | None = None  # track: the body's estimate, in the origin's frame
+
+
+BURST_REJECTIONS = 2  # a target range stream gated this many times in a row: NLOS, not one stray reading
 
 
 class FleetInputs:
-    def __init__(self, vehicles: list[Vehicle], sensors: SensorSource, config: FleetConfig) -> None:
+    """``locate_target``: estimate the body each tick (track), once ``origin_frame`` is set."""
+
+    def __init__(
+        self, vehicles: list[Vehicle], sensors: SensorSource, config: FleetConfig, locate_target: bool = False
+    ) -> None:
         n = len(vehicles)
         self.vehicles = vehicles
         self.sensors = sensors
@@ -45,6 +59,10 @@ class FleetInputs:
         self._laser_from_px4 = (
             np.array([v.laser == "mavlink" for v in config.vehicles]) if config.vehicles else np.zeros(n, bool)
         )
+        self.locate_target = locate_target
+        self.origin_frame: LocalFrame | None = None  # the log's origin, set once known
+        self._loc_params = LocalizerParams.from_config(config)
+        self._loc_state = LocalizerState()
 
     def gather(self, now: float, released: NDArray[np.bool_]) -> TickInputs:
         tel = [v.telemetry() for v in self.vehicles]
@@ -69,7 +87,36 @@ class FleetInputs:
             target_range_m=fresh[:, n],
             active=linked & ~released,
         )
-        return TickInputs(state, tel, linked, fallback)
+        estimate = self._estimate_target(now, state)
+        if estimate is not None:
+            state = replace(state, target_estimate=self._body_estimate(estimate, state.active))
+        return TickInputs(state, tel, linked, fallback, estimate)
+
+    def _estimate_target(self, now: float, state: FleetState) -> TargetEstimate | None:
+        """The body's position and velocity from the UWB ranges of the vehicles taking part."""
+        if self.origin_frame is None or not self.locate_target:
+            return None
+        anchors = self.origin_frame.to_ned(state.lat_deg, state.lon_deg)[:, :2]
+        ranges = np.where(state.active, state.target_range_m, np.nan)
+        estimate, self._loc_state = estimate_target(
+            self._loc_state, anchors, state.height_m, ranges, now, self._loc_params
+        )
+        return estimate
+
+    def _body_estimate(self, e: TargetEstimate, active: NDArray[np.bool_]) -> BodyEstimate:
+        """The estimate as the laws see it, with the signs of non-line-of-sight ranges: a range the
+        fix dropped, a fix the filter gated, a target stream the range gate rejected twice in a row."""
+        n = len(active)
+        burst = bool((self.gate.rejections[:, n][active] >= BURST_REJECTIONS).any())
+        gated = e.ranges_used > 0 and not e.fix_accepted
+        return BodyEstimate(
+            vn_m_s=e.vn_m_s,
+            ve_m_s=e.ve_m_s,
+            sigma_m=e.sigma_m,
+            ranges_used=e.ranges_used,
+            fix_accepted=e.fix_accepted,
+            nlos_suspect=bool(e.rejected) or gated or burst,
+        )
 
     def _laser_heights(
         self, tel: list[Telemetry], laser_m: np.ndarray, stamp_s: np.ndarray, now: float

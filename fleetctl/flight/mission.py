@@ -64,8 +64,8 @@ class Mission:
         self._period_s = 1.0 / config.mission.rate_hz
         self._events = EventLog(fleet.clock, log, on_event)
         self._narrator = Narrator(self._events, self.vehicles)
-        self._inputs = FleetInputs(self.vehicles, fleet.sensors, config)
-        self._recorder = TickRecorder(log, [v.id for v in self.vehicles], config, plan.goal, fleet.truth, on_tick)
+        self._inputs = FleetInputs(self.vehicles, fleet.sensors, config, locate_target=plan.goal.mode == "track")
+        self._recorder = TickRecorder(log, [v.id for v in self.vehicles], plan.goal, fleet.truth, on_tick)
         self._failsafes = FailsafeMonitor(config.safety, [v.id for v in self.vehicles])
         self._orders = FleetOrders(self.vehicles, self._events)
         self._laws: LawState | None = None
@@ -91,7 +91,7 @@ class Mission:
         watchdog = self.fleet.watchdog
         launch = Launch(self.fleet, self.config, self.plan, self.log, self._narrator, self._orders)
         try:
-            self._recorder.origin_frame = await launch.connect()
+            self._inputs.origin_frame = self._recorder.origin_frame = await launch.connect()
             self.phase = Phase.ARM
             self._laws, self._start_frame = await launch.arm()
             await launch.start_offboard()

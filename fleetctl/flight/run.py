@@ -11,24 +11,35 @@ import asyncio
 import contextlib
 import signal
 import sys
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from rich.console import Console
 
-from fleetctl.analysis.metrics import summarize
+from fleetctl.analysis.metrics import FlightSummary, summarize
 from fleetctl.config import ConfigError, FleetConfig, default_config, load_config
 from fleetctl.control.goto import distance_to_goal_m
-from fleetctl.control.step import Goal
-from fleetctl.control.swarm import equilibrium_polygon_distances
+from fleetctl.control.step import Goal, formation_pair_distances_m
+from fleetctl.flight.control_params import swarm_gains
+from fleetctl.flight.display import flight_display
 from fleetctl.flight.library_logs import LibraryLogs, captured_library_logs
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission, MissionAborted
-from fleetctl.flight.status import LiveStatus, print_event, summary_table
+from fleetctl.flight.outcome import flight_outcome, outcome_json, vehicle_states
+from fleetctl.flight.status import print_event, summary_table
 from fleetctl.flightlog import FlightLogWriter, default_log_path, read_flight_log
 
-__all__ = ["fly_command", "fly_real", "fly_sim", "run_mission"]
+__all__ = ["Screen", "fly_command", "fly_real", "fly_sim", "run_mission"]
 
+
+@dataclass(frozen=True, slots=True)
+class Screen:
+    """What the operator asked to see: ``as_json`` the outcome as JSON on stdout (the rest on
+    stderr); ``status`` the live table or progress bar on a terminal; ``pull_logs`` the PX4 logs."""
+
+    as_json: bool = False
+    status: bool = True
+    pull_logs: bool = False
 
 
 def fly_command(
@@ -45,6 +56,9 @@ def fly_command(
     realtime: bool,
     end_action: str | None,
     skip_preflight: bool,
+    as_json: bool = False,
+    no_status: bool = False,
+    pull_logs: bool = False,
 ) -> int:
     """``fleetctl hover | goto | track``: check the request against the fleet file, then fly it."""
     fleet = load_config(config) if config else default_config()
@@ -52,11 +66,14 @@ def fly_command(
         fleet = replace(fleet, mission=replace(fleet.mission, end_action=end_action))
     _check_request(fleet, goal, scenario, sim)
     duration_s = duration if duration is not None else (600.0 if goal.mode == "goto" else 60.0)
+    screen = Screen(as_json=as_json, status=not no_status, pull_logs=pull_logs)
     if not sim:
         if not fleet.vehicles:
             raise ConfigError(f"{fleet.source}: no [[vehicles]] to fly; give a fleet file with --config, or use --sim")
-        return asyncio.run(fly_real(fleet, goal, duration_s, log, yes, skip_preflight))
-    return asyncio.run(fly_sim(fleet, goal, duration_s, log, scenario, start, seed, realtime))
+        return asyncio.run(fly_real(fleet, goal, duration_s, log, yes, skip_preflight, screen))
+    if pull_logs:
+        raise ConfigError("--pull-logs is for real vehicles: the simulator keeps no PX4 logs")
+    return asyncio.run(fly_sim(fleet, goal, duration_s, log, scenario, start, seed, realtime, screen))
 
 
 def _check_request(config: FleetConfig, goal: Goal, scenario: str, sim: bool) -> None:
@@ -91,6 +108,7 @@ async def fly_sim(
     start: str,
     seed: int,
     realtime: bool,
+    screen: Screen = Screen(),
 ) -> int:
     from fleetctl.drivers.sim import build_sim_fleet
 
@@ -99,27 +117,45 @@ async def fly_sim(
     handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", origin=origin, truth=fleet.truth)
     header = {"sim": {"scenario": scenario, "start": start, "seed": seed, "realtime": realtime}}
     plan = FlightPlan(goal, duration_s, header=header)
-    return await run_mission(config, handle, plan, log_path, live=realtime)
+    code, outcome = await run_mission(config, handle, plan, log_path, screen, lockstep=not realtime)
+    _emit(screen, outcome)
+    return code
 
 
 async def fly_real(
-    config: FleetConfig, goal: Goal, duration_s: float, log_path: Path | None, yes: bool, skip_preflight: bool
-) -> int:
-    """Preflight (a failure refuses to arm, a warning asks unless --yes), confirm, fly, close;
-    MAVSDK's own warnings go to the flight log, rate-limited (flight/library_logs.py)."""
-    with captured_library_logs() as library_logs:
-        return await _fly_real(config, goal, duration_s, log_path, yes, skip_preflight, library_logs)
-
-
-async def _fly_real(
     config: FleetConfig,
     goal: Goal,
     duration_s: float,
     log_path: Path | None,
     yes: bool,
     skip_preflight: bool,
-    library_logs: LibraryLogs,
+    screen: Screen = Screen(),
 ) -> int:
+    """Preflight (a failure refuses to arm, a warning asks unless --yes), confirm, fly, close;
+    MAVSDK's own warnings go to the flight log, rate-limited (flight/library_logs.py). A refusal
+    before the flight is still an outcome (``--json``)."""
+    path = log_path or default_log_path(goal.mode)
+    with captured_library_logs() as library_logs:
+        code, outcome = await _fly_real(config, goal, duration_s, path, yes, skip_preflight, library_logs, screen)
+    if screen.pull_logs and outcome["flight_log"] is not None:
+        from fleetctl.flight.ulog_pull import pull_after_flight
+
+        outcome["ulogs"] = [str(p) for p in await pull_after_flight(config, path, outcome)]
+    _emit(screen, outcome)
+    return code
+
+
+async def _fly_real(
+    config: FleetConfig,
+    goal: Goal,
+    duration_s: float,
+    log_path: Path,
+    yes: bool,
+    skip_preflight: bool,
+    library_logs: LibraryLogs,
+    screen: Screen,
+) -> tuple[int, dict[str, Any]]:
+    """The exit code and the outcome, also of a flight refused before it began."""
     from fleetctl.clock import WallClock
     from fleetctl.drivers.mavsdk.connect import connect_fleet
     from fleetctl.flight.watchdog import Watchdog
@@ -137,7 +173,7 @@ async def _fly_real(
             links = FleetLinks(await connect_fleet(config, clock.now), SerialSensors(config, now=clock.now))
         except ConnectError as exc:
             err.print(f"fleetctl: {exc}", markup=False)
-            return 1
+            return 1, flight_outcome(goal.mode, "mavsdk", "connect failed", 1, message=str(exc))
         await links.sensors.start()
         err.print("preflight skipped (--skip-preflight); this is recorded in the flight log", markup=False)
     else:
@@ -150,7 +186,7 @@ async def _fly_real(
             err.print(f"preflight: all {len(checks)} checks pass", markup=False)
         if kept is None:
             err.print("fleetctl: preflight failed: not arming", markup=False)
-            return 1
+            return 1, flight_outcome(goal.mode, "mavsdk", "preflight failed", 1)
         links = kept
         warnings = [c for c in checks if c.status == "warn"]
         if warnings:
@@ -158,12 +194,13 @@ async def _fly_real(
     async with links:
         if not yes and not await _confirm_arming(err, [v.id for v in links.vehicles], goal, extra["preflight"]):
             err.print("not armed.", markup=False)
-            return 1
+            return 1, flight_outcome(goal.mode, "mavsdk", "not armed", 1)
         watchdog = Watchdog(links.vehicles, timeout_s=config.safety.watchdog_timeout_s)
         handle = FleetHandle(
             links.vehicles, links.sensors, clock, "mavsdk", watchdog=watchdog, connected=True, library_logs=library_logs
         )
-        return await run_mission(config, handle, FlightPlan(goal, duration_s, header=extra), log_path, live=True)
+        plan = FlightPlan(goal, duration_s, header=extra)
+        return await run_mission(config, handle, plan, log_path, screen, lockstep=False)
 
 
 async def _confirm_arming(err: Console, ids: list[str], goal: Goal, preflight: str) -> bool:
@@ -173,16 +210,18 @@ async def _confirm_arming(err: Console, ids: list[str], goal: Goal, preflight: s
         return False
     err.print(f"Preflight {preflight}. About to ARM {len(ids)} vehicles ({', '.join(ids)}) and fly '{goal.mode}'.",
               markup=False)
-    answer = await asyncio.get_running_loop().run_in_executor(None, input, "Type 'arm' to arm them: ")
+    err.print("Type 'arm' to arm them: ", end="", markup=False)  # on stderr: stdout may be --json's
+    answer = await asyncio.get_running_loop().run_in_executor(None, input)
     return answer.strip().lower() == "arm"
 
 
 async def run_mission(
-    config: FleetConfig, fleet: FleetHandle, plan: FlightPlan, log_path: Path | None, live: bool
-) -> int:
-    """Fly ``plan`` with ``fleet``: the flight log, the live status, Ctrl-C and SIGTERM, the exit code."""
+    config: FleetConfig, fleet: FleetHandle, plan: FlightPlan, log_path: Path | None, screen: Screen,
+    *, lockstep: bool,
+) -> tuple[int, dict[str, Any]]:
+    """Fly ``plan`` with ``fleet``: the flight log, the live display, Ctrl-C and SIGTERM, the
+    summary table (on stderr with ``--json``); the exit code and the outcome (``outcome.py``)."""
     err = Console(stderr=True, highlight=False, soft_wrap=True)
-    out = Console(highlight=False)
     goal = plan.goal
     path = log_path or default_log_path(goal.mode)
     try:
@@ -191,33 +230,44 @@ async def run_mission(
         raise ConfigError(f"{path}: the flight log already exists; choose another --log") from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot write the flight log: {exc.strerror}") from None
-    n = len(fleet.vehicles)
-    expected = equilibrium_polygon_distances(n, config.swarm.a, config.swarm.b, config.swarm.c)
-    status = LiveStatus(err, expected) if (live and err.is_terminal) else None
+    expected = formation_pair_distances_m(len(fleet.vehicles), swarm_gains(config))
+    display = flight_display(
+        err, lockstep=lockstep, enabled=screen.status, mode=goal.mode, duration_s=plan.duration_s, expected_m=expected
+    )
     mission = Mission(
-        fleet, config, plan, writer, on_tick=status.update if status else None, on_event=lambda e: _show(err, e)
+        fleet, config, plan, writer, on_tick=display.update if display else None, on_event=lambda e: _show(err, e)
     )
     loop = asyncio.get_running_loop()
     with contextlib.suppress(NotImplementedError, RuntimeError):
         loop.add_signal_handler(signal.SIGINT, mission.interrupt)
         loop.add_signal_handler(signal.SIGTERM, mission.interrupt)  # as Ctrl-C: a service manager stops us
-    code = 0
+    code, reason, message = 0, "", ""
     try:
-        with writer, status if status else contextlib.nullcontext():
+        with writer, display if display else contextlib.nullcontext():
             result = await mission.run()
+        reason = result.reason
         if result.reason == "interrupted":
             code = 130
         elif result.reason.startswith("failsafe") or result.reason.endswith("timeout"):
             code = 1
     except MissionAborted as exc:
         err.print(f"fleetctl: flight aborted: {exc}", markup=False)
-        code = 1
+        code, reason, message = 1, "aborted", str(exc)
     finally:
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.remove_signal_handler(signal.SIGINT)
             loop.remove_signal_handler(signal.SIGTERM)
-    _print_summary(out, err, path, goal)
-    return code
+    summary = _print_summary(Console(highlight=False, stderr=screen.as_json), err, path, goal)
+    states = vehicle_states(fleet.vehicles, fleet.clock.now(), config.safety.link_timeout_s)
+    return code, flight_outcome(
+        goal.mode, fleet.backend, reason, code, flight_log=path, vehicles=states, summary=summary, message=message
+    )
+
+
+def _emit(screen: Screen, outcome: dict[str, Any]) -> None:
+    """``--json``: the outcome, alone on stdout."""
+    if screen.as_json:
+        print(outcome_json(outcome), flush=True)
 
 
 def _show(err: Console, event: dict[str, Any]) -> None:
@@ -226,12 +276,13 @@ def _show(err: Console, event: dict[str, Any]) -> None:
         print_event(err, event)
 
 
-def _print_summary(out: Console, err: Console, path: Path, goal: Goal) -> None:
+def _print_summary(out: Console, err: Console, path: Path, goal: Goal) -> FlightSummary | None:
     log = read_flight_log(path)
     try:
         summary = summarize(log)
     except ValueError:
         err.print(f"flight log: {path} (no mission flown)", markup=False)
-        return
+        return None
     out.print(summary_table(summary, f"fleetctl {goal.mode}: summary"))
     out.print(f"flight log: {path}", markup=False, soft_wrap=True)
+    return summary

@@ -1,9 +1,9 @@
 """Fleet-wide preflight checks: enough vehicles, the formation inside the geofence, the links' budget.
 
-Formation: the regular N-gon at equilibrium of the potential law (eq. 4.9/4.10, generalised by
-:func:`~fleetctl.control.swarm.equilibrium_polygon_distances`) has circumradius
-R = d_1 / (2 sin(pi / N)) (d_1 its side); it is flown around the start centre, so R must be inside
-``[safety] geofence_radius_m``, and ``[swarm] h_des`` below ``[safety] max_altitude_m``.
+Formation: the shape of ``[swarm] law`` at rest (:func:`fleetctl.formation_geometry.formation_extent_m`):
+the potential's regular N-gon at equilibrium (eq. 4.9/4.10), circumradius R = d_1 / (2 sin(pi / N))
+(d_1 its side), or the lattice law's template; it is flown around the start centre, so its radius
+must be inside ``[safety] geofence_radius_m``, and ``[swarm] h_des`` below ``[safety] max_altitude_m``.
 
 Link budget, from SENSORS.md "Links" (mavlink.io serialization; SiK radio defaults; PX4
 mavlink_main.cpp): a SET_POSITION_TARGET_LOCAL_NED is 65 bytes on the wire and a HEARTBEAT 21; MAVSDK
@@ -23,14 +23,14 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from fleetctl.config import FleetConfig
-from fleetctl.control.swarm import equilibrium_polygon_distances
+from fleetctl.control.geometry import gnss_distance_matrix_m
+from fleetctl.formation_geometry import formation_extent_m
 from fleetctl.geo import LocalFrame
 from fleetctl.preflight.vehicle_checks import Check, Status, VehicleSnapshot
 
 __all__ = [
     "SIK_BUDGET_B_S",
     "fleet_checks",
-    "formation_radius_m",
     "link_budget_checks",
     "serial_link",
     "vehicle_demand_b_s",
@@ -79,19 +79,14 @@ def vehicles_check(config: FleetConfig, mode: str, connected: Sequence[str]) -> 
     return Check(None, "vehicles", "pass", f"{have}, enough for {mode}")
 
 
-def formation_radius_m(n: int, a: float, b: float, c: float) -> tuple[float, float]:
-    """(side, circumradius) of the regular n-gon at equilibrium, metres; (0, 0) for one vehicle."""
-    if n < 2:
-        return 0.0, 0.0
-    side = float(equilibrium_polygon_distances(n, a, b, c)[0])
-    return side, side / (2.0 * math.sin(math.pi / n))
-
-
 def formation_check(config: FleetConfig) -> Check:
     n = len(config.vehicles) or config.sim.vehicles
     s, sw = config.safety, config.swarm
-    side, radius = formation_radius_m(n, sw.a, sw.b, sw.c)
-    shape = f"the {n}-vehicle formation at equilibrium (eq. 4.10): side {side:.2f} m, radius {radius:.2f} m"
+    side, radius = formation_extent_m(n, sw.law, sw.a, sw.b, sw.c, sw.spacing_m)
+    if sw.law == "lattice":
+        shape = f"the {n}-vehicle lattice at rest: spacing {side:.2f} m, radius {radius:.2f} m"
+    else:
+        shape = f"the {n}-vehicle formation at equilibrium (eq. 4.10): side {side:.2f} m, radius {radius:.2f} m"
     fence = f"[safety] geofence_radius_m = {s.geofence_radius_m:g} m"
     if radius >= s.geofence_radius_m:
         return Check(None, "formation", "fail", f"{shape}, does not fit inside {fence}")
@@ -135,13 +130,11 @@ def start_area_checks(config: FleetConfig, snaps: Mapping[str, VehicleSnapshot])
                 f"outside [safety] geofence_radius_m = {s.geofence_radius_m:g} m of the start centre: {', '.join(far)}",
             )
         ]
-    close, closest = [], math.inf
-    for i in range(len(placed)):
-        for j in range(i + 1, len(placed)):
-            d = float(np.linalg.norm(ne[i] - ne[j]))
-            closest = min(closest, d)
-            if d < s.min_separation_m:
-                close.append((d, f"{placed[i][0]}-{placed[j][0]} {d:.2f} m"))
+    pair = gnss_distance_matrix_m(lat, lon)
+    i, j = np.triu_indices(len(placed), 1)
+    closest = float(pair[i, j].min()) if len(i) else math.inf
+    close = [(float(pair[a, b]), f"{placed[a][0]}-{placed[b][0]} {pair[a, b]:.2f} m")
+             for a, b in zip(i, j, strict=True) if pair[a, b] < s.min_separation_m]
     if any(d < s.separation_floor_m for d, _ in close):
         return [
             Check(

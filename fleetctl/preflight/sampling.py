@@ -17,23 +17,10 @@ import warnings
 import numpy as np
 from numpy.typing import NDArray
 
-from fleetctl.geo import LocalFrame
+from fleetctl.control.geometry import gnss_distance_matrix_m
 from fleetctl.sensors.base import SensorFrame
 
-__all__ = ["Arrivals", "SensorSampler", "gnss_distances_m"]
-
-
-def gnss_distances_m(lat_deg: NDArray[np.float64], lon_deg: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Horizontal pair distances (N x N, metres) of the vehicles with a position; NaN rows for the others."""
-    lat, lon = np.asarray(lat_deg, float), np.asarray(lon_deg, float)
-    n = len(lat)
-    out = np.full((n, n), np.nan)
-    ok = np.isfinite(lat) & np.isfinite(lon)
-    if ok.any():
-        ned = LocalFrame(float(lat[ok].mean()), float(lon[ok].mean())).to_ned(lat[ok], lon[ok])
-        idx = np.flatnonzero(ok)
-        out[np.ix_(idx, idx)] = np.linalg.norm(ned[:, None, :2] - ned[None, :, :2], axis=-1)
-    return out
+__all__ = ["Arrivals", "SensorSampler"]
 
 
 class SensorSampler:
@@ -60,7 +47,7 @@ class SensorSampler:
         self, t_s: float, frame: SensorFrame | None, lat_deg: NDArray[np.float64], lon_deg: NDArray[np.float64]
     ) -> None:
         self.t_s = t_s
-        self._gnss.append(gnss_distances_m(lat_deg, lon_deg))
+        self._gnss.append(gnss_distance_matrix_m(lat_deg, lon_deg))
         if frame is None:
             return
         new = (frame.uwb_stamp_s > self._stamp_s) & np.isfinite(frame.uwb_m)

@@ -8,9 +8,11 @@ Values (all under ``[sim]`` in the fleet file):
 - UWB: every module ranges to every other vehicle and to the body's tag: true 3-D distance plus
   sigma 0.05 m, and with probability 0.02 a non-line-of-sight reading biased long by
   U(0.3, 1.5) m (SENSORS.md; MDPI Sensors 25(21):6555); optional dropouts. A pair farther apart
-  than ``UWB_MAX_RANGE_M`` (100 m: our assumption for a LinkTrack-class module in line of sight,
-  no datasheet figure) gets no reading at all, so a wide fleet ranges its near pairs and the laws
-  fall back to GNSS for the far ones (control/step.py ``pair_distances_m``).
+  than ``uwb_max_range_m`` gets no reading at all, so a wide fleet ranges its near pairs and the
+  laws fall back to GNSS for the far ones (control/step.py ``pair_distances_m``). Its default,
+  100 m, is an assumption: SENSORS.md gives no reach for LinkTrack, and DW1000-class UWB systems
+  quote "up to 100 m" in clear line of sight, 20-50 m in practice (Loci, "Limitations",
+  developer.loconiq.com/docs/limitations); lower it to rehearse a shorter reach.
 Each sensor samples at its own rate; a reading is stamped with the World time it was taken.
 """
 
@@ -26,11 +28,10 @@ from fleetctl.geo import LocalFrame
 from fleetctl.sensors.base import SensorFrame
 from fleetctl.sim.world import World
 
-__all__ = ["EVO_MAX_M", "EVO_MIN_M", "UWB_MAX_RANGE_M", "SimGnss", "SimSensors"]
+__all__ = ["EVO_MAX_M", "EVO_MIN_M", "SimGnss", "SimSensors"]
 
 EVO_MIN_M = 0.5
 EVO_MAX_M = 60.0
-UWB_MAX_RANGE_M = 100.0  # read when a SimSensors is made: tests may lower it
 
 
 class SimGnss:
@@ -69,7 +70,7 @@ class SimSensors:
         self.world = world
         self.sim: SimConfig = world.sim
         self.rng = rng
-        self.uwb_max_range_m = UWB_MAX_RANGE_M if uwb_max_range_m is None else uwb_max_range_m
+        self.uwb_max_range_m = self.sim.uwb_max_range_m if uwb_max_range_m is None else uwb_max_range_m
         self._frame = SensorFrame.empty(world.n_vehicles)
         self._next_laser_s = 0.0
         self._next_uwb_s = 0.0

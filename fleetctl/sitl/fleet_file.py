@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from datetime import UTC, datetime
 
+from fleetctl.config.formation import swarm_toml_lines
 from fleetctl.sitl.launcher import SitlVehicle
 from fleetctl.sitl.uwb import UwbServer
 
@@ -38,4 +39,4 @@ def fleet_toml(vehicles: Sequence[SitlVehicle], uwb: UwbServer | None = None) ->
         lines.append("")
     if uwb is not None:
         lines += ["[target]", f"uwb_node = {uwb.streams.target_node}", ""]
-    return "\n".join(lines)
+    return "\n".join(lines + swarm_toml_lines(len(vehicles)))

@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from fleetctl.config import FleetConfig, SimConfig
+from fleetctl.config.formation import swarm_toml_lines
 from fleetctl.sim.autopilot import AutopilotParams
 from fleetctl.sim.emulate.mavlink_vehicle import MavlinkVehicle
 from fleetctl.sim.emulate.px4_state import StartupModel, VehicleFaults
@@ -211,7 +212,7 @@ def emulated_fleet_toml(vehicles: int, base_port: int) -> str:
             'laser = "mavlink"',
             "",
         ]
-    return "\n".join(lines)
+    return "\n".join(lines + swarm_toml_lines(vehicles))
 
 
 async def run_emulator(

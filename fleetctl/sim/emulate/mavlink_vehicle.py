@@ -11,7 +11,8 @@ HEARTBEAT; in-air and landed state from EXTENDED_SYS_STATE; battery from BATTERY
 GPS info from GPS_RAW_INT; health from SYS_STATUS (global position = GPS bit present and
 healthy, armable = MAV_SYS_STATUS_PREARM_CHECK healthy) and from HOME_POSITION (home ok once
 received; MAVSDK asks for it with MAV_CMD_REQUEST_MESSAGE every 2 s until then); stream rates
-through MAV_CMD_SET_MESSAGE_INTERVAL.
+through MAV_CMD_SET_MESSAGE_INTERVAL. PX4's flight logs (ULog) through LOG_REQUEST_LIST and
+LOG_REQUEST_DATA: ``px4_logs.py``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fleetctl.sim.emulate.mavlink_commands import CommandHandler
 from fleetctl.sim.emulate.mavlink_telemetry import StreamSchedule, TelemetryBuilder
+from fleetctl.sim.emulate.px4_logs import Px4Logs
 from fleetctl.sim.emulate.px4_state import Px4State, StartupModel, VehicleFaults
 from fleetctl.sim.sensors import SimGnss
 from fleetctl.sim.world import World
@@ -58,6 +60,7 @@ class MavlinkVehicle:
         self.telemetry = TelemetryBuilder(self.px4)
         self.streams = StreamSchedule()
         self.commands = CommandHandler(self.px4, self.telemetry, self.streams, self.send)
+        self.logs = Px4Logs(self.px4)  # its ULogs, one per armed period, served over LOG_* messages
         self.received: Counter[str] = Counter()  # message types seen, for tests and debugging
         # called with (emulator time s, (vn, ve, vd) m/s, yaw deg or NaN) for every velocity
         # setpoint taken, on the emulator's thread with its lock held (benchmarks record arrivals)
@@ -107,6 +110,7 @@ class MavlinkVehicle:
         if self.px4.silent(t_s):
             return
         self.px4.apply_time_rules(t_s)
+        self.logs.record(t_s)
         self.send_status_texts()
         for mid in self.streams.due(t_s):
             msg = self.telemetry.build(mid, t_s)
@@ -143,6 +147,9 @@ class MavlinkVehicle:
             self.commands.param_list()
         elif kind == "PARAM_SET":
             self.commands.param_set(msg.param_id, msg.param_value)
+        elif kind in ("LOG_REQUEST_LIST", "LOG_REQUEST_DATA"):
+            for answer in self.logs.answer(msg):
+                self.send(answer)
         elif kind == "PING" and msg.target_system == 0:  # a request: answer it (common.xml PING)
             self.send(mavlink.MAVLink_ping_message(
                 msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()

@@ -35,6 +35,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from fleetctl.config import default_config
+from fleetctl.config.formation import swarm_toml_lines
 from fleetctl.sensors.base import LaserStatus
 from fleetctl.sensors.linktrack import NODEFRAME3_ID
 from fleetctl.sim.emulate.laser_stream import LaserStreams, apply_evo_commands
@@ -153,7 +154,7 @@ class SensorEmulator:
         for i in range(self.world.n_vehicles):
             lines += ["[[vehicles]]", f'id = "v{i}"', f'url = "udpin://{LOOPBACK}:{mavlink_base_port + i}"']
             lines += [*self.vehicle_toml_lines(i), ""]
-        lines += ["[target]", f"uwb_node = {self.target_node}", ""]
+        lines += ["[target]", f"uwb_node = {self.target_node}", "", *swarm_toml_lines(self.world.n_vehicles)]
         return "\n".join(lines)
 
     # --- lifecycle -------------------------------------------------------------------------

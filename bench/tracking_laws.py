@@ -1,0 +1,228 @@
+"""The two tracking laws side by side (issue 14): ``docs/results.md``, between its tracking-laws markers.
+
+    python -m bench.tracking_laws [--seeds 1,2,3] [--duration 60] [--out docs]
+
+Flies every tracking scenario (line, broken, random, circle; ``hover`` has no body) from every
+start with ``[track] law = "thesis"`` and ``law = "feedforward"``, default sensors, and from the
+``square`` start with ``[sim] uwb_nlos_prob = 0.1`` and with ``uwb_dropout_prob = 0.2``; every
+number from the flight log's truth. About 8 minutes on 2 cores for three seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import dataclasses
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fleetctl.analysis.arrays import flight_arrays
+from fleetctl.config import FleetConfig, default_config
+from fleetctl.control.step import Goal
+from fleetctl.drivers.sim import build_sim_fleet
+from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission
+from fleetctl.flightlog import FlightLogWriter, read_flight_log
+
+ROOT = Path(__file__).resolve().parent.parent
+BEGIN, END = "<!-- tracking-laws:begin -->", "<!-- tracking-laws:end -->"
+SCENARIOS = ("line", "broken", "random", "circle")
+STARTS = ("square", "line", "far")
+LAWS = ("thesis", "feedforward")
+SENSORS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "nlos 0.1": {"uwb_nlos_prob": 0.1},
+    "dropout 0.2": {"uwb_dropout_prob": 0.2},
+}
+AFTER_S = 30.0  # the issue's "after the first 30 s" of the mission
+STEADY_S = 10.0  # "steady": the last 10 s, as fleetctl report
+
+
+@dataclass(frozen=True)
+class Errors:
+    steady_mean_m: float
+    rms_after_m: float
+    max_after_m: float
+    feedforward_pct: float  # mission ticks on which the feed-forward law acted
+
+
+def config_for(law: str, sensors: dict[str, Any]) -> FleetConfig:
+    c = default_config()
+    return dataclasses.replace(
+        c, track=dataclasses.replace(c.track, law=law), sim=dataclasses.replace(c.sim, **sensors)
+    )
+
+
+def fly(config: FleetConfig, scenario: str, start: str, seed: int, duration_s: float, path: Path) -> Errors:
+    """One lockstep flight; the tracking error (swarm centre to body, truth) from its log."""
+    fleet = build_sim_fleet(config, scenario, start, seed)
+    origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
+    extra = {"sim": {"scenario": scenario, "start": start, "seed": seed, "realtime": False}}
+    with FlightLogWriter(path) as log:
+        handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", origin=origin, truth=fleet.truth)
+        asyncio.run(Mission(handle, config, FlightPlan(Goal("track"), duration_s, header=extra), log).run())
+    return errors(path)
+
+
+def errors(path: Path) -> Errors:
+    log = read_flight_log(path)
+    arr = flight_arrays(log)
+    assert arr.target_ned_m is not None
+    t = arr.t_s - arr.t_s[0]
+    err = np.linalg.norm(arr.pos_ned_m[:, :, :2].mean(axis=1) - arr.target_ned_m[:, :2], axis=1)
+    late, steady = t >= AFTER_S, t >= t[-1] - STEADY_S
+    laws = [x.get("track_law") for x in log.ticks if x["phase"] == "mission"]
+    return Errors(
+        steady_mean_m=float(err[steady].mean()),
+        rms_after_m=float(np.sqrt(np.mean(err[late] ** 2))),
+        max_after_m=float(err[late].max()),
+        feedforward_pct=100.0 * float(np.mean([law == "feedforward" for law in laws])),
+    )
+
+
+def cases(seeds: list[int]) -> list[tuple[str, str, str, int]]:
+    """(sensors, scenario, start, seed): every scenario and start with default sensors, then the square
+    start with the degraded ones."""
+    out = [("default", s, st, seed) for s in SCENARIOS for st in STARTS for seed in seeds]
+    out += [(sn, s, "square", seed) for sn in SENSORS if sn != "default" for s in SCENARIOS for seed in seeds]
+    return out
+
+
+COLUMNS = [
+    "sensors",
+    "scenario",
+    "start",
+    "seed",
+    "thesis steady mean m",
+    "ff steady mean m",
+    "thesis RMS 30 s+ m",
+    "ff RMS 30 s+ m",
+    "thesis max 30 s+ m",
+    "ff max 30 s+ m",
+    "ff acted %",
+]
+
+
+def row(case: tuple[str, str, str, int], th: Errors, ff: Errors) -> list[str]:
+    sensors, scenario, start, seed = case
+    return [
+        sensors,
+        scenario,
+        start,
+        str(seed),
+        f"{th.steady_mean_m:.3f}",
+        f"{ff.steady_mean_m:.3f}",
+        f"{th.rms_after_m:.3f}",
+        f"{ff.rms_after_m:.3f}",
+        f"{th.max_after_m:.3f}",
+        f"{ff.max_after_m:.3f}",
+        f"{ff.feedforward_pct:.1f}",
+    ]
+
+
+def issue_checks(results: dict[tuple[str, str, str, int], dict[str, Errors]]) -> list[str]:
+    """Issue 14's criteria on the square start, every seed: one line each, held or not, with the worst case."""
+
+    def over(sensors: str, scenario: str) -> list[dict[str, Errors]]:
+        return [r for (sn, s, st, _), r in results.items() if sn == sensors and s == scenario and st == "square"]
+
+    lines = []
+
+    def say(text: str, ok: bool) -> None:
+        lines.append(f"- {'holds' if ok else '**does not hold**'}: {text}")
+
+    circle = max(r["feedforward"].steady_mean_m for r in over("default", "circle"))
+    say(f"circle steady mean < 0.03 m (worst seed {circle:.3f} m)", circle < 0.03)
+    line = max(r["feedforward"].steady_mean_m for r in over("default", "line"))
+    say(f"line steady mean < 0.02 m (worst seed {line:.3f} m)", line < 0.02)
+    broken = over("default", "broken")
+    ratio = max(r["feedforward"].rms_after_m / r["thesis"].rms_after_m for r in broken)
+    say(f"broken RMS after 30 s below half the thesis law's (worst seed: {ratio:.2f} of it)", ratio < 0.5)
+    peak = max(r["feedforward"].max_after_m - r["thesis"].max_after_m for r in broken)
+    say(f"broken max after 30 s no worse than the thesis law's (worst seed: {peak:+.3f} m)", peak <= 0.0)
+    rnd = max(r["feedforward"].rms_after_m for r in over("default", "random"))
+    say(f"random RMS after 30 s < 0.10 m (worst seed {rnd:.3f} m)", rnd < 0.10)
+    for sensors in ("nlos 0.1", "dropout 0.2"):
+        worse = [
+            f"{s} {m}"
+            for s in SCENARIOS
+            for r in over(sensors, s)
+            for m in ("rms_after_m", "max_after_m")
+            if getattr(r["feedforward"], m) > getattr(r["thesis"], m)
+        ]
+        say(f"{sensors}: no worse than the thesis law (RMS and max after 30 s; worse in {len(worse)} of "
+            f"{2 * len(SCENARIOS) * len(over(sensors, 'line'))} comparisons)", not worse)  # fmt: skip
+    return lines
+
+
+def section(rows: list[list[str]], checks: list[str], seeds: list[int], duration_s: float) -> str:
+    c = default_config().track
+    table = ["| " + " | ".join(COLUMNS) + " |", "|" + "|".join(["---"] * 4 + ["---:"] * (len(COLUMNS) - 4)) + "|"]
+    table += ["| " + " | ".join(r) + " |" for r in rows]
+    return f"""{BEGIN}
+## The two tracking laws side by side (issue 14)
+
+Regenerate with `python -m bench.tracking_laws`. Every tracking scenario from every start, seeds
+{", ".join(map(str, seeds))}, {duration_s:g} s of mission after the climb, table 5.1 parameters, flown with
+`[track] law = "thesis"` (eq. 4.14-4.15) and `law = "feedforward"` (the body's estimated velocity,
+smoothed over `ff_smoothing_s = {c.ff_smoothing_s:g}` s with `ff_accel_lead_s = {c.ff_accel_lead_s:g}` s of its
+acceleration, plus the thesis's PI; [control.md](control.md#the-feed-forward-tracker)); default
+sensors, then from the square start with `[sim] uwb_nlos_prob = 0.1` and with `uwb_dropout_prob = 0.2`.
+Tracking error = horizontal distance from the swarm centre to the body, from the simulator's truth:
+steady mean (the last {STEADY_S:g} s), RMS and max after the first {AFTER_S:g} s of the mission; "ff acted" = the
+share of mission ticks on which the feed-forward law acted (the rest: the thesis law, the estimate
+not trusted; the log's `track_law`).
+
+Issue 14's criteria (square start, every seed):
+
+{chr(10).join(checks)}
+
+{chr(10).join(table)}
+{END}"""
+
+
+def write_section(results_md: Path, text: str) -> None:
+    """Put ``text`` between the markers of ``results_md`` (appended the first time)."""
+    old = results_md.read_text(encoding="utf-8") if results_md.exists() else ""
+    if BEGIN in old and END in old:
+        head, rest = old.split(BEGIN, 1)
+        new = head + text.strip() + rest.split(END, 1)[1]
+    else:
+        new = old.rstrip() + "\n\n" + text.strip() + "\n"
+    results_md.write_text(new, encoding="utf-8")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", default="1,2,3")
+    parser.add_argument("--duration", type=float, default=60.0, help="mission seconds per flight")
+    parser.add_argument("--out", type=Path, default=ROOT / "docs", help="updates OUT/results.md")
+    args = parser.parse_args(argv)
+    seeds = [int(s) for s in args.seeds.split(",")]
+    started = time.perf_counter()
+    results: dict[tuple[str, str, str, int], dict[str, Errors]] = {}
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for case in cases(seeds):
+            sensors, scenario, start, seed = case
+            results[case] = {
+                law: fly(config_for(law, SENSORS[sensors]), scenario, start, seed, args.duration, Path(tmp) / name)
+                for law in LAWS
+                if (name := f"{sensors.replace(' ', '-')}-{scenario}-{start}-{seed}-{law}.jsonl")
+            }
+            rows.append(row(case, results[case]["thesis"], results[case]["feedforward"]))
+            print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
+    text = section(rows, issue_checks(results), seeds, args.duration)
+    print(text)
+    write_section(args.out / "results.md", text)
+    print(f"updated {args.out / 'results.md'} ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,114 @@
+"""A flight's outcome as one JSON object (``--json`` on ``hover``, ``goto``, ``track``).
+
+Printed alone on stdout (everything else goes to stderr), so ``fleetctl track --sim --json | jq``
+works. Fields:
+
+- ``command``, ``backend`` (``sim`` | ``mavsdk``), ``flight_log`` (its path, or null when no
+  flight began), ``exit_code``;
+- ``end_reason``: the mission's (``duration``, ``arrived``, ``interrupted``, ``landed``, ``climb
+  timeout``, ``failsafe: ...``, ``landing timeout``), or ``aborted`` (``message`` says why),
+  ``connect failed`` (``message`` too), ``preflight failed``, ``not armed``;
+- ``vehicles``: each vehicle's last known state: ``id``, ``linked`` (telemetry fresher than the
+  link timeout), ``armed``, ``in_air``, ``mode``, ``alt_rel_m``, ``battery_pct``, ``lat``, ``lon``;
+  and ``every_vehicle_landed_and_disarmed``;
+- ``summary``: the end-of-flight numbers (``fleetctl.analysis.metrics.FlightSummary``'s fields,
+  units in their names), null when no mission was flown; for goto its ``goto`` holds
+  ``time_to_arrive_s`` (null: not arrived), ``final_distance_m``, ``path_length_m`` and the rest;
+- ``ulogs``: the PX4 logs pulled after the flight (``--pull-logs``), paths.
+
+JSON has no NaN: a number that is not finite is null.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fleetctl.analysis.metrics import FlightSummary
+from fleetctl.vehicle import Vehicle
+
+__all__ = ["flight_outcome", "outcome_json", "summary_fields", "vehicle_states"]
+
+
+def _plain(value: Any) -> Any:
+    """numpy arrays and scalars as lists and numbers, non-finite floats as None, recursively."""
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()]
+    if isinstance(value, np.generic):
+        return _plain(value.item())
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def summary_fields(summary: FlightSummary) -> dict[str, Any]:
+    """Every field of the summary (the goto result nested under ``goto``), JSON-ready."""
+    fields: dict[str, Any] = _plain(dataclasses.asdict(summary))
+    if summary.goto is not None:
+        fields["goto"]["arrived"] = summary.goto.arrived
+    return fields
+
+
+def vehicle_states(vehicles: Sequence[Vehicle], now_s: float, link_timeout_s: float) -> list[dict[str, Any]]:
+    """Each vehicle's last known state, from its latest telemetry."""
+    states = []
+    for v in vehicles:
+        t = v.telemetry()
+        states.append(_plain({
+            "id": v.id,
+            "linked": now_s - t.stamp_s <= link_timeout_s,
+            "armed": bool(t.armed),
+            "in_air": bool(t.in_air),
+            "mode": str(t.mode),
+            "alt_rel_m": round(t.alt_rel_m, 2) if math.isfinite(t.alt_rel_m) else None,
+            "battery_pct": t.battery_pct,
+            "lat": t.lat_deg,
+            "lon": t.lon_deg,
+        }))
+    return states
+
+
+def flight_outcome(
+    command: str,
+    backend: str,
+    end_reason: str,
+    exit_code: int,
+    *,
+    flight_log: Path | None = None,
+    vehicles: list[dict[str, Any]] | None = None,
+    summary: FlightSummary | None = None,
+    message: str = "",
+    ulogs: Sequence[Path] = (),
+) -> dict[str, Any]:
+    states = vehicles or []
+    outcome: dict[str, Any] = {
+        "command": command,
+        "backend": backend,
+        "end_reason": end_reason,
+        "exit_code": exit_code,
+        "flight_log": str(flight_log) if flight_log is not None else None,
+        "vehicles": states,
+        "every_vehicle_landed_and_disarmed": bool(states) and all(
+            s["linked"] and not s["armed"] and not s["in_air"] for s in states
+        ),
+        "summary": summary_fields(summary) if summary is not None else None,
+        "ulogs": [str(p) for p in ulogs],
+    }
+    if message:
+        outcome["message"] = message
+    return outcome
+
+
+def outcome_json(outcome: dict[str, Any]) -> str:
+    """One line of JSON (no NaN: ``allow_nan=False`` proves it)."""
+    return json.dumps(outcome, allow_nan=False)

@@ -1,0 +1,173 @@
+"""The feed-forward tracker (issue 14, control/feedforward.py): what it feeds forward, when it does
+not trust the estimate, the bumpless switch, the yaw reference, the fleet file, and two flights."""
+
+import numpy as np
+import pytest
+
+from fleetctl.config import ConfigError, load_config
+from fleetctl.control.feedforward import (
+    BodyEstimate,
+    FeedforwardGains,
+    FeedforwardState,
+    distrust_reason,
+    feedforward_tracking_ne,
+)
+from fleetctl.control.tracking import TrackingState, tracking_velocity_ne
+
+DT, GAMMA, V_MAX = 0.05, 50.0, 5.0
+GAINS = FeedforwardGains(max_sigma_m=0.15, nlos_holdoff_s=0.5, smoothing_s=2.0, lead_s=2.0)
+
+
+def estimate(vn=1.0, ve=0.5, sigma=0.05, ranges=4, accepted=True, nlos=False):
+    return BodyEstimate(vn, ve, sigma, ranges, accepted, nlos)
+
+
+def step(p, tracking, state, est, ranges_ok=True, gains=GAINS):
+    return feedforward_tracking_ne(np.asarray(p, float), tracking, state, est, gains, GAMMA, V_MAX, ranges_ok, DT)
+
+
+def test_a_trusted_estimate_is_fed_forward_on_top_of_the_pi():
+    p = np.array([0.2, -0.1])
+    v, tracking, state = step(p, TrackingState(0.3, 0.0), FeedforwardState(), estimate())
+    assert state.law == "feedforward"
+    np.testing.assert_allclose(v, [1.0 + 0.2 + 0.3, 0.5 - 0.1])  # v_ff (the first estimate) + P + I
+    np.testing.assert_allclose(tracking.integral_ne, [0.3 + 0.2 / GAMMA, -0.1 / GAMMA])  # eq. 4.15 on P
+
+
+def test_the_feed_forward_is_smoothed_and_leads_by_its_acceleration():
+    _, tracking, state = step([0, 0], TrackingState(), FeedforwardState(), estimate(vn=1.0, ve=0.0))
+    v, _, state = step([0, 0], tracking, state, estimate(vn=2.0, ve=0.0))
+    k = 1 - np.exp(-DT / 2.0)
+    smoothed = 1.0 + k * 1.0
+    accel = k * (smoothed - 1.0) / DT
+    assert state.velocity_ne == pytest.approx((smoothed, 0.0))
+    assert v[0] == pytest.approx(smoothed + 2.0 * accel)
+
+
+@pytest.mark.parametrize(
+    "est, ranges_ok, reason",
+    [
+        (estimate(sigma=0.2), True, "sigma"),
+        (estimate(ranges=0, accepted=False), True, "no fix"),
+        (estimate(nlos=True), True, "NLOS"),
+        (None, True, "no estimate"),
+        (estimate(), False, "too few fresh ranges"),
+    ],
+)
+def test_a_bad_estimate_hands_the_tick_to_the_thesis_law(est, ranges_ok, reason):
+    assert distrust_reason(est, ranges_ok, 0.0, GAINS) == reason
+    p, integral = np.array([0.2, -0.1]), TrackingState(0.3, 0.1)
+    v, tracking, state = step(p, integral, FeedforwardState(), est, ranges_ok)
+    thesis_v, thesis_tracking = tracking_velocity_ne(p, integral, GAMMA, V_MAX, ranges_ok)
+    assert state.law == "thesis"
+    np.testing.assert_array_equal(v, thesis_v)  # too few ranges: zero, the integral frozen
+    assert tracking == thesis_tracking
+
+
+def test_after_nlos_signs_the_thesis_law_acts_for_the_hold_off():
+    tracking, state = TrackingState(), FeedforwardState()
+    laws = []
+    for k in range(20):
+        _, tracking, state = step([0, 0], tracking, state, estimate(nlos=k == 0))
+        laws.append(state.law)
+    assert laws[:10] == ["thesis"] * 10  # 0.5 s at 20 Hz
+    assert laws[10:] == ["feedforward"] * 10
+
+
+def test_the_switch_between_laws_is_bumpless_both_ways():
+    p = np.array([0.1, 0.0])
+    v1, tracking, state = step(p, TrackingState(), FeedforwardState(), estimate(vn=1.0, ve=0.0))
+    v2, tracking2, state2 = step(p, tracking, state, estimate(vn=1.0, ve=0.0, sigma=0.5))  # not trusted
+    assert state2.law == "thesis"
+    # the thesis law's integral took the feed-forward in: the command moves only by P / gamma
+    np.testing.assert_allclose(v2 - v1, [0.1 / GAMMA, 0.0], atol=1e-12)
+    np.testing.assert_allclose(tracking2.integral_ne, tracking.integral_ne + [1.0 + 0.1 / GAMMA, 0.0])
+    v3, tracking3, state3 = step(p, tracking2, state2, estimate(vn=1.0, ve=0.0))
+    assert state3.law == "feedforward"
+    np.testing.assert_allclose(v3 - v2, [0.1 / GAMMA, 0.0], atol=1e-3)
+    assert tracking3.integral_n_m_s == pytest.approx(tracking.integral_n_m_s + 0.2 / GAMMA, abs=1e-3)
+
+
+def test_control_step_steers_yaw_along_the_smoothed_body_velocity():
+    from dataclasses import replace
+
+    from fleetctl.control.geometry import gnss_distance_matrix_m
+    from fleetctl.control.limits import CommandLimits
+    from fleetctl.control.step import (
+        ControlParams,
+        FleetState,
+        Goal,
+        LawState,
+        SwarmGains,
+        TrackGains,
+        YawGains,
+        control_step,
+    )  # fmt: skip
+    from fleetctl.geo import LocalFrame
+
+    side = 10.314 / 2
+    lat, lon, _ = LocalFrame(45.0, 7.0).to_geodetic(np.array([side, side, -side, -side]),
+                                                    np.array([side, -side, -side, side]), np.zeros(4))  # fmt: skip
+    gnss = gnss_distance_matrix_m(lat, lon)
+    body_range = np.full(4, np.hypot(side * np.sqrt(2), 5.0))  # the body at the centre
+    state = FleetState(lat, lon, np.full(4, 5.0), np.zeros(4), gnss.copy(), gnss, body_range, np.ones(4, bool),
+                       target_estimate=estimate(vn=0.0, ve=1.0))  # fmt: skip  # the body runs east
+    track = TrackGains(0.05, 4.0, GAMMA, V_MAX, 3, law="feedforward", feedforward=GAINS)
+    params = ControlParams(SwarmGains(0.1, 1.5, 50.0, 1.0, 5.0), track, YawGains(1.0, 0.5),
+                           CommandLimits(5.0, 2.0, 100.0), 2.0)  # fmt: skip
+    out, laws = control_step(state, LawState.initial(np.zeros(4)), params, Goal("track"), DT)
+    assert out.tracking_law == "feedforward"
+    np.testing.assert_allclose(out.track_ne_m_s, [0.0, 1.0], atol=1e-6)  # P = 0 at the centre, I = 0
+    np.testing.assert_allclose(out.yaw_deg, 90.0 * DT)  # rho * 90 deg error, integrated over one tick
+    thesis = replace(params, track=replace(params.track, law="thesis"))
+    out, _ = control_step(state, LawState.initial(np.zeros(4)), thesis, Goal("track"), DT)
+    assert out.tracking_law == "thesis" and np.allclose(out.track_ne_m_s, 0.0)
+
+
+def test_the_fleet_file_chooses_the_law_and_refuses_others(tmp_path):
+    good = tmp_path / "ff.toml"
+    good.write_text('[track]\nlaw = "feedforward"\nff_max_sigma_m = 0.2\n')
+    c = load_config(good)
+    assert c.track.law == "feedforward" and c.track.ff_max_sigma_m == 0.2
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[track]\nlaw = "kalman"\n')
+    with pytest.raises(ConfigError) as err:
+        load_config(bad)
+    assert str(err.value) == f"{bad}: [track] law: expected one of feedforward, thesis, got 'kalman'"
+
+
+@pytest.fixture(scope="module")
+def ff_config(tmp_path_factory):
+    path = tmp_path_factory.mktemp("ff") / "ff.toml"
+    path.write_text('[track]\nlaw = "feedforward"\n')
+    return str(path)
+
+
+def tracking_error(log):
+    from fleetctl.analysis.arrays import flight_arrays
+
+    arr = flight_arrays(log)
+    t = arr.t_s - arr.t_s[0]
+    return t, np.linalg.norm(arr.pos_ned_m[:, :, :2].mean(axis=1) - arr.target_ned_m[:, :2], axis=1)
+
+
+def test_on_the_circle_the_feed_forward_removes_most_of_the_thesis_lag(fly, ff_config):
+    log = fly("track", "--scenario", "circle", "--duration", "40", "--config", ff_config)
+    t, err = tracking_error(log)
+    # the thesis law: 0.119 m on this flight (docs/results.md, seed 1); issue 14 asks for < 0.03 m
+    assert err[t >= t[-1] - 10].mean() < 0.03
+    mission = [x for x in log.ticks if x["phase"] == "mission"]
+    assert {x["track_law"] for x in mission} <= {"thesis", "feedforward"}
+    assert np.mean([x["track_law"] == "feedforward" for x in mission]) > 0.95
+    assert all(x["target_estimate"] is not None for x in mission)
+
+
+def test_with_many_nlos_readings_the_thesis_law_takes_the_suspect_ticks(fly, tmp_path_factory):
+    path = tmp_path_factory.mktemp("ff-nlos") / "ff.toml"
+    path.write_text('[track]\nlaw = "feedforward"\n[sim]\nuwb_nlos_prob = 0.1\n')
+    log = fly("track", "--scenario", "line", "--duration", "30", "--config", str(path))
+    laws = [x["track_law"] for x in log.ticks if x["phase"] == "mission"]
+    share = np.mean([law == "feedforward" for law in laws])
+    assert 0.2 < share < 0.95  # both laws act, tick by tick
+    t, err = tracking_error(log)
+    assert err[t >= 15].max() < 0.2
