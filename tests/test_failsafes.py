@@ -142,7 +142,7 @@ async def test_gnss_and_uwb_disagreeing_is_a_warning(tmp_path):
 
 
 async def test_too_close_pushes_apart_and_below_the_floor_holds(tmp_path):
-    # a line start 4 m apart, with a 6 m minimum: the guard fires on the first mission tick
+    # a line start 4 m apart, with a 6 m minimum: the guard fires on the first tick of the climb
     config = config_with(safety={"min_separation_m": 6.0, "separation_floor_m": 4.5})
     result, fleet, log = await fly(tmp_path, config, start="line", duration=20.0)
     assert result.reason == "failsafe: separation_floor"
@@ -151,9 +151,17 @@ async def test_too_close_pushes_apart_and_below_the_floor_holds(tmp_path):
     config = config_with(safety={"min_separation_m": 6.0, "separation_floor_m": 3.0})
     result, fleet, log = await fly(tmp_path / "b", config, start="line", duration=20.0)
     assert result.reason == "duration"
-    assert any("pushing them apart" in t for t in texts(log))
-    first = next(t for t in log.ticks if t["phase"] == "mission")
-    # the guard's override: every command points away from the neighbour (east-west row)
-    east = [v["cmd"]["ve"] for v in first["vehicles"]]
+    pushing = [e for e in log.events if "pushing them apart" in e["text"]]
+    climb = [t for t in log.ticks if t["phase"] == "climb"]
+    assert pushing and pushing[0]["t"] <= climb[1]["t"]  # on the way up already, not at the mission
+    # the guard's override: the outer vehicles' commands point away from their neighbours (east-west row)
+    east = [v["cmd"]["ve"] for v in climb[1]["vehicles"]]
     assert east[0] < 0 < east[3]
     assert not math.isnan(east[1])
+    frame = LocalFrame(log.header["origin"]["lat"], log.header["origin"]["lon"])
+
+    def row_gaps(tick: dict) -> np.ndarray:
+        east_m = frame.to_ned([v["lat"] for v in tick["vehicles"]], [v["lon"] for v in tick["vehicles"]])[:, 1]
+        return np.diff(np.sort(east_m))
+
+    assert row_gaps(climb[0]).min() < 4.5 and row_gaps(climb[-1]).min() > row_gaps(climb[0]).min() + 0.3

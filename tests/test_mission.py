@@ -312,12 +312,12 @@ def test_the_console_shows_px4_warnings_but_not_its_info_texts():
 
 
 class FrozenLink(Wrapped):
-    """A vehicle whose link freezes from ``at_s`` to ``until_s`` (PX4 SIGSTOPped, then SIGCONT)
+    """A vehicle whose link freezes in each ``(at_s, until_s)`` window (PX4 SIGSTOPped, then SIGCONT)
     while, as MAVSDK does, the last offboard setpoint keeps reaching its autopilot."""
 
-    def __init__(self, inner, world, at_s, until_s):
+    def __init__(self, inner, world, *windows):
         super().__init__(inner, world)
-        self.at_s, self.until_s = at_s, until_s
+        self.windows = windows
         self.setpoints = []  # (time, setpoint) of every setpoint fleetctl sent
 
     async def set_velocity_ned(self, *setpoint):
@@ -329,9 +329,10 @@ class FrozenLink(Wrapped):
             vn, ve, vd, yaw = self.setpoints[-1][1]
             self.world.autopilots[self.inner.index].set_setpoint(self.world.t_s, (vn, ve, vd), yaw)
         t = self.inner.telemetry()
-        if self.at_s < self.world.t_s < self.until_s:
+        if any(at < self.world.t_s < until for at, until in self.windows):
             self._frozen = self._frozen or t
             return self._frozen
+        self._frozen = None
         return t
 
 
@@ -343,7 +344,7 @@ async def test_a_vehicle_back_from_a_frozen_link_in_offboard_is_held_then_landed
 
     def freeze(fleet):
         vehicles = list(fleet.vehicles)
-        vehicles[2] = frozen["v2"] = FrozenLink(vehicles[2], fleet.world, at_s=12.0, until_s=16.0)
+        vehicles[2] = frozen["v2"] = FrozenLink(vehicles[2], fleet.world, (12.0, 16.0))
         return vehicles
 
     mission, fleet, log = make_mission(tmp_path, duration=60.0, vehicles=freeze, held_timeout_s=10.0)
@@ -358,3 +359,23 @@ async def test_a_vehicle_back_from_a_frozen_link_in_offboard_is_held_then_landed
     assert texts[-1] == (None, "every vehicle landed and disarmed")
     assert not any(ap.armed for ap in fleet.world.autopilots)
     assert np.all(fleet.world.pos_ned_m[:, 2] == 0.0)
+
+
+async def test_a_released_vehicle_that_loses_its_link_again_is_announced_each_time(tmp_path):
+    """The failsafe monitor announces the loss that releases a vehicle; its later losses (the link
+    came back, then went again) are announced too, and its return each time."""
+
+    def twice(fleet):
+        vehicles = list(fleet.vehicles)
+        vehicles[2] = FrozenLink(vehicles[2], fleet.world, (12.0, 16.0), (18.0, 22.0))
+        return vehicles
+
+    mission, fleet, log = make_mission(tmp_path, duration=60.0, vehicles=twice, held_timeout_s=15.0)
+    await mission.run()
+    log.close()
+    v2 = [(e["t"], e["text"]) for e in read_flight_log(tmp_path / "f.jsonl").events if e.get("vehicle") == "v2"]
+    lost = [t for t, text in v2 if text.startswith("link lost")]
+    back = [t for t, text in v2 if text.startswith("link back:")]
+    assert len(lost) == 2 and len(back) == 2, v2
+    assert lost[0] < back[0] < lost[1] < back[1]
+    assert any(text.startswith("link lost; last seen") for _, text in v2), v2  # the second, said by the supervisor

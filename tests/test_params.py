@@ -27,7 +27,7 @@ from tests.test_preflight import snapshot
 
 STOCK_SITL = {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 0, "NAV_DLL_ACT": 0, "COM_RC_IN_MODE": 1}  # PX4 v1.15.4 SITL
 FAST = StartupModel(settle_s=0.3, first_arm_denied=False)
-LISTEN = PreflightConfig(listen_s=1.0)
+LISTEN = PreflightConfig(listen_s=1.0, settle_s=1.0)
 
 
 @pytest.fixture

@@ -53,7 +53,7 @@ from tests.sensors.emulated import closed_port
 FAST = StartupModel(settle_s=0.3, first_arm_denied=True)
 # rate floors at 5 Hz: the sensor emulator paces its 20 Hz streams from the test's event loop, which a
 # loaded machine starves (seen at 8-9 Hz with two cores under load); the code under test is not the limit
-LISTEN = PreflightConfig(listen_s=1.0, laser_min_rate_hz=5.0, uwb_min_rate_hz=5.0)
+LISTEN = PreflightConfig(listen_s=1.0, settle_s=1.0, laser_min_rate_hz=5.0, uwb_min_rate_hz=5.0)
 READERS = ReaderOptions(read_timeout_s=0.01, backoff_initial_s=0.02, backoff_max_s=0.1)
 HOLD = AutopilotParams(com_obl_rc_act=5)  # what a fleet flown without RC should set
 
@@ -590,3 +590,22 @@ def test_remote_id_fails_only_where_the_vehicle_requires_it():
     )
     unread = rid("get parameter COM_ARM_ODID: TIMEOUT")
     assert unread.status == "pass" and "COM_ARM_ODID unreadable: get parameter COM_ARM_ODID: TIMEOUT" in unread.detail
+
+
+async def test_a_vehicle_not_armable_for_a_moment_is_waited_out_up_to_settle_s(emulator):
+    """PX4's EKF2 checks flap "not armable" for a few seconds now and then (seen on PX4 SITL right
+    after a landing): preflight waits up to ``[preflight] settle_s`` for them, saying so, then judges."""
+    late = StartupModel(settle_s=7.0, first_arm_denied=False, position_s=0.3)  # armable 7 s after start
+    waited, impatient = emulator(2, autopilot=HOLD, startup=late), emulator(2, autopilot=HOLD, startup=late)
+    notes: list[str] = []
+    patient = replace(LISTEN, settle_s=15.0)
+    (checks, _), (hasty, _) = await asyncio.gather(
+        preflight_fleet(config_of(emulated_fleet_toml(2, waited.base_port)), "hover", time.monotonic,
+                        preflight=patient, sensor_options=READERS, timeout_s=10, on_settle=notes.append),
+        preflight_fleet(config_of(emulated_fleet_toml(2, impatient.base_port)), "hover", time.monotonic,
+                        preflight=replace(LISTEN, settle_s=0.0), sensor_options=READERS, timeout_s=10),
+    )
+    assert [by(checks, f"v{i}", "health").detail for i in range(2)] == ["sensors calibrated, armable"] * 2
+    assert len(notes) == 1 and notes[0].startswith("waiting up to 15 s for v0 (") and "armable" in notes[0], notes
+    assert [by(hasty, f"v{i}", "health").status for i in range(2)] == ["fail", "fail"]
+    assert by(hasty, "v0", "health").detail.startswith("not armable"), problems(hasty)

@@ -21,7 +21,10 @@ class PreflightConfig:
     """``[preflight]``. An empty list for a parameter means "not checked"; a vehicle value outside a list
     fails, and ``fleetctl params apply`` sets the list's first value (COM_OF_LOSS_T: into its range)."""
 
-    listen_s: float = opt(2.0, POSITIVE)  # listen this long before judging (twice, while a vehicle settles)
+    listen_s: float = opt(2.0, POSITIVE)  # listen this long before judging
+    # then, while a vehicle still waits for something (PX4's EKF2 checks flap "not armable" for a few
+    # seconds now and then, e.g. right after a landing), listen up to this much longer
+    settle_s: float = opt(10.0, NON_NEGATIVE)
     heartbeat_timeout_s: float = opt(3.0, POSITIVE)  # older: fail (MAVSDK drops the link at 3 s); half: warn
     min_fix: str = opt("3d", choices=MIN_FIX_CHOICES)  # below: fail; from it up to RTK fixed: warn
     min_satellites: int = opt(6, at_least(0))  # PX4's EKF2_REQ_NSATS default

@@ -197,13 +197,7 @@ def control_step(
 
     desired = swarm + np.append(track, 0.0)[None, :]
     command = limit_velocity_command(desired, laws.command_ned_m_s, dt_s, sf)
-    uwb = np.where(fallback, np.nan, distance)
-    np.fill_diagonal(uwb, np.nan)
-    push, pushed = separation_override_ne(
-        guarded_distance_m(state.gnss_distance_m, uwb), unit, params.min_separation_m, sf.max_speed_h_m_s, active
-    )
-    command[pushed, :2] = push[pushed]
-    command[~active] = 0.0
+    uwb, pushed = _keep_apart(command, state, distance, fallback, unit, params)
     rate = yaw_rate_deg_s(track, state.heading_deg, yw.rho, yw.v_th)
     yaw = yaw_setpoints_deg(laws.yaw, np.where(active, rate, 0.0), dt_s)
     output = ControlOutput(
@@ -222,10 +216,48 @@ def control_step(
 
 def climb_step(
     state: FleetState, laws: LawState, params: ControlParams, dt_s: float
-) -> tuple[NDArray[np.float64], LawState]:
-    """Takeoff: only the altitude law (eq. 4.7), headings held; returns the N x 3 commands."""
+) -> tuple[ControlOutput, LawState]:
+    """Takeoff: only the altitude law (eq. 4.7), headings held, and the separation guard (vehicles
+    that started close are pushed apart on the way up, as in the mission)."""
     sf, sw = params.limits, params.swarm
     desired = np.zeros((len(state.height_m), 3))
     desired[:, 2] = -altitude_velocity_up(state.height_m, sw.h_des, sw.k_h)
     command = limit_velocity_command(desired, laws.command_ned_m_s, dt_s, sf)
-    return command, replace(laws, command_ned_m_s=command)
+    unit = unit_vectors_ne(bearing_matrix_deg(state.lat_deg, state.lon_deg))
+    distance, fallback = pair_distances_m(state)
+    uwb, pushed = _keep_apart(command, state, distance, fallback, unit, params)
+    output = ControlOutput(
+        command_ned_m_s=command,
+        yaw_deg=np.array(laws.yaw.setpoint_deg),
+        track_ne_m_s=np.zeros(2),
+        horizontal_distance_m=distance,
+        gnss_fallback=fallback,
+        uwb_distance_m=uwb,
+        separation_override=pushed,
+        goal_distance_m=float("nan"),
+        tracking_ranges_ok=True,
+    )
+    return output, replace(laws, command_ned_m_s=command)
+
+
+def _keep_apart(
+    command: NDArray[np.float64],
+    state: FleetState,
+    distance: NDArray[np.float64],
+    fallback: NDArray[np.bool_],
+    unit: NDArray[np.float64],
+    params: ControlParams,
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """The separation guard on ``command`` (in place): pairs closer than ``min_separation_m`` by
+    either GNSS or UWB are pushed apart; inactive vehicles get zero. Returns the UWB-derived pair
+    distances (NaN where GNSS stood in) and the vehicles whose command was replaced."""
+    active = state.active
+    uwb = np.where(fallback, np.nan, distance)
+    np.fill_diagonal(uwb, np.nan)
+    push, pushed = separation_override_ne(
+        guarded_distance_m(state.gnss_distance_m, uwb), unit, params.min_separation_m,
+        params.limits.max_speed_h_m_s, active,
+    )
+    command[pushed, :2] = push[pushed]
+    command[~active] = 0.0
+    return uwb, pushed

@@ -83,11 +83,9 @@ class FailsafeMonitor:
         gnss_distance_m: NDArray[np.float64],
         uwb_distance_m: NDArray[np.float64],
         target_ranges_ok: bool | None,
-        guarding: bool = True,
     ) -> list[Failsafe]:
-        """Decisions for this tick of the climb or the mission; ``target_ranges_ok`` is None when not
-        tracking; ``guarding``: the separation guard pushes close pairs apart this tick (not in the
-        climb, which only acts below the floor). A released vehicle stays under the battery,
+        """Decisions for this tick of the climb or the mission (in both the separation guard pushes
+        close pairs apart); ``target_ranges_ok`` is None when not tracking. A released vehicle stays under the battery,
         separation and fence checks while its link is up; one in a pilot's mode only gets warnings."""
         s = self.safety
         out: list[Failsafe] = []
@@ -136,7 +134,7 @@ class FailsafeMonitor:
                             fleet_action=fleet,
                         )
                     )
-        out += self._separation(linked, gnss_distance_m, uwb_distance_m, guarding)
+        out += self._separation(linked, gnss_distance_m, uwb_distance_m)
         outside = linked & ((horizontal_from_start_m > s.geofence_radius_m) | (height_m > s.max_altitude_m))
         for index in np.flatnonzero(outside):
             i = int(index)
@@ -180,7 +178,7 @@ class FailsafeMonitor:
         return [Failsafe("low_battery", f"{low}: landing it", vehicle=i, vehicle_action="land")]
 
     def _separation(
-        self, active: NDArray[np.bool_], gnss: NDArray[np.float64], uwb: NDArray[np.float64], guarding: bool
+        self, active: NDArray[np.bool_], gnss: NDArray[np.float64], uwb: NDArray[np.float64]
     ) -> list[Failsafe]:
         s = self.safety
         out = []
@@ -200,7 +198,7 @@ class FailsafeMonitor:
                         fleet_action="hold",
                     )
                 )
-            elif guarding and d < s.min_separation_m and self._once("close", i, j):
+            elif d < s.min_separation_m and self._once("close", i, j):
                 out.append(
                     Failsafe(
                         "separation",

@@ -162,10 +162,9 @@ class Mission:
         assert self._laws is not None
         state = inputs.state
         if self.phase is Phase.CLIMB:
-            command, self._laws = climb_step(state, self._laws, self._params, self._period_s)
-            no_uwb = np.full(state.gnss_distance_m.shape, np.nan)
-            if not await self._apply_failsafes(now, inputs, no_uwb, None, guarding=False):
-                await self._orders.send(command, np.array(self._laws.yaw.setpoint_deg), state.active)
+            climb, self._laws = climb_step(state, self._laws, self._params, self._period_s)
+            if not await self._apply_failsafes(now, inputs, climb.uwb_distance_m, None):
+                await self._orders.send(climb.command_ned_m_s, climb.yaw_deg, state.active)
             return None
         if self.phase is not Phase.MISSION:
             return None
@@ -236,7 +235,6 @@ class Mission:
         inputs: TickInputs,
         uwb_distance_m: np.ndarray,
         tracking_ok: bool | None,
-        guarding: bool = True,
     ) -> bool:
         """Carry out this tick's failsafe decisions; True if the fleet now holds or lands."""
         assert self._start_frame is not None
@@ -252,7 +250,6 @@ class Mission:
             state.gnss_distance_m,
             uwb_distance_m,
             tracking_ok,
-            guarding,
         )
         fleet_action = await self._orders.carry_out(decisions)
         if not fleet_action:

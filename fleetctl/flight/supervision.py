@@ -39,14 +39,18 @@ class OffboardSupervisor:
         self.events = events
         self._was_lost = np.zeros(n, bool)
         self._pilot_said = np.zeros(n, bool)
+        self._released_before = np.zeros(n, bool)  # released on an earlier tick than this one
 
     async def watch(self, now: float, inputs: TickInputs, flown: NDArray[np.bool_], fleet_landing: bool) -> None:
         """``flown``: the vehicles that got fleetctl's setpoints this tick. A link lost from the
-        formation is the failsafe monitor's to announce (it releases the vehicle); a link lost while
-        the fleet holds or lands is announced here."""
+        formation is the failsafe monitor's to announce (it releases the vehicle this tick); every
+        other loss (while the fleet holds or lands, or of a vehicle released before, whose link
+        came back) is announced here."""
+        released_now = self.orders.released & ~self._released_before
+        self._released_before = self.orders.released.copy()
         for i, (v, t) in enumerate(zip(self.vehicles, inputs.telemetry, strict=True)):
             if not inputs.linked[i]:
-                if not self._was_lost[i] and not self.orders.released[i]:
+                if not self._was_lost[i] and not released_now[i]:
                     self.events("warning", f"link lost; last seen {t.mode}, {t.alt_rel_m:.1f} m high", v.id)
                 self._was_lost[i] = True
                 continue

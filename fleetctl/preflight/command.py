@@ -63,7 +63,10 @@ def run_preflight_command(
     preflight: PreflightConfig | None = None,
 ) -> int:
     """``fleetctl preflight -c F [--mode M] [--json]``: connect, check, print the table or the JSON, close."""
-    checks, _ = asyncio.run(preflight_fleet(config, mode, time.monotonic, preflight=preflight))
+    note = Console(stderr=True, highlight=False)
+    checks, _ = asyncio.run(
+        preflight_fleet(config, mode, time.monotonic, preflight=preflight, on_settle=lambda s: note.print(s, markup=False))
+    )
     return _report(checks, as_json, console)
 
 

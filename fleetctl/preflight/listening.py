@@ -1,8 +1,9 @@
 """Listening to a connected fleet before judging it, whatever its backend.
 
 :func:`listen` samples every vehicle's :meth:`~fleetctl.vehicle.Vehicle.status` and the sensors'
-frame every :data:`SAMPLE_PERIOD_S` on the given clock for ``[preflight] listen_s`` (up to twice
-as long while a vehicle still reports what it waits for), and reads the PX4 parameters meanwhile
+frame every :data:`SAMPLE_PERIOD_S` on the given clock for ``[preflight] listen_s``, then up to
+``settle_s`` longer while a vehicle still reports what it waits for (a moment of "not armable" is
+waited out, not failed), and reads the PX4 parameters meanwhile
 (``get_param``: the profile's, then COM_ARM_ODID; a PX4 without it fails only after MAVSDK's
 retries, about 3 s). Each new VIBRATION a vehicle reports is kept. On the wall clock that is
 real listening; on the simulator's clock each sleep steps the World, so the simulated fleet is heard
@@ -51,8 +52,12 @@ async def listen(
     sensors: SensorSource | None,
     clock: Clock,
     pf: PreflightConfig,
+    on_settle: Callable[[str], None] | None = None,
 ) -> Heard:
-    """Listen to ``vehicles`` (a subset of ``config.vehicles``) and ``sensors``; see the module docstring."""
+    """Listen to ``vehicles`` (a subset of ``config.vehicles``) and ``sensors``; see the module docstring.
+
+    ``on_settle`` is told, once, which vehicles are still waited for when ``listen_s`` is up.
+    """
     params_task = asyncio.ensure_future(asyncio.gather(*(read_params(v) for v in vehicles)))
     try:
         if isinstance(sensors, SerialSensors):  # the readers (re)connect in the background: give them a moment
@@ -68,9 +73,13 @@ async def listen(
             for vid, status in heard.items():
                 if status.vibration is not None and status.vibration not in shaken[vid][-1:]:
                     shaken[vid].append(status.vibration)
-            settling = any(s.waiting_for for s in heard.values())  # a health report may be on its way
-            if t >= start + pf.listen_s and (not settling or t >= start + 2 * pf.listen_s):
+            settling = {vid: s.waiting_for for vid, s in heard.items() if s.waiting_for}  # a report may be on its way
+            if t >= start + pf.listen_s and (not settling or t >= start + pf.listen_s + pf.settle_s):
                 break
+            if t >= start + pf.listen_s and on_settle is not None:
+                waited = "; ".join(f"{vid} ({', '.join(what)})" for vid, what in settling.items())
+                on_settle(f"waiting up to {pf.settle_s:g} s for {waited}")
+                on_settle = None
             await clock.sleep_until(t + SAMPLE_PERIOD_S)
         params = await params_task
     finally:

@@ -90,6 +90,7 @@ async def run_preflight(
     clock: Clock | None = None,
     preflight: PreflightConfig | None = None,
     connect_errors: Mapping[str, str] | None = None,
+    on_settle: Callable[[str], None] | None = None,
 ) -> list[Check]:
     """Every check, for connected ``vehicles`` (a subset of ``config.vehicles``, by id).
 
@@ -106,7 +107,7 @@ async def run_preflight(
     if strangers:
         raise ValueError(f"vehicles {strangers} are not in {config.source}")
     errors = dict(connect_errors or {})
-    heard = await listen(config, vehicles, sensors, clock or WallClock(), pf)
+    heard = await listen(config, vehicles, sensors, clock or WallClock(), pf, on_settle)
     snaps = heard.snaps
     clashes = system_id_clashes((i, snaps[i].status.link, snaps[i].status.system_id) for i in ids if i in snaps)
     checks: list[Check] = []
@@ -131,13 +132,14 @@ async def preflight_fleet(
     timeout_s: float | None = None,
     preflight: PreflightConfig | None = None,
     sensor_options: ReaderOptions | None = None,
+    on_settle: Callable[[str], None] | None = None,
 ) -> tuple[list[Check], FleetLinks | None]:
     """Connect the fleet and its sensors, run every check, close; see the module docstring.
 
     ``now`` stamps telemetry and sensor readings (the flight's clock); ``timeout_s`` defaults to
     ``[mission] connect_timeout_s``. With ``keep`` and no failed check, the open connections are
     returned for the flight (the caller closes them); otherwise the second element is None and
-    everything is closed.
+    everything is closed. ``on_settle``: see :func:`~fleetctl.preflight.listening.listen`.
     """
     from fleetctl.drivers.mavsdk.connect import connect_fleet  # the one way in to the MAVSDK backend
 
@@ -157,7 +159,9 @@ async def preflight_fleet(
                     vehicles = await connect_fleet(replace(config, vehicles=reachable), now, timeout_s=timeout_s)
                 except ConnectError as again:
                     errors.update(_connect_errors(again))
-        checks = await run_preflight(config, vehicles, sensors, mode, preflight=pf, connect_errors=errors)
+        checks = await run_preflight(
+            config, vehicles, sensors, mode, preflight=pf, connect_errors=errors, on_settle=on_settle
+        )
     except BaseException:
         await FleetLinks(vehicles, sensors).close()
         raise
