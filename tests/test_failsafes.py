@@ -28,8 +28,9 @@ def config_with(safety=None, sim=None):
 HOVER = Goal("hover")
 
 
-async def fly(tmp_path, config, goal=HOVER, scenario="hover", start="square", duration=40.0,
-              sensors=None, on_tick=None):
+async def fly(
+    tmp_path, config, goal=HOVER, scenario="hover", start="square", duration=40.0, sensors=None, on_tick=None
+):
     fleet = build_sim_fleet(config, scenario, start, seed=5)
     path = tmp_path / "f.jsonl"
     with FlightLogWriter(path) as log:
@@ -120,8 +121,14 @@ class Scaled:
 
 
 async def test_target_lost_zeroes_tracking_then_holds(tmp_path):
-    result, fleet, log = await fly(tmp_path, default_config(), goal=Goal("track"), scenario="line", duration=60.0,
-                                   sensors=lambda f: Scaled(f, after_s=25.0, drop_target=True))
+    result, fleet, log = await fly(
+        tmp_path,
+        default_config(),
+        goal=Goal("track"),
+        scenario="line",
+        duration=60.0,
+        sensors=lambda f: Scaled(f, after_s=25.0, drop_target=True),
+    )
     assert result.reason == "failsafe: target_lost"
     assert "too few fresh target ranges: tracking velocity zero, integral frozen" in texts(log)
     assert "no fresh target ranges for 5 s: fleet: hold" in texts(log)
@@ -134,8 +141,9 @@ async def test_target_lost_zeroes_tracking_then_holds(tmp_path):
 
 async def test_gnss_and_uwb_disagreeing_is_a_warning(tmp_path):
     config = config_with(safety={"uwb_gnss_margin_m": 1.0})
-    result, fleet, log = await fly(tmp_path, config, duration=30.0,
-                                   sensors=lambda f: Scaled(f, after_s=12.0, stretch_pair=2.0))
+    result, fleet, log = await fly(
+        tmp_path, config, duration=30.0, sensors=lambda f: Scaled(f, after_s=12.0, stretch_pair=2.0)
+    )
     warning = next(e for e in log.events if e["text"].startswith("v0 and v1: GNSS says"))
     assert warning["level"] == "warning" and "the guard uses the smaller" in warning["text"]
     assert result.reason == "duration"

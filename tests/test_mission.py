@@ -16,8 +16,15 @@ from fleetctl.vehicle import CommandRejected, FlightMode
 
 
 def make_mission(
-    tmp_path, mode="hover", scenario="hover", duration=30.0, vehicles=None, sensors=None, config=None,
-    on_tick=None, held_timeout_s=None,
+    tmp_path,
+    mode="hover",
+    scenario="hover",
+    duration=30.0,
+    vehicles=None,
+    sensors=None,
+    config=None,
+    on_tick=None,
+    held_timeout_s=None,
 ):
     """A simulated flight; ``vehicles`` / ``sensors`` (functions of the fleet) wrap its own."""
     config = config or default_config()

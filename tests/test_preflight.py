@@ -330,7 +330,11 @@ def test_fleetctl_preflight_sim_passes_every_check_on_the_simulated_fleet_and_ex
         assert by(checks, vid, "uwb").detail.startswith(f"sim://uwb/{vid}: 20 Hz; ranges to ")
     assert "6 pairs agree" in by(checks, None, "uwb vs gnss").detail
     assert [c.name for c in checks if c.vehicle is None] == [
-        "uwb symmetry", "uwb vs gnss", "vehicles", "formation", "start area"  # no radio link to budget
+        "uwb symmetry",
+        "uwb vs gnss",
+        "vehicles",
+        "formation",
+        "start area",  # no radio link to budget
     ]
 
 
@@ -347,8 +351,10 @@ async def test_preflight_on_the_simulator_fails_what_its_fleet_file_gets_wrong()
 
 
 def test_the_simulated_fleet_keeps_the_fleet_files_ids_and_px4_lasers():
-    config = config_of('[[vehicles]]\nid = "a1"\nurl = "udpin://0.0.0.0:14541"\n'
-                       '[[vehicles]]\nid = "a2"\nurl = "udpin://0.0.0.0:14542"\nlaser = "socket://x:1"\nuwb_node = 7\n')
+    config = config_of(
+        '[[vehicles]]\nid = "a1"\nurl = "udpin://0.0.0.0:14541"\n'
+        '[[vehicles]]\nid = "a2"\nurl = "udpin://0.0.0.0:14542"\nlaser = "socket://x:1"\nuwb_node = 7\n'
+    )
     a1, a2 = sim_vehicle_configs(config)
     assert (a1.id, a1.url, a1.laser, a1.uwb, a1.uwb_node) == ("a1", "sim://a1", "mavlink", "sim://uwb/a1", 1)
     assert (a2.id, a2.laser, a2.uwb_node) == ("a2", "sim://laser/a2", 7)
@@ -600,10 +606,23 @@ async def test_a_vehicle_not_armable_for_a_moment_is_waited_out_up_to_settle_s(e
     notes: list[str] = []
     patient = replace(LISTEN, settle_s=15.0)
     (checks, _), (hasty, _) = await asyncio.gather(
-        preflight_fleet(config_of(emulated_fleet_toml(2, waited.base_port)), "hover", time.monotonic,
-                        preflight=patient, sensor_options=READERS, timeout_s=10, on_settle=notes.append),
-        preflight_fleet(config_of(emulated_fleet_toml(2, impatient.base_port)), "hover", time.monotonic,
-                        preflight=replace(LISTEN, settle_s=0.0), sensor_options=READERS, timeout_s=10),
+        preflight_fleet(
+            config_of(emulated_fleet_toml(2, waited.base_port)),
+            "hover",
+            time.monotonic,
+            preflight=patient,
+            sensor_options=READERS,
+            timeout_s=10,
+            on_settle=notes.append,
+        ),
+        preflight_fleet(
+            config_of(emulated_fleet_toml(2, impatient.base_port)),
+            "hover",
+            time.monotonic,
+            preflight=replace(LISTEN, settle_s=0.0),
+            sensor_options=READERS,
+            timeout_s=10,
+        ),
     )
     assert [by(checks, f"v{i}", "health").detail for i in range(2)] == ["sensors calibrated, armable"] * 2
     assert len(notes) == 1 and notes[0].startswith("waiting up to 15 s for v0 (") and "armable" in notes[0], notes

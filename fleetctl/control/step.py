@@ -214,9 +214,7 @@ def control_step(
     return output, LawState(tracking, yaw, command, formation)
 
 
-def climb_step(
-    state: FleetState, laws: LawState, params: ControlParams, dt_s: float
-) -> tuple[ControlOutput, LawState]:
+def climb_step(state: FleetState, laws: LawState, params: ControlParams, dt_s: float) -> tuple[ControlOutput, LawState]:
     """Takeoff: only the altitude law (eq. 4.7), headings held, and the separation guard (vehicles
     that started close are pushed apart on the way up, as in the mission)."""
     sf, sw = params.limits, params.swarm
@@ -255,8 +253,11 @@ def _keep_apart(
     uwb = np.where(fallback, np.nan, distance)
     np.fill_diagonal(uwb, np.nan)
     push, pushed = separation_override_ne(
-        guarded_distance_m(state.gnss_distance_m, uwb), unit, params.min_separation_m,
-        params.limits.max_speed_h_m_s, active,
+        guarded_distance_m(state.gnss_distance_m, uwb),
+        unit,
+        params.min_separation_m,
+        params.limits.max_speed_h_m_s,
+        active,
     )
     command[pushed, :2] = push[pushed]
     command[~active] = 0.0

@@ -65,7 +65,9 @@ def run_preflight_command(
     """``fleetctl preflight -c F [--mode M] [--json]``: connect, check, print the table or the JSON, close."""
     note = Console(stderr=True, highlight=False)
     checks, _ = asyncio.run(
-        preflight_fleet(config, mode, time.monotonic, preflight=preflight, on_settle=lambda s: note.print(s, markup=False))
+        preflight_fleet(
+            config, mode, time.monotonic, preflight=preflight, on_settle=lambda s: note.print(s, markup=False)
+        )
     )
     return _report(checks, as_json, console)
 

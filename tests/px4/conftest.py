@@ -1,17 +1,21 @@
 """The PX4 SITL fleet the tests in this folder share (marker ``px4``; docs/sitl.md).
 
 The PX4 build is ``$FLEETCTL_PX4_SITL``, else ``../shared/px4-sitl`` beside the repository; without
-one every test here is skipped, saying so. One fleet of four is booted per test session (about
-40 s) and shared: before each test it must be alive, landed, disarmed and armable by PX4's own
-account. A vehicle left on the ground in a mode other than Hold, or still flying, is tidied as a
-pilot would (px4-commander: land, then Hold); a fleet that is still not ready, or has lost a PX4,
-is replaced by a new one. Either is reported as a warning at the end of the session. Right after
-boot, with stock parameters, the fleet records ``fleetctl preflight --json`` and then
+one every test here is skipped, saying so. One fleet of four is booted per test session (about 40 s)
+and shared: before each test it must be alive, landed, disarmed and armable by PX4's own account. A
+vehicle left on the ground in a mode other than Hold, or still flying, is tidied as a pilot would
+(px4-commander: land, then Hold); a fleet that is still not ready, or has lost a PX4, is replaced by
+a new one. Either is reported as a warning at the end of the session. A test that fails because PX4
+itself lost its simulated sensors ("No valid data from Baro 0": SIH stalled on a busy machine, seen
+once in CI, the instance broken until restarted) runs once more on a fleet booted anew (pytest-rerunfailures);
+every failure report carries the last warnings and errors of each PX4's own console.
+Right after boot, with stock parameters, the fleet records ``fleetctl preflight --json`` and then
 ``fleetctl params apply --yes`` (the issue's one command), which every flight here relies on.
 """
 
 from __future__ import annotations
 
+import re
 import warnings
 
 import pytest
@@ -78,3 +82,24 @@ def px4_keeper(tmp_path_factory):
 def px4(px4_keeper) -> SitlFleet:
     """The shared fleet, alive, landed, disarmed and armable."""
     return px4_keeper.get()
+
+
+PX4_CONSOLE_LINES = 12  # of each PX4's own WARN/ERROR lines, in the report of a failed test
+BOOT_NOISE = re.compile(r"Parameter \w+ not found|no gyro selected")  # every boot of this build (its README)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    keeper = getattr(item, "funcargs", {}).get("px4_keeper")
+    fleet = keeper.fleet if keeper is not None else None
+    if report.when != "call" or not report.failed or fleet is None:
+        return
+    for k, path in enumerate(sorted(fleet.workdir.glob("*/px4.log"))):
+        lines = [
+            ln
+            for ln in path.read_text(errors="replace").splitlines()
+            if re.match(r"(WARN|ERROR)", ln) and not BOOT_NOISE.search(ln)
+        ]
+        report.sections.append((f"px4-{k} console ({path})", "\n".join(lines[-PX4_CONSOLE_LINES:]) or "(quiet)"))
