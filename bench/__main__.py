@@ -5,6 +5,7 @@ writes ``bench/RESULTS.md``.
     python -m bench sim         simulated seconds per wall second (lockstep simulator)
     python -m bench realpath    fleetctl hover against the emulator in real time, N = 4 .. 64
     python -m bench floor       a minimal pymavlink ground station against the same emulator
+    python -m bench px4         fleetctl hover against four real PX4 SITL autopilots (its section of RESULTS.md)
     python -m bench all         all of the above -> bench/RESULTS.md (about 9 minutes on 2 cores)
     python -m bench scenarios   the thesis scenarios -> docs/results.md (not part of ``all``)
 """
@@ -18,7 +19,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from bench import control, floor, realpath, sim_speed
+from bench import control, floor, px4_sitl, realpath, sim_speed
 from bench.common import Section, machine, markdown_table
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
@@ -31,6 +32,7 @@ def _parser() -> argparse.ArgumentParser:
     sim_speed.add_arguments(sub.add_parser("sim", help="simulator speed"))
     realpath.add_arguments(sub.add_parser("realpath", help="fleetctl hover against the emulator"))
     floor.add_arguments(sub.add_parser("floor", help="the pymavlink floor"))
+    px4_sitl.add_arguments(sub.add_parser("px4", help="fleetctl hover against real PX4 SITL, N = 4"))
     every = sub.add_parser("all", help="every benchmark, writes bench/RESULTS.md")
     every.add_argument("--out", type=Path, default=RESULTS)
     every.add_argument("--duration", type=float, default=30.0, help="realpath: mission seconds per N")
@@ -58,7 +60,8 @@ def run_all(args: argparse.Namespace) -> int:
     floor_section = floor.run(argparse.Namespace(duration=8.0, sizes=""))
     per_vehicle = floor_section.data["per_vehicle_ms_s"]
     real = realpath.run(argparse.Namespace(duration=args.duration, sizes="", sensor_sizes="", profile=32), per_vehicle)
-    sections += [real, floor_section]
+    px4 = px4_sitl.run(argparse.Namespace(duration=args.duration, px4=None), per_vehicle)
+    sections += [real, px4, floor_section]
     from bench.findings import findings
 
     text = _header(started, time.monotonic() - t0) + "\n" + findings(sections) + "\n" + "\n".join(
@@ -84,6 +87,11 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.name == "all":
         return run_all(args)
+    if args.name == "px4":  # alone, it updates its own section of RESULTS.md
+        section = px4_sitl.run(args, px4_sitl.floor_at_4())
+        px4_sitl.write_section(section)
+        print(section.markdown())
+        return 0
     module = {"control": control, "sim": sim_speed, "realpath": realpath, "floor": floor}[args.name]
     print(module.run(args).markdown())
     return 0

@@ -73,13 +73,13 @@ def test_a_locked_instance_is_skipped_or_refused(tmp_path, monkeypatch):
 def vehicles(tmp_path, n=4):
     out = []
     for k in range(n):
-        lat, lon = home_e7(k)
+        lat, lon = home_e7(k, n)
         out.append(SitlVehicle(k, 3 + k, lat, lon, tmp_path / f"px4-{k}", tmp_path / "bin"))
     return out
 
 
 def test_the_fleet_file_flies_each_instance_on_its_api_port_with_its_uwb_module(tmp_path):
-    server = UwbServer([(lat * 1e-7, lon * 1e-7) for lat, lon in map(home_e7, range(4))], 7101)
+    server = UwbServer([(lat * 1e-7, lon * 1e-7) for lat, lon in (home_e7(k, 4) for k in range(4))], 7101)
     raw = tomllib.loads(fleet_toml(vehicles(tmp_path), server))
     config = config_from_mapping(raw, source="sitl.toml")
     assert [v.id for v in config.vehicles] == ["px4-0", "px4-1", "px4-2", "px4-3"]
@@ -89,7 +89,11 @@ def test_the_fleet_file_flies_each_instance_on_its_api_port_with_its_uwb_module(
     assert all(v.laser == "mavlink" for v in config.vehicles)
     plain = config_from_mapping(tomllib.loads(fleet_toml(vehicles(tmp_path))), source="sitl.toml")
     assert all(v.uwb == "" for v in plain.vehicles)
-    assert home_e7(1)[1] - home_e7(0)[1] == 2000  # 15.6 m apart in longitude, SIH's home kept
+    # four homes: a 15.6 m square north-east of SIH's own home, row by row
+    (lat0, lon0), (lat1, lon1), (lat2, lon2), (lat3, lon3) = (home_e7(k, 4) for k in range(4))
+    assert (lat0, lon0) == (454671160, -737578370)
+    assert (lat1 - lat0, lon1 - lon0, lat2 - lat0, lon2 - lon0, lat3 - lat0, lon3 - lon0) == (0, 2000, 1407, 0, 1407, 2000)
+    assert home_e7(8, 9) == (lat0 + 2 * 1407, lon0 + 2 * 2000)  # nine: three rows of three
 
 
 class FakeTransport:
@@ -144,7 +148,7 @@ def test_the_gcs_link_reads_armable_from_px4s_prearm_bit_and_trims_the_fast_stre
     assert [int(m.param1) for m in again] == [mavlink.MAVLINK_MSG_ID_ATTITUDE]
 
 
-HOMES = [(lat * 1e-7, lon * 1e-7) for lat, lon in map(home_e7, range(3))]
+HOMES = [(lat * 1e-7, lon * 1e-7) for lat, lon in (home_e7(k, 3) for k in range(3))]
 
 
 def positions(server, now, up_m=5.0):

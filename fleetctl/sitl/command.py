@@ -159,7 +159,8 @@ class _Session:
             stop_vehicles(self.vehicles)
 
     async def _start_uwb(self) -> UwbServer:
-        homes = [(lat * 1e-7, lon * 1e-7) for lat, lon in map(home_e7, range(self.options.vehicles))]
+        n = self.options.vehicles
+        homes = [(lat * 1e-7, lon * 1e-7) for lat, lon in (home_e7(k, n) for k in range(n))]
         server = UwbServer(homes, self.options.uwb_port, scenario=self.options.scenario, seed=self.options.seed)
         try:
             return await server.start()

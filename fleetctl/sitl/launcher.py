@@ -33,6 +33,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import fcntl
+import math
 import os
 import signal
 import subprocess
@@ -67,6 +68,7 @@ MAX_INSTANCE = 9  # from 10 on, PX4's startup script sends every API link to 145
 HOME_LAT_E7 = 454671160  # SIH's default home: its magnetic model is this place's
 HOME_LON_E7 = -737578370
 HOME_SPACING_E7 = 2000  # 0.0002 deg of longitude: 15.6 m at 45.47 N
+HOME_SPACING_LAT_E7 = 1407  # 0.0001407 deg of latitude: the same 15.6 m, north (WGS84 at 45.47 N)
 _LOCK = "/tmp/px4_lock-{}"  # PX4's per-instance lock (posix main.cpp), machine-wide
 _PR_SET_PDEATHSIG = 1
 
@@ -92,9 +94,14 @@ def find_px4_build(px4: Path | None = None) -> Path:
     return px4
 
 
-def home_e7(index: int) -> tuple[int, int]:
-    """Vehicle ``index``'s home (latitude, longitude) in 1e-7 degree: SIH's default, ``index * 2000`` east."""
-    return HOME_LAT_E7, HOME_LON_E7 + index * HOME_SPACING_E7
+def home_e7(index: int, n: int) -> tuple[int, int]:
+    """Vehicle ``index``'s home (latitude, longitude) in 1e-7 degree, of a fleet of ``n``: a grid
+    of ceil(sqrt(n)) columns 15.6 m apart, north and east of SIH's default home, row by row (four
+    vehicles: a 15.6 m square, so the formation's square forms by shrinking it, with no slow
+    rhombus mode to wait out as from a line)."""
+    columns = math.ceil(math.sqrt(n))
+    row, column = divmod(index, columns)
+    return HOME_LAT_E7 + row * HOME_SPACING_LAT_E7, HOME_LON_E7 + column * HOME_SPACING_E7
 
 
 def instance_in_use(instance: int) -> bool:
@@ -217,7 +224,7 @@ def start_vehicles(build: Path, instances: list[int], root: Path) -> list[SitlVe
     vehicles: list[SitlVehicle] = []
     try:
         for k, instance in enumerate(instances):
-            lat_e7, lon_e7 = home_e7(k)
+            lat_e7, lon_e7 = home_e7(k, len(instances))
             vehicle = SitlVehicle(
                 index=k,
                 instance=instance,

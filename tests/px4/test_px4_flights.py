@@ -48,7 +48,7 @@ ALL_DOWN = "every vehicle landed and disarmed"
 
 
 def homes_centre() -> LocalFrame:
-    homes = [home_e7(k) for k in range(4)]
+    homes = [home_e7(k, 4) for k in range(4)]
     return LocalFrame(np.mean([h[0] for h in homes]) * 1e-7, np.mean([h[1] for h in homes]) * 1e-7)
 
 
@@ -154,10 +154,9 @@ def test_hover_with_preflight_forms_the_square_from_gnss_and_px4_lands_every_veh
     pairs = list(itertools.combinations(range(4), 2))
     positions = [ned(frame, t["vehicles"]) for t in last]
     mean = sorted(float(np.mean([np.linalg.norm(p[i] - p[j]) for p in positions])) for i, j in pairs)
+    print("hover pair means over the last 10 s:", [round(d, 3) for d in mean])
     assert all(abs(d - SIDE_M) <= 0.5 for d in mean[:4]), mean
-    # SIH's GNSS is not RTK: the diagonals' 10 s means wandered 13.98-15.29 m in 4 runs (issue 11
-    # asks for 0.5 m; held to 1.0 m here so that CI does not flake, and said in the session note)
-    assert all(abs(d - DIAGONAL_M) <= 1.0 for d in mean[4:]), mean
+    assert all(abs(d - DIAGONAL_M) <= 0.5 for d in mean[4:]), mean  # the homes' square (docs/sitl.md)
     states = px4.wait_down(timeout_s=5)
     assert all(s.down for s in states.values()), states
     assert ALL_DOWN in result.stderr
