@@ -29,8 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bench.common import ProcSample, Section, proc_sample
-from bench.procs import Started, python_module, started, stop
-from bench.realpath import POLL_S, Flight, LogTail, _result, _stuck, flights_table, fleetctl_argv
+from bench.procs import python_module, started, stop
+from bench.realpath import POLL_S, Flight, LogTail, _result, _stuck, fleetctl_argv, flights_table
 from fleetctl.sitl.launcher import SitlError, find_px4_build
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"

@@ -92,7 +92,8 @@ def test_the_fleet_file_flies_each_instance_on_its_api_port_with_its_uwb_module(
     # four homes: a 15.6 m square north-east of SIH's own home, row by row
     (lat0, lon0), (lat1, lon1), (lat2, lon2), (lat3, lon3) = (home_e7(k, 4) for k in range(4))
     assert (lat0, lon0) == (454671160, -737578370)
-    assert (lat1 - lat0, lon1 - lon0, lat2 - lat0, lon2 - lon0, lat3 - lat0, lon3 - lon0) == (0, 2000, 1407, 0, 1407, 2000)
+    steps = (lat1 - lat0, lon1 - lon0, lat2 - lat0, lon2 - lon0, lat3 - lat0, lon3 - lon0)
+    assert steps == (0, 2000, 1407, 0, 1407, 2000)
     assert home_e7(8, 9) == (lat0 + 2 * 1407, lon0 + 2 * 2000)  # nine: three rows of three
 
 
