@@ -28,8 +28,9 @@ def config_with(safety=None, sim=None):
 HOVER = Goal("hover")
 
 
-async def fly(tmp_path, config, goal=HOVER, scenario="hover", start="square", duration=40.0,
-              sensors=None, on_tick=None):
+async def fly(
+    tmp_path, config, goal=HOVER, scenario="hover", start="square", duration=40.0, sensors=None, on_tick=None
+):
     fleet = build_sim_fleet(config, scenario, start, seed=5)
     path = tmp_path / "f.jsonl"
     with FlightLogWriter(path) as log:
@@ -120,8 +121,14 @@ class Scaled:
 
 
 async def test_target_lost_zeroes_tracking_then_holds(tmp_path):
-    result, fleet, log = await fly(tmp_path, default_config(), goal=Goal("track"), scenario="line", duration=60.0,
-                                   sensors=lambda f: Scaled(f, after_s=25.0, drop_target=True))
+    result, fleet, log = await fly(
+        tmp_path,
+        default_config(),
+        goal=Goal("track"),
+        scenario="line",
+        duration=60.0,
+        sensors=lambda f: Scaled(f, after_s=25.0, drop_target=True),
+    )
     assert result.reason == "failsafe: target_lost"
     assert "too few fresh target ranges: tracking velocity zero, integral frozen" in texts(log)
     assert "no fresh target ranges for 5 s: fleet: hold" in texts(log)
@@ -134,15 +141,16 @@ async def test_target_lost_zeroes_tracking_then_holds(tmp_path):
 
 async def test_gnss_and_uwb_disagreeing_is_a_warning(tmp_path):
     config = config_with(safety={"uwb_gnss_margin_m": 1.0})
-    result, fleet, log = await fly(tmp_path, config, duration=30.0,
-                                   sensors=lambda f: Scaled(f, after_s=12.0, stretch_pair=2.0))
+    result, fleet, log = await fly(
+        tmp_path, config, duration=30.0, sensors=lambda f: Scaled(f, after_s=12.0, stretch_pair=2.0)
+    )
     warning = next(e for e in log.events if e["text"].startswith("v0 and v1: GNSS says"))
     assert warning["level"] == "warning" and "the guard uses the smaller" in warning["text"]
     assert result.reason == "duration"
 
 
 async def test_too_close_pushes_apart_and_below_the_floor_holds(tmp_path):
-    # a line start 4 m apart, with a 6 m minimum: the guard fires on the first mission tick
+    # a line start 4 m apart, with a 6 m minimum: the guard fires on the first tick of the climb
     config = config_with(safety={"min_separation_m": 6.0, "separation_floor_m": 4.5})
     result, fleet, log = await fly(tmp_path, config, start="line", duration=20.0)
     assert result.reason == "failsafe: separation_floor"
@@ -151,9 +159,17 @@ async def test_too_close_pushes_apart_and_below_the_floor_holds(tmp_path):
     config = config_with(safety={"min_separation_m": 6.0, "separation_floor_m": 3.0})
     result, fleet, log = await fly(tmp_path / "b", config, start="line", duration=20.0)
     assert result.reason == "duration"
-    assert any("pushing them apart" in t for t in texts(log))
-    first = next(t for t in log.ticks if t["phase"] == "mission")
-    # the guard's override: every command points away from the neighbour (east-west row)
-    east = [v["cmd"]["ve"] for v in first["vehicles"]]
+    pushing = [e for e in log.events if "pushing them apart" in e["text"]]
+    climb = [t for t in log.ticks if t["phase"] == "climb"]
+    assert pushing and pushing[0]["t"] <= climb[1]["t"]  # on the way up already, not at the mission
+    # the guard's override: the outer vehicles' commands point away from their neighbours (east-west row)
+    east = [v["cmd"]["ve"] for v in climb[1]["vehicles"]]
     assert east[0] < 0 < east[3]
     assert not math.isnan(east[1])
+    frame = LocalFrame(log.header["origin"]["lat"], log.header["origin"]["lon"])
+
+    def row_gaps(tick: dict) -> np.ndarray:
+        east_m = frame.to_ned([v["lat"] for v in tick["vehicles"]], [v["lon"] for v in tick["vehicles"]])[:, 1]
+        return np.diff(np.sort(east_m))
+
+    assert row_gaps(climb[0]).min() < 4.5 and row_gaps(climb[-1]).min() > row_gaps(climb[0]).min() + 0.3
