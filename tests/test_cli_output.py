@@ -3,6 +3,7 @@ bar of a lockstep flight and the live table of a real one on a terminal, nothing
 
 import io
 import json
+import re
 
 import numpy as np
 import pytest
@@ -60,13 +61,14 @@ def test_track_json_with_hold_says_the_fleet_is_left_in_the_air(tmp_path):
 def test_a_lockstep_flight_on_a_terminal_shows_a_progress_bar_and_not_elsewhere(tmp_path):
     tty = run("hover", "--sim", "--duration", "3", "--log", tmp_path / "a.jsonl", env={"TTY_COMPATIBLE": "1"})
     assert tty.exit_code == 0, tty.stderr
-    assert "hover: mission" in tty.stderr and "/ 3 s" in tty.stderr and "\r" in tty.stderr
+    # the bar's last frame (rich redraws on the wall clock, so the phases it showed on the way vary)
+    assert re.search(r"hover: \w+ .*mission +3\.0 / 3 s", tty.stderr) and "\r" in tty.stderr, tty.stderr
     piped = run("hover", "--sim", "--duration", "3", "--log", tmp_path / "b.jsonl")
     assert piped.exit_code == 0
-    assert "hover: mission" not in piped.stderr and "\r" not in piped.stderr
+    assert "/ 3 s" not in piped.stderr and "\r" not in piped.stderr
     off = run("hover", "--sim", "--duration", "3", "--log", tmp_path / "c.jsonl", "--no-status",
               env={"TTY_COMPATIBLE": "1"})
-    assert "hover: mission" not in off.stderr
+    assert "/ 3 s" not in off.stderr
 
 
 def _console(terminal: bool):

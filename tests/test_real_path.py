@@ -62,7 +62,9 @@ def test_track_an_emulated_fleet_through_the_real_drivers(emulated_fleet, tmp_pa
     assert header["backend"] == "mavsdk" and header["vehicles"] == ["v0", "v1", "v2", "v3"]
     ticks = [r for r in records if r["type"] == "tick"]
     mission = [t for t in ticks if t["phase"] == "mission"]
-    assert len(mission) >= 12 * 20 - 2  # 20 Hz held
+    # the loop ran the whole mission at its rate; a busy machine may cost it a few ticks (the schedule
+    # skips them rather than falling behind), and the rate itself is measured in bench/, not here
+    assert len(mission) >= 0.9 * 12 * 20
     last = mission[-1]
     assert len(last["uwb"]["pairs"]) == 6 and all(r is not None for r in last["uwb"]["target"])
     assert last["target_estimate"] is not None and last["target_estimate"]["sigma_m"] < 0.5

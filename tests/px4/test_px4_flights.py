@@ -39,7 +39,7 @@ from fleetctl.geo import LocalFrame
 from fleetctl.sitl.launcher import home_e7
 
 SIH_STALLED = r"No valid data from"  # PX4's own words when its simulated sensors stop (conftest.py)
-pytestmark = [pytest.mark.px4, pytest.mark.flaky(reruns=1, only_rerun=[SIH_STALLED])]
+pytestmark = [pytest.mark.px4, pytest.mark.xdist_group("px4"), pytest.mark.flaky(reruns=1, only_rerun=[SIH_STALLED])]
 
 SIDE_M, DIAGONAL_M = 10.314, 14.586  # eq. 4.10, thesis table 5.1
 SAFETY = {"watchdog_timeout_s": 1.0}
