@@ -124,5 +124,5 @@ def findings(sections: list[Section]) -> str:
     if sim is not None:
         speeds = ", ".join(f"{k.replace('-', ' ')}: {v['speed']:.1f}x" for k, v in sim.data.items())
         lines.append(f"- Simulator (lockstep) speed, simulated s per wall s: {speeds}. At N = 64 the flight log is "
-                     "the largest part of the wall time (2016 pair ranges a tick through `_finite` and JSON).")
+                     "the largest part of the wall time (2016 pair ranges a tick through `json_ready` and JSON).")
     return "\n".join(lines) + "\n"

@@ -19,12 +19,15 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
+
 __all__ = [
     "FLIGHT_LOG_VERSION",
     "FlightLog",
     "FlightLogError",
     "FlightLogWriter",
     "default_log_path",
+    "json_ready",
     "read_flight_log",
 ]
 
@@ -41,14 +44,19 @@ def default_log_path(mode: str, directory: str | Path = "flights", now: datetime
     return Path(directory) / f"{stamp}-{mode}.jsonl"
 
 
-def _finite(value: Any) -> Any:
-    """JSON has no NaN: non-finite floats become null, everywhere in the object."""
+def json_ready(value: Any) -> Any:
+    """JSON has no NaN: non-finite floats become null, numpy arrays and scalars lists and numbers,
+    everywhere in the object (floats first: they are most of a tick record)."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, Mapping):
-        return {k: _finite(v) for k, v in value.items()}
+        return {k: json_ready(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_ready(value.tolist())
+    if isinstance(value, np.generic):
+        return json_ready(value.item())
     return value
 
 
@@ -90,7 +98,7 @@ class FlightLogWriter:
     def _write(self, obj: Mapping[str, Any]) -> None:
         if self._file is None:
             raise FlightLogError(f"{self.path}: the flight log is closed")
-        self._file.write(json.dumps(_finite(obj), separators=(",", ":"), allow_nan=False) + "\n")
+        self._file.write(json.dumps(json_ready(obj), separators=(",", ":"), allow_nan=False) + "\n")
         self._file.flush()
 
     def close(self) -> None:

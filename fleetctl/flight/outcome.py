@@ -28,32 +28,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from fleetctl.analysis.metrics import FlightSummary
+from fleetctl.flightlog import json_ready
 from fleetctl.vehicle import Vehicle
 
 __all__ = ["flight_outcome", "outcome_json", "summary_fields", "vehicle_states"]
 
 
-def _plain(value: Any) -> Any:
-    """numpy arrays and scalars as lists and numbers, non-finite floats as None, recursively."""
-    if isinstance(value, np.ndarray):
-        return [_plain(v) for v in value.tolist()]
-    if isinstance(value, np.generic):
-        return _plain(value.item())
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    return value
-
-
 def summary_fields(summary: FlightSummary) -> dict[str, Any]:
     """Every field of the summary (the goto result nested under ``goto``), JSON-ready."""
-    fields: dict[str, Any] = _plain(dataclasses.asdict(summary))
+    fields: dict[str, Any] = json_ready(dataclasses.asdict(summary))
     if summary.goto is not None:
         fields["goto"]["arrived"] = summary.goto.arrived
     return fields
@@ -64,7 +48,7 @@ def vehicle_states(vehicles: Sequence[Vehicle], now_s: float, link_timeout_s: fl
     states = []
     for v in vehicles:
         t = v.telemetry()
-        states.append(_plain({
+        states.append(json_ready({
             "id": v.id,
             "linked": now_s - t.stamp_s <= link_timeout_s,
             "armed": bool(t.armed),
