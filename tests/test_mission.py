@@ -386,3 +386,35 @@ async def test_a_released_vehicle_that_loses_its_link_again_is_announced_each_ti
     assert len(lost) == 2 and len(back) == 2, v2
     assert lost[0] < back[0] < lost[1] < back[1]
     assert any(text.startswith("link lost; last seen") for _, text in v2), v2  # the second, said by the supervisor
+
+
+class LateMode(Wrapped):
+    """A vehicle whose reported mode lags PX4's by ``lag_s`` (HEARTBEAT at 1 Hz on a MAVSDK link)."""
+
+    def __init__(self, inner, world, lag_s):
+        super().__init__(inner, world)
+        self.lag_s = lag_s
+        self._mode, self._before, self._changed = None, None, -math.inf  # PX4's mode, the one before, when
+
+    def telemetry(self):
+        t = self.inner.telemetry()
+        if t.mode is not self._mode:
+            self._before, self._mode, self._changed = self._mode, t.mode, self.world.t_s
+        if self._before is not None and self.world.t_s - self._changed < self.lag_s:
+            return replace(t, mode=self._before)
+        return t
+
+
+async def test_the_end_reports_the_mode_px4_is_in_not_the_offboard_a_late_heartbeat_still_shows(tmp_path):
+    """Against PX4 SITL with end action hold, the end said "in offboard" of vehicles PX4 had in Hold."""
+
+    def late(fleet):
+        return [LateMode(v, fleet.world, lag_s=1.0) for v in fleet.vehicles]
+
+    config = default_config()
+    config = replace(config, mission=replace(config.mission, end_action="hold"))
+    mission, fleet, log = make_mission(tmp_path, duration=3.0, vehicles=late, config=config)
+    await mission.run()
+    log.close()
+    ends = [e["text"] for e in read_flight_log(tmp_path / "f.jsonl").events if e["text"].startswith("at the end")]
+    assert len(ends) == 4 and all(", in hold; fleetctl leaves it so" in text for text in ends), ends

@@ -6,14 +6,30 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from fleetctl.clock import Clock
 from fleetctl.flight.events import EventLog
 from fleetctl.vehicle import FlightMode, Telemetry, Vehicle
 
-__all__ = ["report_final_states", "vehicle_state"]
+__all__ = ["MODE_SETTLE_S", "report_final_states", "vehicle_state", "wait_out_of_offboard"]
+
+# PX4 reports its mode in HEARTBEAT, at 1 Hz on a MAVSDK link: a Hold acknowledged at the end is
+# still "offboard" in telemetry for up to a second (seen against PX4 SITL, end action hold)
+MODE_SETTLE_S = 2.0
+POLL_S = 0.1
+
+
+async def wait_out_of_offboard(vehicles: Sequence[Vehicle], clock: Clock, timeout_s: float = MODE_SETTLE_S) -> None:
+    """After the flight nobody flies Offboard: wait (up to ``timeout_s``) until no armed vehicle
+    reports it, so that the final report says the mode PX4 is in, not the one it was in."""
+    deadline = clock.now() + timeout_s
+    while clock.now() < deadline and any(
+        (t := v.telemetry()).armed and t.mode is FlightMode.OFFBOARD for v in vehicles
+    ):
+        await clock.sleep_until(clock.now() + POLL_S)
 
 
 def vehicle_state(t: Telemetry) -> str:
-    """"armed, in the air at 5.0 m, in hold" and the like."""
+    """ "armed, in the air at 5.0 m, in hold" and the like."""
     armed = "armed" if t.armed else "disarmed"
     where = f"in the air at {t.alt_rel_m:.1f} m" if t.in_air else "on the ground"
     return f"{armed}, {where}, in {t.mode}"

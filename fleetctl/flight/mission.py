@@ -23,7 +23,7 @@ import numpy as np
 from fleetctl.config import FleetConfig
 from fleetctl.control.step import ControlOutput, LawState, climb_step, control_step
 from fleetctl.flight.control_params import control_params
-from fleetctl.flight.ending import report_final_states
+from fleetctl.flight.ending import report_final_states, wait_out_of_offboard
 from fleetctl.flight.events import EventLog, describe
 from fleetctl.flight.failsafe import FailsafeMonitor
 from fleetctl.flight.inputs import FleetInputs, TickInputs
@@ -113,6 +113,7 @@ class Mission:
             self._narrator.library_lines(self.fleet.library_logs)
             if self.phase not in (Phase.CONNECT, Phase.ARM):
                 await out_of_offboard_on_the_ground(self.vehicles, self._orders)
+                await wait_out_of_offboard(self.vehicles, self.fleet.clock)
                 report_final_states(self.vehicles, self._events, self.config.safety.link_timeout_s)
 
     # --- the ticks -------------------------------------------------------------------------
