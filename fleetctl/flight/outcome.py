@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -54,7 +53,7 @@ def vehicle_states(vehicles: Sequence[Vehicle], now_s: float, link_timeout_s: fl
             "armed": bool(t.armed),
             "in_air": bool(t.in_air),
             "mode": str(t.mode),
-            "alt_rel_m": round(t.alt_rel_m, 2) if math.isfinite(t.alt_rel_m) else None,
+            "alt_rel_m": round(t.alt_rel_m, 2),  # NaN stays NaN, and json_ready makes it null
             "battery_pct": t.battery_pct,
             "lat": t.lat_deg,
             "lon": t.lon_deg,

@@ -177,7 +177,9 @@ async def _fly_real(
         await links.sensors.start()
         err.print("preflight skipped (--skip-preflight); this is recorded in the flight log", markup=False)
     else:
-        checks, kept = await preflight_fleet(config, goal.mode, clock.now, keep=True)
+        checks, kept = await preflight_fleet(
+            config, goal.mode, clock.now, keep=True, on_settle=lambda text: err.print(text, markup=False)
+        )
         shown = [c for c in checks if c.status != "pass"]
         title = "preflight (`fleetctl preflight` lists every check)"
         if shown:
