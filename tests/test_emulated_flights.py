@@ -232,9 +232,9 @@ async def test_target_lost_over_the_real_uwb_decoders_holds_the_fleet(tmp_path):
 
 async def test_the_mission_waits_for_px4_to_become_armable_and_survives_a_denied_first_arm(tmp_path):
     """Real PX4 has a position long before it is armable (30-40 s after boot) and may deny the
-    first arm: the driver waits for readiness and retries (``ready_timeout_s``). On the commit
-    before this one, the mission cut arming short at 5 s and aborted."""
-    startup = StartupModel(settle_s=12.0, first_arm_denied=True, position_s=0.5)
+    first arm: the driver waits for readiness and retries (``ready_timeout_s``). Issue 10: armable
+    20 s after start, the first arm denied; before its fix the mission cut arming short at 5 s."""
+    startup = StartupModel(settle_s=20.0, first_arm_denied=True, position_s=0.5)
     emu = Emulator(4, free_base_port(4), "hover", seed=2, startup=startup)
     emu.start()
     try:
@@ -247,4 +247,4 @@ async def test_the_mission_waits_for_px4_to_become_armable_and_survives_a_denied
     assert "armed and in offboard; climbing" in texts
     assert log.events[-1]["text"] == "every vehicle landed and disarmed"
     with emu.lock:
-        assert emu.world.t_s > 12.0  # it did wait for the estimator
+        assert emu.world.t_s > 20.0  # it did wait for the estimator
