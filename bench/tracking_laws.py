@@ -26,7 +26,7 @@ from bench.results_blocks import write_block
 from fleetctl.analysis.arrays import flight_arrays
 from fleetctl.config import FleetConfig, default_config
 from fleetctl.control.step import Goal
-from fleetctl.drivers.sim import build_sim_fleet
+from fleetctl.drivers.sim import SimFleet, build_sim_fleet
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
 
@@ -61,7 +61,13 @@ def config_for(law: str, sensors: dict[str, Any]) -> FleetConfig:
 
 def fly(config: FleetConfig, scenario: str, start: str, seed: int, duration_s: float, path: Path) -> Errors:
     """One lockstep flight; the tracking error (swarm centre to body, truth) from its log."""
-    fleet = build_sim_fleet(config, scenario, start, seed)
+    return fly_fleet(build_sim_fleet(config, scenario, start, seed), config, scenario, start, seed, duration_s, path)
+
+
+def fly_fleet(
+    fleet: SimFleet, config: FleetConfig, scenario: str, start: str, seed: int, duration_s: float, path: Path
+) -> Errors:
+    """:func:`fly` on a fleet already built from the same arguments."""
     origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
     extra = {"sim": {"scenario": scenario, "start": start, "seed": seed, "realtime": False}}
     with FlightLogWriter(path) as log:
