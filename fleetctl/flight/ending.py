@@ -10,7 +10,7 @@ from fleetctl.clock import Clock
 from fleetctl.flight.events import EventLog
 from fleetctl.vehicle import FlightMode, Telemetry, Vehicle
 
-__all__ = ["MODE_SETTLE_S", "report_final_states", "vehicle_state", "wait_out_of_offboard"]
+__all__ = ["MODE_SETTLE_S", "landed_and_disarmed", "report_final_states", "vehicle_state", "wait_out_of_offboard"]
 
 # PX4 reports its mode in HEARTBEAT, at 1 Hz on a MAVSDK link: a Hold acknowledged at the end is
 # still "offboard" in telemetry for up to a second (seen against PX4 SITL, end action hold)
@@ -35,6 +35,12 @@ def vehicle_state(t: Telemetry) -> str:
     return f"{armed}, {where}, in {t.mode}"
 
 
+def landed_and_disarmed(linked: bool, armed: bool, in_air: bool) -> bool:
+    """The rule behind "every vehicle landed and disarmed", for the end's events and ``--json``: a
+    vehicle counts only if its telemetry is fresh (a silent one may be anywhere)."""
+    return linked and not armed and not in_air
+
+
 def report_final_states(vehicles: Sequence[Vehicle], events: EventLog, link_timeout_s: float) -> bool:
     """An event for every vehicle not down and disarmed; True (and one event saying so) if none."""
     now = events.clock.now()
@@ -42,10 +48,12 @@ def report_final_states(vehicles: Sequence[Vehicle], events: EventLog, link_time
     for v in vehicles:
         t = v.telemetry()
         age = now - t.stamp_s
+        if landed_and_disarmed(age <= link_timeout_s, t.armed, t.in_air):
+            continue
         if age > link_timeout_s:
             seen = "never seen" if t.stamp_s == float("-inf") else f"last seen {age:.0f} s ago {vehicle_state(t)}"
             left.append((v.id, "error", f"no link ({seen}): PX4's own failsafe flies it now; check it and land it"))
-        elif t.armed or t.in_air:
+        else:
             if t.mode is FlightMode.MANUAL:
                 owner = "in a pilot's mode: the pilot must land it"
             else:

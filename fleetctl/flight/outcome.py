@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from fleetctl.analysis.metrics import FlightSummary
+from fleetctl.flight.ending import landed_and_disarmed
 from fleetctl.flightlog import json_ready
 from fleetctl.vehicle import Vehicle
 
@@ -81,9 +82,8 @@ def flight_outcome(
         "exit_code": exit_code,
         "flight_log": str(flight_log) if flight_log is not None else None,
         "vehicles": states,
-        "every_vehicle_landed_and_disarmed": bool(states) and all(
-            s["linked"] and not s["armed"] and not s["in_air"] for s in states
-        ),
+        "every_vehicle_landed_and_disarmed": bool(states)
+        and all(landed_and_disarmed(s["linked"], s["armed"], s["in_air"]) for s in states),
         "summary": summary_fields(summary) if summary is not None else None,
         "ulogs": [str(p) for p in ulogs],
     }
