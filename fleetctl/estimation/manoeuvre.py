@@ -25,10 +25,10 @@ __all__ = ["ManoeuvreParams", "ManoeuvreState", "imm_step"]
 
 @dataclass(frozen=True, slots=True)
 class ManoeuvreParams:
-    quiet_jerk_m_s3: float = 0.005  # quiet model (constant acceleration): sqrt of the white jerk PSD, per sqrt(Hz)
+    quiet_jerk_m_s3: float = 0.003  # quiet model (constant acceleration): sqrt of the white jerk PSD, per sqrt(Hz)
     manoeuvre_accel_m_s2: float = 1.0  # manoeuvre model (constant velocity): sqrt of the white acceleration PSD
     stay_prob: float = 0.999  # a model's probability of holding from one fix to the next
-    fix_sigma_m: float = 0.09  # the fix's 1-sigma per axis: its covariance is scaled to it (docs/localization.md)
+    fix_sigma_m: float = 0.06  # the fix's 1-sigma per axis: its covariance is scaled to it
     initial_speed_sigma_m_s: float = 2.0
     initial_accel_sigma_m_s2: float = 0.5
     gate: float = 13.82  # a fix that even the manoeuvre model finds this unlikely (chi-square, 2 dof, 1e-3) is
