@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numpy.typing import NDArray
 
 from fleetctl.analysis.arrays import flight_arrays
 from fleetctl.analysis.target_estimates import localization_error_m, target_track
@@ -252,6 +253,44 @@ def test_a_fix_with_a_rejected_range_does_not_enter_the_imm():
     ranges[2] += 0.8  # the body moved 0.1 m north, and one range is seen through an obstacle
     est, after = estimate_target(state, SQUARE, HEIGHTS, ranges, 1.0, P)
     assert est is not None and est.fix_accepted and est.rejected == (2,)
-    predicted = imm_step(state.velocity, None, 1.0, P.manoeuvre)  # the IMM only predicted
+    predicted = imm_step(state.velocity, None, 1.0, P.feedforward)  # both IMMs only predicted
     np.testing.assert_array_equal(after.velocity.x, predicted.x)
     assert est.ff_vel_ne_m_s == pytest.approx(tuple(predicted.velocity_ne))
+    detector = imm_step(state.manoeuvre, None, 1.0, P.manoeuvre)
+    np.testing.assert_array_equal(after.manoeuvre.x, detector.x)
+    assert est.manoeuvre_prob == pytest.approx(detector.manoeuvre_prob)
+
+
+def _fly_imms(velocity_of, seed: int, ticks: int = 800) -> NDArray[np.float64]:
+    """Per tick: the velocity IMM's velocity, the detector IMM's velocity, the true velocity, and
+    the detector's and the velocity IMM's manoeuvre weights, for a body moving at ``velocity_of(t, rng)``."""
+    rng = np.random.default_rng(seed)
+    state, pos, rows = LocalizerState(), np.array([0.0, 0.0]), []
+    for k in range(ticks):
+        t = 0.05 * k
+        v = velocity_of(t, rng)
+        pos = pos + 0.05 * v
+        anchors = SQUARE + pos + rng.normal(0, 0.05, SQUARE.shape)
+        ranges = ranges_to(pos, SQUARE + pos) + rng.normal(0, 0.05, 4)
+        est, state = estimate_target(state, anchors, HEIGHTS + rng.normal(0, 0.02, 4), ranges, t, P)
+        assert est is not None and state.manoeuvre.velocity_ne is not None
+        rows.append((*est.ff_vel_ne_m_s, *state.manoeuvre.velocity_ne, *v, est.manoeuvre_prob,
+                     state.velocity.manoeuvre_prob))  # fmt: skip
+    return np.array(rows)[200:]  # after 10 s
+
+
+def test_the_velocity_imm_follows_a_steady_turn_and_the_detector_tells_a_random_walk():
+    """Two IMMs on the same fixes (docs/localization.md): the one tuned for the velocity follows the
+    10 m circle at 1 m/s with about half the detector's velocity error (0.046 against 0.082 m/s),
+    while the detector's manoeuvre weight on a velocity redrawn every tick stays higher (0.79
+    against 0.66 on average): the feed-forward tracker's manoeuvre test reads the detector."""
+    circle = _fly_imms(lambda t, rng: np.array([-np.sin(0.1 * t), np.cos(0.1 * t)]), seed=3)
+    rms = [np.sqrt(np.mean(np.sum((circle[:, i : i + 2] - circle[:, 4:6]) ** 2, axis=1))) for i in (0, 2)]
+    assert rms[0] < 0.06 and rms[0] < 0.7 * rms[1]
+
+    def redrawn(t: float, rng: np.random.Generator) -> NDArray[np.float64]:
+        speed, heading = rng.uniform(0.0, 1.5), rng.uniform(0.0, 2 * np.pi)  # sim/scenarios.py's random
+        return speed * np.array([np.cos(heading), np.sin(heading)])
+
+    walk = _fly_imms(redrawn, seed=3)
+    assert walk[:, 6].mean() > 0.7 and walk[:, 6].mean() > walk[:, 7].mean() + 0.08

@@ -2,8 +2,9 @@
 
 Each tick: a fix by multilateration with outlier gating (thesis eq. 3.1-3.4,
 :mod:`fleetctl.estimation.multilateration`), then a constant-velocity Kalman filter that smooths the
-fixes and estimates the body's velocity; beside it, on the same accepted fixes, the IMM filter
-whose velocity the feed-forward tracker uses (:mod:`fleetctl.estimation.manoeuvre`). Pure: arrays
+fixes and estimates the body's velocity; beside it, on the same accepted fixes, two IMM filters
+(:mod:`fleetctl.estimation.manoeuvre`): one whose weights say whether the body manoeuvres, one whose
+velocity the feed-forward tracker uses. Pure: arrays
 and a frozen state in, an estimate and the new state out; no I/O, no clock (the caller passes the
 time).
 
@@ -26,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fleetctl.estimation.manoeuvre import ManoeuvreParams, ManoeuvreState, imm_step
+from fleetctl.estimation.manoeuvre import FEEDFORWARD_VELOCITY, ManoeuvreParams, ManoeuvreState, imm_step
 from fleetctl.estimation.multilateration import Fix, multilaterate
 from fleetctl.flightlog import rounded
 
@@ -55,7 +56,8 @@ class LocalizerParams:
     max_rejections: int = 10  # filter: this many gated fixes in a row re-seed it from the fix
     max_coast_s: float = 2.0  # no accepted fix for this long: no estimate, the filter restarts
     initial_speed_sigma_m_s: float = 2.0  # filter: the velocity's sigma when it starts
-    manoeuvre: ManoeuvreParams = field(default_factory=ManoeuvreParams)  # the feed-forward's velocity filter
+    manoeuvre: ManoeuvreParams = field(default_factory=ManoeuvreParams)  # the IMM whose weights say "manoeuvring"
+    feedforward: ManoeuvreParams = FEEDFORWARD_VELOCITY  # the IMM whose velocity the feed-forward tracker uses
 
     @classmethod
     def for_fleet(cls, target_altitude_m: float, min_vehicles: int) -> LocalizerParams:
@@ -78,7 +80,8 @@ class LocalizerState:
     cov_m: NDArray[np.float64] | None = None
     last_fix_t_s: float = math.nan  # time of the last fix the filter accepted
     rejections: int = 0  # fixes gated by the filter in a row
-    velocity: ManoeuvreState = field(default_factory=ManoeuvreState)  # the feed-forward's (estimation/manoeuvre.py)
+    manoeuvre: ManoeuvreState = field(default_factory=ManoeuvreState)  # the detector IMM (estimation/manoeuvre.py)
+    velocity: ManoeuvreState = field(default_factory=ManoeuvreState)  # the feed-forward's velocity IMM
 
     @property
     def started(self) -> bool:
@@ -96,9 +99,9 @@ class TargetEstimate:
     ranges_used: int  # ranges in this tick's fix (0: no fix, the filter coasted)
     rejected: tuple[int, ...] = field(default=())  # anchors whose range was gated this tick
     fix_accepted: bool = False  # this tick's fix went into the filter
-    ff_vel_ne_m_s: tuple[float, float] = (math.nan, math.nan)  # the IMM's velocity (estimation/manoeuvre.py)
-    ff_accel_ne_m_s2: tuple[float, float] = (0.0, 0.0)  # the IMM's acceleration
-    manoeuvre_prob: float = math.nan  # the IMM's weight on its manoeuvre model
+    ff_vel_ne_m_s: tuple[float, float] = (math.nan, math.nan)  # the velocity IMM's (estimation/manoeuvre.py)
+    ff_accel_ne_m_s2: tuple[float, float] = (0.0, 0.0)  # the velocity IMM's acceleration
+    manoeuvre_prob: float = math.nan  # the detector IMM's weight on its manoeuvre model
 
 
 def estimate_target(
@@ -144,9 +147,10 @@ def estimate_target(
         return None, LocalizerState()
     # the IMM starts with the filter, and then takes no fix from which a range was dropped
     clean = fix if accepted and fix is not None and (seeded or not fix.rejected) else None
-    velocity = imm_step(ManoeuvreState() if seeded else state.velocity, clean, t_s, params.manoeuvre)
+    manoeuvre = imm_step(ManoeuvreState() if seeded else state.manoeuvre, clean, t_s, params.manoeuvre)
+    velocity = imm_step(ManoeuvreState() if seeded else state.velocity, clean, t_s, params.feedforward)
     ff_vel, ff_acc = velocity.velocity_ne, velocity.accel_ne
-    new_state = LocalizerState(t_s, pos, vel, cov, last_fix, rejections, velocity)
+    new_state = LocalizerState(t_s, pos, vel, cov, last_fix, rejections, manoeuvre, velocity)
     estimate = TargetEstimate(
         t_s=t_s,
         north_m=float(pos[0]),
@@ -159,7 +163,7 @@ def estimate_target(
         fix_accepted=accepted,
         ff_vel_ne_m_s=(math.nan, math.nan) if ff_vel is None else (float(ff_vel[0]), float(ff_vel[1])),
         ff_accel_ne_m_s2=(0.0, 0.0) if ff_acc is None else (float(ff_acc[0]), float(ff_acc[1])),
-        manoeuvre_prob=velocity.manoeuvre_prob,
+        manoeuvre_prob=manoeuvre.manoeuvre_prob,
     )
     return estimate, new_state
 

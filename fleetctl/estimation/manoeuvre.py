@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from fleetctl.estimation.multilateration import Fix
 
-__all__ = ["ManoeuvreParams", "ManoeuvreState", "imm_step"]
+__all__ = ["FEEDFORWARD_VELOCITY", "ManoeuvreParams", "ManoeuvreState", "imm_step"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,6 +33,13 @@ class ManoeuvreParams:
     initial_accel_sigma_m_s2: float = 0.5
     gate: float = 13.82  # a fix that even the manoeuvre model finds this unlikely (chi-square, 2 dof, 1e-3) is
     max_gated: int = 3  # skipped (a long range seen through an obstacle), unless this many in a row were
+
+
+# The same filter tuned for the velocity it feeds forward rather than for telling a manoeuvre: more
+# jerk for the quiet model (the 10 m circle at 1 m/s turns its acceleration at 0.01 m/s^3) and a
+# fix trusted less, so a smoother velocity that follows a steady turn. Its weights tell a break
+# from the random walk less well (docs/localization.md), so the defaults above stay the detector's.
+FEEDFORWARD_VELOCITY = ManoeuvreParams(quiet_jerk_m_s3=0.005, fix_sigma_m=0.075)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
