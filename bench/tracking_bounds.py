@@ -22,7 +22,6 @@ About 3 minutes on 2 cores.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import dataclasses
 import itertools
@@ -35,8 +34,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from bench.results_blocks import write_block
-from bench.tracking_laws import AFTER_S, ROOT, Errors, config_for, fly, fly_fleet
+from bench.tracking_laws import AFTER_S, Errors, config_for, flight_arguments, fly, fly_fleet, publish
 from fleetctl.config import FleetConfig, default_config
 from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.flight.inputs import FleetInputs
@@ -173,12 +171,7 @@ with `uwb_sigma_m` of noise a tick late, the best full-state linear feedback of 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", default="1,2,3")
-    parser.add_argument("--duration", type=float, default=60.0, help="mission seconds per flight")
-    parser.add_argument("--out", type=Path, default=ROOT / "docs", help="updates OUT/results.md")
-    args = parser.parse_args(argv)
-    seeds = [int(s) for s in args.seeds.split(",")]
+    seeds, duration_s, out = flight_arguments(__doc__, argv)
     started = time.perf_counter()
     rows = []
     asks = {"line": "steady mean < 0.02", "circle": "steady mean < 0.03", "broken": "RMS < half the thesis law's",
@@ -186,11 +179,11 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for scenario, seed in itertools.product(SCENARIOS, seeds):
             path = iter(Path(tmp) / f"{scenario}-{seed}-{i}.jsonl" for i in itertools.count())
-            thesis = fly(config_for("thesis", {}), scenario, "square", seed, args.duration, next(path))
-            imm = fly(config_for("feedforward", {}), scenario, "square", seed, args.duration, next(path))
+            thesis = fly(config_for("thesis", {}), scenario, "square", seed, duration_s, next(path))
+            imm = fly(config_for("feedforward", {}), scenario, "square", seed, duration_s, next(path))
             ff = config_for("feedforward", {})
-            truth = fly_with_true_velocity(ff, scenario, seed, args.duration, next(path))
-            trust = fly_with_true_velocity(trusting(ff), scenario, seed, args.duration, next(path))
+            truth = fly_with_true_velocity(ff, scenario, seed, duration_s, next(path))
+            trust = fly_with_true_velocity(trusting(ff), scenario, seed, duration_s, next(path))
             pick = (lambda e: e.steady_mean_m) if scenario in ("line", "circle") else (lambda e: e.rms_after_m)
             what = "steady mean" if scenario in ("line", "circle") else "RMS"
             cells = [f"{what} {pick(e):.3f}" for e in (thesis, imm, truth, trust)]
@@ -208,10 +201,8 @@ def main(argv: list[str] | None = None) -> int:
                  else "no limit on the command's change")  # fmt: skip
         ideal.append(f"- {label}: best RMS {rms:.3f} m (a = {a:g} /s, b = {b:g}, c = {c:g})")
         print(ideal[-1], file=sys.stderr, flush=True)
-    text = section(rows, ideal, seeds, args.duration)
-    print(text)
-    write_block(args.out / "results.md", text)
-    print(f"updated {args.out / 'results.md'} ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
+    text = section(rows, ideal, seeds, duration_s)
+    publish(text, out, started)
     return 0
 
 

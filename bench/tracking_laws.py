@@ -192,13 +192,25 @@ Issue 14's criteria (square start, every seed):
 {END}"""
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def flight_arguments(doc: str, argv: list[str] | None) -> tuple[list[int], float, Path]:
+    """The seeds, mission seconds and output folder of a tracking bench's command line."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("--seeds", default="1,2,3")
     parser.add_argument("--duration", type=float, default=60.0, help="mission seconds per flight")
     parser.add_argument("--out", type=Path, default=ROOT / "docs", help="updates OUT/results.md")
     args = parser.parse_args(argv)
-    seeds = [int(s) for s in args.seeds.split(",")]
+    return [int(s) for s in args.seeds.split(",")], args.duration, args.out
+
+
+def publish(text: str, out: Path, started: float) -> None:
+    """Print a block, write it into OUT/results.md, and say so with the time it took."""
+    print(text)
+    write_block(out / "results.md", text)
+    print(f"updated {out / 'results.md'} ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    seeds, duration_s, out = flight_arguments(__doc__, argv)
     started = time.perf_counter()
     results: dict[tuple[str, str, str, int], dict[str, Errors]] = {}
     rows = []
@@ -206,16 +218,14 @@ def main(argv: list[str] | None = None) -> int:
         for case in cases(seeds):
             sensors, scenario, start, seed = case
             results[case] = {
-                law: fly(config_for(law, SENSORS[sensors]), scenario, start, seed, args.duration, Path(tmp) / name)
+                law: fly(config_for(law, SENSORS[sensors]), scenario, start, seed, duration_s, Path(tmp) / name)
                 for law in LAWS
                 if (name := f"{sensors.replace(' ', '-')}-{scenario}-{start}-{seed}-{law}.jsonl")
             }
             rows.append(row(case, results[case]["thesis"], results[case]["feedforward"]))
             print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
-    text = section(rows, issue_checks(results), seeds, args.duration)
-    print(text)
-    write_block(args.out / "results.md", text)
-    print(f"updated {args.out / 'results.md'} ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
+    text = section(rows, issue_checks(results), seeds, duration_s)
+    publish(text, out, started)
     return 0
 
 
