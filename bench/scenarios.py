@@ -10,8 +10,10 @@ the figures of the ``square`` run of each scenario under ``<out>/figures/``. Abo
 laptop.
 
 The marked blocks other benches own in ``results.md`` (``<!-- NAME: ... -->`` ... ``<!-- /NAME -->``
-or ``<!-- NAME:begin -->`` ... ``<!-- NAME:end -->``: the "any N" block of ``bench.formations``, a
-``tracking-laws`` and ``tracking-bounds`` blocks of ``bench.tracking_laws`` and ``bench.tracking_bounds``) are kept as they are, after the scenarios' part (``bench/results_blocks.py``).
+or ``<!-- NAME:begin -->`` ... ``<!-- NAME:end -->``: the "any N" block of ``bench.formations``,
+the ``tracking-laws`` and ``tracking-bounds`` blocks of ``bench.tracking_laws`` and
+``bench.tracking_bounds``) are kept as they are, after the scenarios' part
+(``bench/results_blocks.py``).
 ``--any-n`` then reruns ``python -m bench.formations`` as well, and ``--tracking-laws``
 ``python -m bench.tracking_laws`` (about 15 and 10 minutes more on 2 cores), so that one command
 regenerates every table and figure of the file.
