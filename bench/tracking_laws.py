@@ -199,6 +199,8 @@ def flight_arguments(doc: str, argv: list[str] | None) -> tuple[list[int], float
     parser.add_argument("--duration", type=float, default=60.0, help="mission seconds per flight")
     parser.add_argument("--out", type=Path, default=ROOT / "docs", help="updates OUT/results.md")
     args = parser.parse_args(argv)
+    if not args.duration > AFTER_S:
+        parser.error(f"--duration {args.duration:g}: the errors are taken after the first {AFTER_S:g} s of the mission")
     return [int(s) for s in args.seeds.split(",")], args.duration, args.out
 
 
