@@ -219,24 +219,38 @@ def test_in_the_simulator_the_estimate_is_within_half_a_metre_95_percent_of_the_
     assert 0.5 < np.sqrt(np.nanmean(z**2)) < 1.5
 
 
+def _follow(velocity_of, seed: int, ticks: int, start=(0.0, 0.0)):  # noqa: ANN001, ANN202
+    """Per tick: (the body's true velocity, the estimate, the localizer's state), for a body that
+    starts at ``start`` and moves at ``velocity_of(t, rng)`` from the second tick; the anchors fly
+    along, GNSS, lasers and ranges noisy."""
+    rng = np.random.default_rng(seed)
+    state, pos, out = LocalizerState(), np.array(start, float), []
+    for k in range(ticks):
+        t = 0.05 * k
+        v = velocity_of(t, rng)
+        pos = pos + (0.05 * v if k else 0.0)
+        anchors = SQUARE + pos + rng.normal(0, 0.05, SQUARE.shape)
+        ranges = ranges_to(pos, SQUARE + pos) + rng.normal(0, 0.05, 4)
+        est, state = estimate_target(state, anchors, HEIGHTS + rng.normal(0, 0.02, 4), ranges, t, P)
+        assert est is not None
+        out.append((v, est, state))
+    return out
+
+
 def test_the_imm_velocity_is_smooth_on_a_line_and_turns_with_the_body():
     """The feed-forward tracker's velocity (estimation/manoeuvre.py): on a straight line its error
     is a tenth of the constant-velocity filter's; at a 90 deg turn its manoeuvre model takes over
     within a quarter of a second and hands back within two seconds."""
-    rng = np.random.default_rng(3)
-    state, pos, rows = LocalizerState(), np.array([-1.0, 2.0]), []
-    for k in range(500):  # 20 s north at 1 m/s, then 5 s east; the anchors fly along
-        t = 0.05 * k
-        pos = pos + (0.05 * np.array([1.0, 0.0] if t < 20 else [0.0, 1.0]) if k else 0.0)
-        anchors = SQUARE + pos + rng.normal(0, 0.05, SQUARE.shape)
-        ranges = ranges_to(pos, SQUARE + pos) + rng.normal(0, 0.05, 4)
-        est, state = estimate_target(state, anchors, HEIGHTS + rng.normal(0, 0.02, 4), ranges, t, P)
-        rows.append((*est.ff_vel_ne_m_s, est.vn_m_s, est.ve_m_s, est.manoeuvre_prob))
-    r = np.array(rows)
+
+    def north_then_east(t: float, rng: np.random.Generator) -> NDArray[np.float64]:  # 20 s north at 1 m/s, then east
+        return np.array([1.0, 0.0] if t < 20 else [0.0, 1.0])
+
+    ticks = _follow(north_then_east, seed=3, ticks=500, start=(-1.0, 2.0))
+    r = np.array([(*est.ff_vel_ne_m_s, est.vn_m_s, est.ve_m_s, est.manoeuvre_prob) for _, est, _ in ticks])
     line = r[200:400]  # 10-20 s
     imm_rms = np.sqrt(np.mean(np.sum((line[:, :2] - [1.0, 0.0]) ** 2, axis=1)))
     kf_rms = np.sqrt(np.mean(np.sum((line[:, 2:4] - [1.0, 0.0]) ** 2, axis=1)))
-    assert imm_rms < 0.02 and imm_rms < kf_rms / 5  # 0.009 against 0.127 m/s
+    assert imm_rms < 0.02 and imm_rms < kf_rms / 5  # 0.011 against 0.136 m/s (the velocity IMM)
     assert line[:, 4].max() < 0.1  # the quiet model holds
     assert r[405, 4] > 0.9  # 0.25 s after the turn: manoeuvring
     assert r[440, 4] < 0.5  # 2 s after: quiet again,
@@ -261,22 +275,14 @@ def test_a_fix_with_a_rejected_range_does_not_enter_the_imm():
     assert est.manoeuvre_prob == pytest.approx(detector.manoeuvre_prob)
 
 
-def _fly_imms(velocity_of, seed: int, ticks: int = 800) -> NDArray[np.float64]:
-    """Per tick: the velocity IMM's velocity, the detector IMM's velocity, the true velocity, and
-    the detector's and the velocity IMM's manoeuvre weights, for a body moving at ``velocity_of(t, rng)``."""
-    rng = np.random.default_rng(seed)
-    state, pos, rows = LocalizerState(), np.array([0.0, 0.0]), []
-    for k in range(ticks):
-        t = 0.05 * k
-        v = velocity_of(t, rng)
-        pos = pos + 0.05 * v
-        anchors = SQUARE + pos + rng.normal(0, 0.05, SQUARE.shape)
-        ranges = ranges_to(pos, SQUARE + pos) + rng.normal(0, 0.05, 4)
-        est, state = estimate_target(state, anchors, HEIGHTS + rng.normal(0, 0.02, 4), ranges, t, P)
-        assert est is not None and state.manoeuvre.velocity_ne is not None
-        rows.append((*est.ff_vel_ne_m_s, *state.manoeuvre.velocity_ne, *v, est.manoeuvre_prob,
-                     state.velocity.manoeuvre_prob))  # fmt: skip
-    return np.array(rows)[200:]  # after 10 s
+def _imm_rows(velocity_of, seed: int):  # noqa: ANN001, ANN202
+    """After 10 s of 40: the velocity IMM's velocity, the detector IMM's velocity, the true velocity,
+    and the detector's and the velocity IMM's manoeuvre weights."""
+    rows = [
+        (*est.ff_vel_ne_m_s, *state.manoeuvre.velocity_ne, *v, est.manoeuvre_prob, state.velocity.manoeuvre_prob)
+        for v, est, state in _follow(velocity_of, seed, ticks=800)
+    ]
+    return np.array(rows)[200:]
 
 
 def test_the_velocity_imm_follows_a_steady_turn_and_the_detector_tells_a_random_walk():
@@ -284,7 +290,7 @@ def test_the_velocity_imm_follows_a_steady_turn_and_the_detector_tells_a_random_
     10 m circle at 1 m/s with about half the detector's velocity error (0.046 against 0.082 m/s),
     while the detector's manoeuvre weight on a velocity redrawn every tick stays higher (0.79
     against 0.66 on average): the feed-forward tracker's manoeuvre test reads the detector."""
-    circle = _fly_imms(lambda t, rng: np.array([-np.sin(0.1 * t), np.cos(0.1 * t)]), seed=3)
+    circle = _imm_rows(lambda t, rng: np.array([-np.sin(0.1 * t), np.cos(0.1 * t)]), seed=3)
     rms = [np.sqrt(np.mean(np.sum((circle[:, i : i + 2] - circle[:, 4:6]) ** 2, axis=1))) for i in (0, 2)]
     assert rms[0] < 0.06 and rms[0] < 0.7 * rms[1]
 
@@ -292,5 +298,5 @@ def test_the_velocity_imm_follows_a_steady_turn_and_the_detector_tells_a_random_
         speed, heading = rng.uniform(0.0, 1.5), rng.uniform(0.0, 2 * np.pi)  # sim/scenarios.py's random
         return speed * np.array([np.cos(heading), np.sin(heading)])
 
-    walk = _fly_imms(redrawn, seed=3)
+    walk = _imm_rows(redrawn, seed=3)
     assert walk[:, 6].mean() > 0.7 and walk[:, 6].mean() > walk[:, 7].mean() + 0.08

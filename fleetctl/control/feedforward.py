@@ -7,14 +7,15 @@ tracker").
 P is eq. 4.14, I the integral of P with the thesis law's anti-windup (control/tracking.py): the
 loop is the thesis's, and the feed-forward only removes what the PI must otherwise build up, so
 the integral settles near zero instead of at the body's velocity and a turn no longer waits for it.
-v_imm and a_imm are the body's velocity and acceleration from the two-model IMM filter of
-``estimation/manoeuvre.py``.
+v_imm and a_imm are the body's velocity and acceleration from the velocity IMM of
+``estimation/manoeuvre.py``; the manoeuvre probability below is the detector IMM's (the localizer
+runs both on the same fixes, docs/localization.md).
 
 The estimate is trusted only when it is good: a fix with at least 3 ranges accepted by the filter
 this tick, sigma at most ``max_sigma_m``, enough fresh ranges for tracking, no sign of
 non-line-of-sight readings (a range dropped from the fix, a fix gated by the filter, a range
 stream rejected twice in a row) for ``nlos_holdoff_s``, and a body that moves predictably (the
-IMM's manoeuvre probability, low-passed over ``manoeuvre_s``, at most ``max_manoeuvre``: a body
+detector's manoeuvre probability, low-passed over ``manoeuvre_s``, at most ``max_manoeuvre``: a body
 whose velocity is redrawn at random has no velocity worth feeding forward). Otherwise the thesis
 law acts that tick. The switch is bumpless: going to the thesis law, the feed-forward moves into
 the integral, which then holds the body's velocity as the thesis law's own integral would; the
@@ -49,7 +50,8 @@ THESIS, FEEDFORWARD = "thesis", "feedforward"
 @dataclass(frozen=True, slots=True)
 class BodyEstimate:
     """What the laws see of this tick's body estimate (``estimation/localization.py``); the velocity,
-    acceleration and manoeuvre probability are the IMM's (``estimation/manoeuvre.py``)."""
+    acceleration are the velocity IMM's, the manoeuvre probability the detector IMM's
+    (``estimation/manoeuvre.py``)."""
 
     vn_m_s: float
     ve_m_s: float
@@ -59,7 +61,7 @@ class BodyEstimate:
     nlos_suspect: bool  # a range dropped from the fix, the fix gated, or a range stream rejected twice in a row
     an_m_s2: float = 0.0
     ae_m_s2: float = 0.0
-    manoeuvre_prob: float = 0.0  # the IMM's weight on its manoeuvre model
+    manoeuvre_prob: float = 0.0  # the detector IMM's weight on its manoeuvre model
 
     @property
     def velocity_ne(self) -> NDArray[np.float64]:
@@ -79,7 +81,7 @@ class FeedforwardGains:
     smoothing_s: float = 0.0  # first-order low-pass on the estimated velocity and acceleration (0: none)
     lead_s: float = 0.0  # times the estimated acceleration, added to the feed-forward
     min_ranges: int = 3
-    manoeuvre_s: float = 5.0  # time constant of the low-pass on the IMM's manoeuvre probability
+    manoeuvre_s: float = 5.0  # time constant of the low-pass on the detector's manoeuvre probability
     handover_ticks: int = 5  # the thesis law takes over with the feed-forward of this many ticks before
     max_manoeuvre: float = 0.3  # above it (low-passed) the body moves unpredictably: the thesis law acts
     hold_integral_above: float = 0.5  # the integral holds while the (raw) manoeuvre probability is above it

@@ -145,7 +145,7 @@ def estimate_target(
 
     if pos is None or vel is None or cov is None or not t_s - last_fix <= params.max_coast_s:
         return None, LocalizerState()
-    # the IMM starts with the filter, and then takes no fix from which a range was dropped
+    # the IMMs start with the filter, and then take no fix from which a range was dropped
     clean = fix if accepted and fix is not None and (seeded or not fix.rejected) else None
     manoeuvre = imm_step(ManoeuvreState() if seeded else state.manoeuvre, clean, t_s, params.manoeuvre)
     velocity = imm_step(ManoeuvreState() if seeded else state.velocity, clean, t_s, params.feedforward)
@@ -194,8 +194,8 @@ def _seed(
 
 def estimate_record(estimate: TargetEstimate | None, frame: LocalFrame) -> dict[str, float | None] | None:
     """The flight log's ``target_estimate``: ``{"lat", "lon", "sigma_m", "vn", "ve", "imm_vn", "imm_ve",
-    "manoeuvre"}`` (deg, m, m/s; ``vn``/``ve`` the Kalman filter's, ``imm_*`` the manoeuvre filter's
-    velocity that the feed-forward tracker uses, ``manoeuvre`` its manoeuvre probability; null when not run)."""
+    "manoeuvre"}`` (deg, m, m/s; ``vn``/``ve`` the Kalman filter's, ``imm_*`` the velocity IMM's, which
+    the feed-forward tracker uses, ``manoeuvre`` the detector IMM's manoeuvre probability; null when not run)."""
     if estimate is None:
         return None
     lat, lon, _ = frame.to_geodetic(estimate.north_m, estimate.east_m, 0.0)

@@ -7,7 +7,9 @@ The IMM (Mazor, Averbuch, Bar-Shalom and Dayan, IEEE Trans. AES 34(1), 1998) mix
 step through a Markov chain, runs each model's Kalman filter, and weighs the models by the fix's
 likelihood under each, so the velocity is smooth while the body holds its course and follows a
 break within a few tenths of a second. ``manoeuvre_prob`` (the manoeuvre model's weight) says which
-one the fixes believe. Pure: a frozen state in, the new state out; no I/O, no clock.
+one the fixes believe. The localizer runs two: ``ManoeuvreParams()`` as the detector whose weight
+the tracker reads, ``FEEDFORWARD_VELOCITY`` for the velocity it feeds forward. Pure: a frozen state
+in, the new state out; no I/O, no clock.
 """
 
 from __future__ import annotations

@@ -107,7 +107,7 @@ class FleetInputs:
         return estimate
 
     def _body_estimate(self, e: TargetEstimate, active: NDArray[np.bool_]) -> BodyEstimate:
-        """The estimate as the laws see it (the velocity: the IMM's, for the feed-forward), with the
+        """The estimate as the laws see it (the velocity: the velocity IMM's, for the feed-forward), with the
         signs of non-line-of-sight ranges: a range the fix dropped, a fix the filter gated, a target
         stream the range gate rejected twice in a row."""
         n = len(active)
