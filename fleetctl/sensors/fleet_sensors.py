@@ -13,8 +13,8 @@ frame whose local node id differs from the vehicle's configured ``uwb_node`` is 
 port says which vehicle the module sits on) and counted as ``local_node_mismatches``.
 
 Stamps are arrival times on the injected ``now`` clock (monotonic by default, the mission's
-``WallClock``); :meth:`SerialSensors.frame` must be called on the event loop the readers were
-started on, since that is where the readers deliver their readings. Rates are measured over the
+``WallClock``); the readers decode on their own threads, and :meth:`SerialSensors.frame` takes
+what they decoded since the previous call (call it from one thread: the loop). Rates are measured over the
 readings of the last :data:`RATE_WINDOW_S` seconds from their arrival stamps, so they do not count
 time spent connecting.
 """

@@ -1,17 +1,17 @@
-"""A thin async reader: a pyserial URL in, a sans-I/O decoder's readings out.
+"""A thin threaded reader: a pyserial URL in, a sans-I/O decoder's readings out.
 
 Any ``serial.serial_for_url`` URL works: ``/dev/ttyUSB0``, ``socket://host:port`` (ser2net, the
 emulators), ``rfc2217://host:port``, ``loop://``.
 
-pyserial is blocking, so each port gets one dedicated reader thread rather than
-``run_in_executor`` calls. A read parked in an executor holds a shared pool worker for as long as
-it blocks (eight sensors would hold eight workers of the default pool all the time), and a
-running executor call cannot be cancelled, so shutdown would wait for it anyway. The thread owns
-the pyserial object for its whole life (open, init write, reads, close; pyserial objects are not
-thread-safe) and hands each chunk to the event loop with ``call_soon_threadsafe``; decoding,
-counters and the latest readings live on the loop. ``close()`` sets a stop event, and the thread
-notices it within one read timeout (or one connect attempt: pyserial's ``socket://`` connect
-times out after 5 s) and is joined.
+pyserial is blocking, so each port gets a dedicated reader thread, not ``run_in_executor`` calls
+(a parked read would hold a pool worker, and cannot be cancelled). The thread owns the pyserial
+object and the decoder (neither is thread-safe) and appends each reading to a bounded deque that
+the loop empties once a tick with :meth:`SerialReader.drain`; the loop is not woken per chunk.
+A read waits up to ``read_timeout_s`` for the first byte of a burst, then takes what else has
+arrived without waiting: the thread wakes about once a frame, not on a polling period, and a
+chunk is stamped when its first byte came. ``close()`` sets a stop event, which the thread sees
+within one read timeout (or one connect attempt: pyserial's ``socket://`` connect times out
+after 5 s).
 
 When the port goes away (USB unplug, ser2net restart, the server closing the socket) the thread
 closes it and reopens with exponential backoff; ``init_bytes`` are sent again after every open,
@@ -38,14 +38,7 @@ from fleetctl.sensors.base import LaserReading
 from fleetctl.sensors.linktrack import LINKTRACK_BAUDRATE, LinkTrackDecoder, NodeFrame
 from fleetctl.sensors.teraranger import EVO_BAUDRATE, EVO_INIT_SEQUENCE, EvoDecoder, EvoMode
 
-__all__ = [
-    "Decoder",
-    "PortCounters",
-    "ReaderOptions",
-    "SerialReader",
-    "evo_reader",
-    "linktrack_reader",
-]
+__all__ = ["Decoder", "PortCounters", "ReaderOptions", "SerialReader", "evo_reader", "linktrack_reader"]
 
 R = TypeVar("R")
 R_co = TypeVar("R_co", covariant=True)
@@ -80,13 +73,13 @@ class PortCounters:
 class ReaderOptions:
     """Timing of a :class:`SerialReader`, in seconds.
 
-    ``read_timeout_s`` bounds one blocking read: a chunk is handed over (and stamped) at most
-    this long after its first byte arrived, and ``close()`` waits about this long.
+    ``read_timeout_s``: how long one read waits for the first byte of a burst; ``close()`` waits
+    about this long for the thread to notice.
     ``idle_reconnect_s``: reopen a port that delivered nothing for this long (``None``: never;
     useful for ``socket://`` links whose far end can vanish without closing).
     """
 
-    read_timeout_s: float = 0.01
+    read_timeout_s: float = 0.1
     backoff_initial_s: float = 0.1
     backoff_max_s: float = 5.0
     idle_reconnect_s: float | None = None
@@ -94,12 +87,12 @@ class ReaderOptions:
 
 
 class SerialReader(Generic[R]):
-    """Reads one port in a background thread and feeds ``decoder``; use ``async with``.
+    """Reads one port in a background thread and feeds ``decoder``; use ``async with``. One-shot.
 
-    One-shot: after :meth:`close` it cannot be started again.
-
-    ``now() -> float`` stamps every chunk when its read returns; it is called from the reader
-    thread, so it must be safe to call there (a monotonic clock is).
+    ``now() -> float`` stamps every chunk when its first byte arrived; it is called from the
+    reader thread, so it must be safe to call there (a monotonic clock is). The thread writes
+    ``latest`` and the readings :meth:`drain` returns; the loop only reads them (a deque's append
+    and popleft are atomic, and the newest reading and its stamp are replaced as one tuple).
     """
 
     def __init__(
@@ -118,8 +111,7 @@ class SerialReader(Generic[R]):
         self.init_bytes = init_bytes
         self.options = options or ReaderOptions()
         self._now = now
-        self.latest: R | None = None
-        self.latest_stamp_s = -float("inf")
+        self._latest: tuple[R, float] | None = None
         self._history: deque[R] = deque(maxlen=self.options.history)
         self._bytes = 0
         self._reconnects = 0
@@ -128,7 +120,18 @@ class SerialReader(Generic[R]):
         self._last_error: str | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._loop: asyncio.AbstractEventLoop | None = None
+
+    @property
+    def latest(self) -> R | None:
+        """The newest reading decoded, ``None`` before the first."""
+        latest = self._latest
+        return None if latest is None else latest[0]
+
+    @property
+    def latest_stamp_s(self) -> float:
+        """When the chunk of the newest reading arrived; ``-inf`` before the first."""
+        latest = self._latest
+        return -float("inf") if latest is None else latest[1]
 
     @property
     def connected(self) -> bool:
@@ -153,15 +156,16 @@ class SerialReader(Generic[R]):
 
     def drain(self) -> list[R]:
         """Readings decoded since the last call, oldest first (at most ``options.history``)."""
-        out = list(self._history)
-        self._history.clear()
+        history = self._history
+        out: list[R] = []
+        while history:  # popleft, not list() then clear(): the thread may append in between
+            out.append(history.popleft())
         return out
 
     async def start(self) -> None:
         """Start the reader thread; it keeps (re)opening the port until :meth:`close`."""
         if self._thread is not None:
             raise RuntimeError(f"reader for {self.url} already started")
-        self._loop = asyncio.get_running_loop()
         self._thread = threading.Thread(target=self._run, name=f"serial-reader {self.url}", daemon=True)
         self._thread.start()
 
@@ -183,26 +187,14 @@ class SerialReader(Generic[R]):
     ) -> None:
         await self.close()
 
-    # --- event loop side -------------------------------------------------------------------
-
-    def _on_open(self) -> None:
-        self.decoder.reset()  # a partial frame from the previous connection is not continued
+    # --- reader thread -----------------------------------------------------------------------
 
     def _ingest(self, data: bytes, stamp_s: float) -> None:
         self._bytes += len(data)
-        for reading in self.decoder.feed(data, stamp_s):
-            self._history.append(reading)
-            self.latest = reading
-            self.latest_stamp_s = stamp_s
-
-    # --- reader thread -----------------------------------------------------------------------
-
-    def _post(self, callback: Callable[..., None], *args: object) -> None:
-        assert self._loop is not None
-        try:
-            self._loop.call_soon_threadsafe(callback, *args)
-        except RuntimeError:  # the loop is closed: nobody is listening any more
-            self._stop.set()
+        readings = self.decoder.feed(data, stamp_s)
+        if readings:
+            self._history.extend(readings)
+            self._latest = (readings[-1], stamp_s)
 
     def _run(self) -> None:
         delay_s = self.options.backoff_initial_s
@@ -232,7 +224,7 @@ class SerialReader(Generic[R]):
         """Read ``port`` until it fails, goes idle or we are stopped; True if bytes came."""
         got_bytes = False
         try:
-            self._post(self._on_open)
+            self.decoder.reset()  # a partial frame from the previous connection is not continued
             self._connected = True
             if self.init_bytes:
                 port.write(self.init_bytes)
@@ -240,9 +232,9 @@ class SerialReader(Generic[R]):
             last_rx_s = time.monotonic()
             idle_s = self.options.idle_reconnect_s
             while not self._stop.is_set():
-                data = port.read(_READ_CHUNK_BYTES)
+                data = _read_burst(port, self.options.read_timeout_s)
                 if data:
-                    self._post(self._ingest, data, self._now())
+                    self._ingest(data, self._now())
                     got_bytes = True
                     last_rx_s = time.monotonic()
                 elif idle_s is not None and time.monotonic() - last_rx_s > idle_s:
@@ -257,6 +249,24 @@ class SerialReader(Generic[R]):
             with contextlib.suppress(serial.SerialException, OSError):
                 port.close()
         return got_bytes
+
+
+def _read_burst(port: serial.SerialBase, wait_s: float) -> bytes:
+    """Wait up to ``wait_s`` for a first byte, then take what else has arrived without waiting.
+
+    Timeout 0 is pyserial's non-blocking read (one ``select``, one ``read``/``recv``). Setting it
+    on an open POSIX port writes no termios: reads are timed with ``select``, not VMIN/VTIME, so
+    ``Serial._reconfigure_port`` (serial/serialposix.py) finds nothing changed. ``in_waiting`` is
+    no help: for ``socket://`` it is 0 or 1, which would read a burst a byte at a time.
+    """
+    first = port.read(1)
+    if not first:
+        return first
+    port.timeout = 0
+    try:
+        return first + port.read(_READ_CHUNK_BYTES)
+    finally:
+        port.timeout = wait_s
 
 
 def evo_reader(

@@ -144,6 +144,31 @@ async def test_blocking_reads_do_not_block_the_event_loop() -> None:
     assert reader_threads() == []
 
 
+async def test_readings_are_decoded_on_the_reader_thread_while_the_loop_is_busy() -> None:
+    # 150 frames in bursts of 30, drained as they come (a drain racing the thread's appends must
+    # lose none), then 150 more while the event loop computes (blocks): the reader decodes those
+    # on its own thread, so they are there before the loop runs again.
+    frames = [encode_binary(1.0 + 0.01 * k) for k in range(300)]
+    server = await Server(b"", trigger=EVO_INIT_SEQUENCE).start()
+    async with evo_reader(server.url, now=time.monotonic, options=FAST) as reader:
+        await wait_until(lambda: server.received == [EVO_INIT_SEQUENCE])
+        client = server.clients[0]
+        drained = []
+        for k in range(0, 150, 30):
+            client.write(b"".join(frames[k : k + 30]))
+            for _ in range(20):
+                drained += reader.drain()
+                await asyncio.sleep(0.001)
+        await wait_until(lambda: reader.counters.frames == 150)
+        client.write(b"".join(frames[150:]))  # an idle transport sends at once, not on the loop
+        time.sleep(0.5)  # the loop is blocked from here to the next await
+        assert reader.counters.frames == 300
+        drained += reader.drain()
+        assert [round(r.distance_m, 3) for r in drained] == [round(1.0 + 0.01 * k, 3) for k in range(300)]
+    await server.stop()
+    assert reader_threads() == []
+
+
 async def test_idle_port_is_reopened() -> None:
     server = await Server(b"").start()
     options = ReaderOptions(read_timeout_s=0.01, backoff_initial_s=0.02, idle_reconnect_s=0.15)
