@@ -5,7 +5,8 @@ one every test here is skipped, saying so. One fleet of four is booted per test 
 and shared: before each test it must be alive, landed, disarmed and armable by PX4's own account. A
 vehicle left on the ground in a mode other than Hold, or still flying, is tidied as a pilot would
 (px4-commander: land, then Hold); a fleet that is still not ready, or has lost a PX4, is replaced by
-a new one. Either is reported as a warning at the end of the session. A test that fails because PX4
+a new one. Either is reported as a warning at the end of the session, except a vehicle that only
+came back to Offboard when Land disarmed it, as PX4 does (``SitlFleet.untidy``). A test that fails because PX4
 itself lost its simulated sensors ("No valid data from Baro 0": SIH stalled on a busy machine, seen
 once in CI, the instance broken until restarted) runs once more on a fleet booted anew (pytest-rerunfailures);
 every failure report carries the last warnings and errors of each PX4's own console.
@@ -34,8 +35,8 @@ class FleetKeeper:
     def get(self) -> SitlFleet:
         fleet = self.fleet
         if fleet is not None:
-            untidy = fleet.untidy() if fleet.process.poll() is None else "fleetctl sitl is gone"
-            if untidy and fleet.tidy():
+            untidy, worth_a_note = fleet.untidy() if fleet.process.poll() is None else ("fleetctl sitl is gone", True)
+            if untidy and fleet.tidy() and worth_a_note:
                 self.notes.append(f"the fleet needed tidying before the next test: {untidy}")
             if why := fleet.not_ready():
                 self.notes.append(f"a PX4 fleet was booted again: {why} (before tidying: {untidy or 'tidy'})")

@@ -304,10 +304,17 @@ class SitlFleet:
 
         return "" if wait_for(check, timeout_s + stable_s, 0.5) else why[0]
 
-    def untidy(self) -> str:
-        """'' when every PX4 is on the ground, disarmed, in Hold; else what is not (a snapshot)."""
+    def untidy(self) -> tuple[str, bool]:
+        """('', False) when every PX4 is on the ground, disarmed, in Hold; else what is not (a
+        snapshot), and whether that is more than a mode: a vehicle flying or armed, or no answer.
+
+        A vehicle that Land disarmed is back in Offboard: on disarm PX4 returns to the last mode
+        the user chose that does not prevent arming (``UserModeIntention::onDisarm``,
+        src/modules/commander/UserModeIntention.cpp), and Land prevents arming. That is how a
+        flight ends, not a test leaving the fleet untidy."""
         try:
             states = self.states()
         except RuntimeError as exc:
-            return str(exc)
-        return ", ".join(f"px4-{k}: {s}" for k, s in states.items() if not s.down or s.nav_state != NAV_LOITER)
+            return str(exc), True
+        off = {k: s for k, s in states.items() if not s.down or s.nav_state != NAV_LOITER}
+        return ", ".join(f"px4-{k}: {s}" for k, s in off.items()), any(not s.down for s in off.values())
