@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fleetctl.config import config_from_mapping
 from fleetctl.sim.autopilot import AutopilotParams
+from fleetctl.sim.emulate import ports
 from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
 from fleetctl.vehicle import FlightMode
 
@@ -178,3 +179,16 @@ def test_fleet_file_of_the_emulator(emulated):
     assert shipped.read_text(encoding="utf-8") == text
     with pytest.raises(ValueError, match="base_port"):
         Emulator(4, 80)
+
+
+def test_free_port_ranges_are_chosen_below_the_ephemeral_ports(tmp_path, monkeypatch) -> None:
+    # A socket that sends without binding gets an ephemeral port; a range chosen among them was
+    # once taken between the choice and the bind (bench repeat: "Address already in use").
+    range_file = tmp_path / "ip_local_port_range"
+    range_file.write_text("30000\t60999\n")
+    monkeypatch.setattr(ports, "EPHEMERAL_PORT_RANGE", range_file)
+    bases = [ports.free_base_port(64, also_at=(100,)) for _ in range(100)]
+    assert min(bases) >= ports.LOWEST_PORT and max(bases) + 100 + 64 <= 30000
+    range_file.write_text("20050 60999\n")  # no room below: anywhere from 20000, as before
+    assert all(ports.LOWEST_PORT <= ports.free_base_port(4) <= 60000 - 4 for _ in range(20))
+
