@@ -191,4 +191,3 @@ def test_free_port_ranges_are_chosen_below_the_ephemeral_ports(tmp_path, monkeyp
     assert min(bases) >= ports.LOWEST_PORT and max(bases) + 100 + 64 <= 30000
     range_file.write_text("20050 60999\n")  # no room below: anywhere from 20000, as before
     assert all(ports.LOWEST_PORT <= ports.free_base_port(4) <= 60000 - 4 for _ in range(20))
-
