@@ -40,7 +40,8 @@ class TickInputs:
     telemetry: list[Telemetry]
     linked: NDArray[np.bool_]  # telemetry valid and fresher than link_timeout_s
     laser_fallback: NDArray[np.bool_]  # height from the autopilot's altitude this tick
-    target_estimate: TargetEstimate | None = None  # track: the body's estimate, in the origin's frame
+    target_estimate: TargetEstimate | None = None  # track: the body's estimate, in origin_frame
+    origin_frame: LocalFrame | None = None  # the log's origin, once known
 
 
 BURST_REJECTIONS = 2  # a target range stream gated this many times in a row: NLOS, not one stray reading
@@ -93,7 +94,7 @@ class FleetInputs:
         estimate = self._estimate_target(now, state)
         if estimate is not None:
             state = replace(state, target_estimate=self._body_estimate(estimate, state.active))
-        return TickInputs(state, tel, linked, fallback, estimate)
+        return TickInputs(state, tel, linked, fallback, estimate, self.origin_frame)
 
     def _estimate_target(self, now: float, state: FleetState) -> TargetEstimate | None:
         """The body's position and velocity from the UWB ranges of the vehicles taking part."""

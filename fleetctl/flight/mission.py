@@ -95,7 +95,7 @@ class Mission:
         watchdog = self.fleet.watchdog
         launch = Launch(self.fleet, self.config, self.plan, self.log, self._narrator, self._orders)
         try:
-            self._inputs.origin_frame = self._recorder.origin_frame = await launch.connect()
+            self._inputs.origin_frame = await launch.connect()
             self.phase = Phase.ARM
             self._laws, self._start_frame = await launch.arm()
             await launch.start_offboard()

@@ -11,7 +11,6 @@ from fleetctl.estimation.localization import estimate_record
 from fleetctl.flight.inputs import TickInputs
 from fleetctl.flight.tick_record import tick_record
 from fleetctl.flightlog import FlightLogWriter, rounded
-from fleetctl.geo import LocalFrame
 
 __all__ = ["TickRecorder"]
 
@@ -30,7 +29,6 @@ class TickRecorder:
         self.goal = goal
         self.truth = truth
         self.on_tick = on_tick
-        self.origin_frame: LocalFrame | None = None  # set once the origin is known
 
     def record(
         self,
@@ -68,6 +66,6 @@ class TickRecorder:
 
     def _estimate(self, inputs: TickInputs) -> dict[str, float | None] | None:
         """The body's estimate the laws saw this tick, as the log's ``target_estimate``."""
-        if self.origin_frame is None or self.goal.mode != "track":
+        if inputs.origin_frame is None or self.goal.mode != "track":
             return None
-        return estimate_record(inputs.target_estimate, self.origin_frame)
+        return estimate_record(inputs.target_estimate, inputs.origin_frame)
