@@ -29,10 +29,10 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from types import TracebackType
 from typing import Generic, Protocol, TypeVar
 
 import serial
+from serial.urlhandler import protocol_socket
 
 from fleetctl.sensors.base import LaserReading
 from fleetctl.sensors.linktrack import LINKTRACK_BAUDRATE, LinkTrackDecoder, NodeFrame
@@ -43,6 +43,7 @@ __all__ = ["Decoder", "PortCounters", "ReaderOptions", "SerialReader", "evo_read
 R = TypeVar("R")
 R_co = TypeVar("R_co", covariant=True)
 _READ_CHUNK_BYTES = 4096
+_WRITE_TIMEOUT_S = 1.0  # the init bytes; pyserial's rfc2217:// refuses any (NotImplementedError at open)
 
 
 class Decoder(Protocol[R_co]):
@@ -179,12 +180,7 @@ class SerialReader(Generic[R]):
         await self.start()
         return self
 
-    async def __aexit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    async def __aexit__(self, *exc_info: object) -> None:
         await self.close()
 
     # --- reader thread -----------------------------------------------------------------------
@@ -205,7 +201,7 @@ class SerialReader(Generic[R]):
                     self.url,
                     baudrate=self.baudrate,
                     timeout=self.options.read_timeout_s,
-                    write_timeout=1.0,
+                    write_timeout=None if self.url.startswith("rfc2217://") else _WRITE_TIMEOUT_S,
                 )
             except Exception as exc:  # a vanished device, a refused socket, a malformed URL
                 self._open_failures += 1
@@ -254,19 +250,23 @@ class SerialReader(Generic[R]):
 def _read_burst(port: serial.SerialBase, wait_s: float) -> bytes:
     """Wait up to ``wait_s`` for a first byte, then take what else has arrived without waiting.
 
-    Timeout 0 is pyserial's non-blocking read (one ``select``, one ``read``/``recv``). Setting it
-    on an open POSIX port writes no termios: reads are timed with ``select``, not VMIN/VTIME, so
-    ``Serial._reconfigure_port`` (serial/serialposix.py) finds nothing changed. ``in_waiting`` is
-    no help: for ``socket://`` it is 0 or 1, which would read a burst a byte at a time.
+    ``in_waiting`` is exact on a POSIX port (TIOCINQ), ``rfc2217://`` and ``loop://`` (their
+    buffers). On ``socket://`` it is a ``select``, 0 or 1, which would read a burst a byte at a
+    time; there a non-blocking read (timeout 0) takes what the socket holds, and the timeout
+    setter is free. Elsewhere it is not: ``rfc2217://`` renegotiates the port with the server
+    (0.2 s measured) on every change (``Serial._reconfigure_port``, serial/rfc2217.py).
     """
     first = port.read(1)
     if not first:
         return first
-    port.timeout = 0
-    try:
-        return first + port.read(_READ_CHUNK_BYTES)
-    finally:
-        port.timeout = wait_s
+    if isinstance(port, protocol_socket.Serial):
+        port.timeout = 0
+        try:
+            return first + port.read(_READ_CHUNK_BYTES)
+        finally:
+            port.timeout = wait_s
+    waiting = port.in_waiting
+    return first + port.read(waiting) if waiting else first
 
 
 def evo_reader(

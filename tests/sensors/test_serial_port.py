@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -12,6 +13,7 @@ from fleetctl.sensors.base import LaserStatus
 from fleetctl.sensors.linktrack import NodeRange, encode_nodeframe
 from fleetctl.sensors.serial_port import ReaderOptions, evo_reader, linktrack_reader
 from fleetctl.sensors.teraranger import EVO_INIT_SEQUENCE, encode_binary
+from tests.sensors.rfc2217_server import Rfc2217Server
 
 FAST = ReaderOptions(read_timeout_s=0.01, backoff_initial_s=0.02, backoff_max_s=0.1)
 
@@ -166,6 +168,44 @@ async def test_readings_are_decoded_on_the_reader_thread_while_the_loop_is_busy(
         drained += reader.drain()
         assert [round(r.distance_m, 3) for r in drained] == [round(1.0 + 0.01 * k, 3) for k in range(300)]
     await server.stop()
+    assert reader_threads() == []
+
+
+async def test_an_rfc2217_port_opens_and_reads_bursts() -> None:
+    # pyserial's rfc2217:// refuses a write timeout at open and renegotiates the port with the
+    # server on every timeout change (0.2 s): the reader must do neither there.
+    with Rfc2217Server() as server:
+        async with evo_reader(server.url, now=time.monotonic, options=FAST) as reader:
+            await wait_until(lambda: reader.counters.bytes == len(EVO_INIT_SEQUENCE))  # the loop's echo
+            assert reader.connected and reader.last_error is None
+            server.send(b"".join(encode_binary(2.0 + 0.5 * k) for k in range(40)))
+            await wait_until(lambda: reader.counters.frames == 40)
+            assert [r.distance_m for r in reader.drain()] == [2.0 + 0.5 * k for k in range(40)]
+    assert reader_threads() == []
+
+
+async def test_a_pty_is_read_as_a_serial_port_would_be() -> None:
+    # A pseudo-terminal is a POSIX serial port to pyserial (termios, TIOCINQ): the path a USB
+    # adapter takes. The Evo's init sequence must reach the far end, and frames written there in
+    # bursts must all come out.
+    controller, device = os.openpty()
+    try:
+        async with evo_reader(os.ttyname(device), now=time.monotonic, options=FAST) as reader:
+            await wait_until(lambda: reader.connected)
+            got = b""
+            while len(got) < len(EVO_INIT_SEQUENCE):
+                await asyncio.sleep(0.01)
+                got += os.read(controller, 64)
+            assert got == EVO_INIT_SEQUENCE
+            for k in range(0, 60, 20):
+                os.write(controller, b"".join(encode_binary(1.0 + 0.25 * j) for j in range(k, k + 20)))
+                await asyncio.sleep(0.02)
+            await wait_until(lambda: reader.counters.frames == 60)
+            assert [r.distance_m for r in reader.drain()] == [1.0 + 0.25 * j for j in range(60)]
+            assert reader.counters.checksum_errors == 0
+    finally:
+        os.close(controller)
+        os.close(device)
     assert reader_threads() == []
 
 
