@@ -9,6 +9,8 @@ import threading
 import time
 from collections.abc import Callable
 
+import pytest
+
 from fleetctl.sensors.base import LaserStatus
 from fleetctl.sensors.linktrack import NodeRange, encode_nodeframe
 from fleetctl.sensors.serial_port import ReaderOptions, evo_reader, linktrack_reader
@@ -171,6 +173,7 @@ async def test_readings_are_decoded_on_the_reader_thread_while_the_loop_is_busy(
     assert reader_threads() == []
 
 
+@pytest.mark.filterwarnings("ignore:set(Daemon|Name)\\(\\) is deprecated:DeprecationWarning")  # pyserial's own
 async def test_an_rfc2217_port_opens_and_reads_bursts() -> None:
     # pyserial's rfc2217:// refuses a write timeout at open and renegotiates the port with the
     # server on every timeout change (0.2 s): the reader must do neither there.
