@@ -63,6 +63,14 @@ class SimGnss:
         return self._fix
 
 
+def _next_due_s(due_s: float, t_s: float, period_s: float) -> float:
+    """A free-running sensor's next reading: one period after the last one was due, so that it
+    keeps its rate however late it is read (the sensor emulator samples every few ms, and
+    ``t + period`` made 20 Hz into 18.8); after a stall longer than a period, one period from now."""
+    due_s += period_s
+    return due_s if due_s > t_s else t_s + period_s
+
+
 class SimSensors:
     """The lasers and UWB modules of the simulated fleet, as one :class:`SensorSource`."""
 
@@ -81,10 +89,10 @@ class SimSensors:
         uwb_m, uwb_stamp = self._frame.uwb_m, self._frame.uwb_stamp_s
         if t >= self._next_laser_s - 1e-9:
             laser_m, laser_stamp = self._laser(t), np.full(self.world.n_vehicles, t)
-            self._next_laser_s = t + 1.0 / self.sim.laser_rate_hz
+            self._next_laser_s = _next_due_s(self._next_laser_s, t, 1.0 / self.sim.laser_rate_hz)
         if t >= self._next_uwb_s - 1e-9:
             uwb_m, uwb_stamp = self._uwb(t, uwb_m, uwb_stamp)
-            self._next_uwb_s = t + 1.0 / self.sim.uwb_rate_hz
+            self._next_uwb_s = _next_due_s(self._next_uwb_s, t, 1.0 / self.sim.uwb_rate_hz)
         self._frame = SensorFrame(laser_m, laser_stamp, uwb_m, uwb_stamp)
         return self._frame
 

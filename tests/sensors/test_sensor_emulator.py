@@ -149,6 +149,26 @@ async def test_nodeframe2_option_and_a_text_mode_reader() -> None:
             assert {f.frame_id for f in frames} == {0x04} and {f.local_node for f in frames} == {1}
 
 
+def test_simulated_sensors_keep_their_rate_however_often_they_are_sampled() -> None:
+    # The sensor emulator samples the World every few ms; a reading must still come every 1/rate
+    # on the sensor's own clock (20 Hz here), not at the first sample after each due time.
+    sensors = still_sensors(3)
+    stamps = []
+    for k in range(1, 1431):  # 10 s, sampled every 7 ms (50 ms is no multiple of it)
+        sensors.world.t_s = 0.007 * k
+        stamp = float(sensors.frame().laser_stamp_s[0])
+        if not stamps or stamp != stamps[-1]:
+            stamps.append(stamp)
+    assert len(stamps) == 201  # due at 0, 0.05, ..., 10.0 s, each read at the first sample after
+    assert max(np.diff(stamps)) < 0.057 and min(np.diff(stamps)) > 0.043
+    sensors.world.t_s = 20.0  # a stall of 10 s: the next reading now, the one after 50 ms later
+    assert float(sensors.frame().laser_stamp_s[0]) == 20.0
+    sensors.world.t_s = 20.049
+    assert float(sensors.frame().laser_stamp_s[0]) == 20.0
+    sensors.world.t_s = 20.05
+    assert float(sensors.frame().laser_stamp_s[0]) == 20.05
+
+
 def test_node_ids_and_port_layout() -> None:
     assert default_node_ids(4, 9) == [1, 2, 3, 4]
     assert default_node_ids(3, 2) == [1, 3, 4]
