@@ -160,12 +160,16 @@ def findings(sections: list[Section]) -> str:
         d = control.data["sizes"]
         ns = sorted(d)
         lo, hi = ns[0], ns[-1]
+        slowest = max(ns, key=lambda n: d[n]["localize"]["p50"])
+        busiest = max(ns, key=lambda n: d[n]["total"]["p99"])
         lines.append(
             "- Control computation per tick (laws + ranging + localization): median "
             f"{fmt(d[lo]['total']['p50'], 2)} ms "
-            f"at N = {lo}, {fmt(d[hi]['total']['p50'], 2)} ms at N = {hi} (p99 {fmt(d[hi]['total']['p99'], 1)} ms, "
-            f"of which localization p99 {fmt(d[hi]['localize']['p99'], 1)} ms: the outlier search re-solves once per "
-            "remaining range for every rejected one). Up to N = 64 it is a small share of the 50 ms tick.")
+            f"at N = {lo}, {fmt(d[hi]['total']['p50'], 2)} ms at N = {hi} (p99 {fmt(d[hi]['total']['p99'], 1)} ms); "
+            f"localization is slowest at N = {slowest} (median {fmt(d[slowest]['localize']['p50'], 2)} ms: ranges "
+            "gated as long, one solve each above 8 ranges, docs/localization.md); the most a tick took, p99 "
+            f"{fmt(d[busiest]['total']['p99'], 1)} ms at N = {busiest}, is {d[busiest]['total']['p99'] / 50.0:.0%} "
+            "of the 50 ms tick.")
     if sim is not None:
         speeds = ", ".join(f"{k.replace('-', ' ')}: {v['speed']:.1f}x" for k, v in sim.data.items())
         lines.append(f"- Simulator (lockstep) speed, simulated s per wall s: {speeds}. At N = 64 the flight log is "

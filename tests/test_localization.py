@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from fleetctl.analysis.arrays import flight_arrays
 from fleetctl.analysis.target_estimates import localization_error_m, target_track
+from fleetctl.estimation import multilateration
 from fleetctl.estimation.localization import LocalizerParams, LocalizerState, estimate_record, estimate_target
 from fleetctl.estimation.multilateration import multilaterate
 from fleetctl.geo import LocalFrame
@@ -143,6 +144,27 @@ def test_a_long_range_is_gated_and_the_fix_made_of_the_rest():
     est, _ = estimate_target(LocalizerState(), SQUARE, HEIGHTS, ranges, 0.0, P)
     assert est.rejected == (2,) and est.ranges_used == 3
     assert math.hypot(est.north_m - body[0], est.east_m - body[1]) < 1e-9
+
+
+def test_many_long_ranges_are_gated_one_solve_each(monkeypatch):
+    # A fleet of 48 around the body, 12 of its ranges long (stale or non-line-of-sight). Above
+    # TRIAL_REMOVAL_MAX ranges the largest residual goes: one solve per rejection, not one per
+    # remaining range (trying every removal: 523 solves).
+    rng = np.random.default_rng(4)
+    angle = np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False)
+    anchors = np.c_[30.0 * np.cos(angle), 30.0 * np.sin(angle)] + rng.normal(0.0, 3.0, (48, 2))
+    heights = np.full(48, 5.0)
+    body = np.array([1.5, -2.0])
+    ranges = ranges_to(body, anchors, heights) + rng.normal(0.0, 0.05, 48)
+    long = rng.choice(48, 12, replace=False)
+    ranges[long] += rng.uniform(0.6, 1.5, 12)
+    solves = []
+    real_solve = multilateration._solve
+    monkeypatch.setattr(multilateration, "_solve", lambda *a: solves.append(1) or real_solve(*a))
+    fix = multilaterate(anchors, heights, ranges, P)
+    assert fix is not None and sorted(fix.rejected) == sorted(long.tolist())
+    assert np.linalg.norm(fix.pos_ne_m - body) < 0.05
+    assert len(solves) == 13
 
 
 def test_with_three_ranges_an_inconsistent_fix_is_dropped_and_the_filter_coasts():

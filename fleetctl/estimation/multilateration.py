@@ -23,7 +23,12 @@ Outliers (non-line-of-sight ranges come out long): with the ranges' sigma known,
 squared normalised residuals is chi-square with m - 2 degrees of freedom; above its
 ``1 - gate_false_alarm`` quantile the fix is inconsistent. With four or more ranges the one whose
 removal makes the rest most consistent is dropped and the test repeated (at least three stay);
-with three, an inconsistent fix is dropped whole.
+with three, an inconsistent fix is dropped whole. Above :data:`TRIAL_REMOVAL_MAX` ranges the one
+with the largest residual is dropped instead: with many ranges the good ones hold the solution and
+the long one stands out, while trying every removal costs m solves per rejection (measured at
+N = 64, about 30 stale ranges rejected a tick: 1,800 solves, 240 ms; the largest residual: 6.5 ms,
+the same fixes). With few, one long range drags the solution toward itself and the largest residual
+may be a good range's.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ __all__ = ["Fix", "RangeModel", "load_gate_limits", "multilaterate"]
 _GN_ITERATIONS = 8
 _GN_STEP_TOL_M = 1e-6
 _MIN_RANGE_M = 1e-6
+TRIAL_REMOVAL_MAX = 8  # ranges; in 300 random sets of 9-32 with 1 to m/4 long ones, both choices agree 99-100 %
 
 
 class RangeModel(Protocol):
@@ -106,21 +112,38 @@ def multilaterate(
             )
         if used.sum() - 1 < minimum:
             return None  # inconsistent, and no range can be spared to find out which one
-        worst, best_score = -1, math.inf
-        for i in np.flatnonzero(used):
-            trial = used.copy()
-            trial[i] = False
-            again = _solve(anchors, dz, ranges, trial, initial)
-            if again is not None:
-                trial_score = float(np.sum((again[2][trial] / params.range_sigma_m) ** 2))
-                if trial_score < best_score:
-                    worst, best_score = int(i), trial_score
+        worst = _worst_range(anchors, dz, ranges, used, residuals, initial, params.range_sigma_m)
         if worst < 0:
             return None
         used = used.copy()
         used[worst] = False
         rejected.append(worst)
     return None
+
+
+def _worst_range(
+    anchors: NDArray[np.float64],
+    dz: NDArray[np.float64],
+    ranges: NDArray[np.float64],
+    used: NDArray[np.bool_],
+    residuals: NDArray[np.float64],
+    initial: NDArray[np.float64] | None,
+    sigma_m: float,
+) -> int:
+    """The range to drop from an inconsistent fix: the largest residual's above TRIAL_REMOVAL_MAX
+    ranges, else the one whose removal makes the rest most consistent; -1 if no removal solves."""
+    if used.sum() > TRIAL_REMOVAL_MAX:
+        return int(np.argmax(np.where(used, np.abs(residuals), -1.0)))
+    worst, best_score = -1, math.inf
+    for i in np.flatnonzero(used):
+        trial = used.copy()
+        trial[i] = False
+        again = _solve(anchors, dz, ranges, trial, initial)
+        if again is not None:
+            trial_score = float(np.sum((again[2][trial] / sigma_m) ** 2))
+            if trial_score < best_score:
+                worst, best_score = int(i), trial_score
+    return worst
 
 
 def load_gate_limits(params: RangeModel, max_ranges: int) -> None:
