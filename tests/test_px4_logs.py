@@ -10,7 +10,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-from emulator_support import emulated_fleet
+from emulator_support import emulated_fleet, free_base_port
 from pymavlink.dialects.v20 import common as mavlink
 from typer.testing import CliRunner
 
@@ -147,6 +147,17 @@ def test_logs_pull_says_which_vehicle_had_no_log_of_the_window(tmp_path):
         result = run("logs", "pull", fleet_file, "--since", "2020-01-01T00:00:00Z")
     assert result.exit_code == 1
     assert "v0: none of its 0 logs began 2020-01-01T00:00:00+00:00 .. now" in result.output
+
+
+def test_logs_pull_says_how_long_it_waits_for_a_silent_vehicle(tmp_path):
+    fleet_file = tmp_path / "silent.toml"  # nothing sends to this port
+    fleet_file.write_text(f'[mission]\nconnect_timeout_s = 0.5\n\n[[vehicles]]\nid = "a1"\n'
+                          f'url = "udpin://127.0.0.1:{free_base_port(1)}"\nlaser = "mavlink"\n')
+    result = run("logs", "pull", fleet_file, "--since", "2026-01-01T00:00:00Z", "--out", tmp_path / "ulogs")
+    assert result.exit_code == 1
+    assert "(connecting: up to 0.5 s, [mission] connect_timeout_s) ..." in result.output
+    assert "fleetctl: a1: no autopilot appeared on udpin://127.0.0.1:" in result.output
+    assert "0 logs in" in result.output
 
 
 def test_logs_pull_refuses_a_bad_time_and_a_missing_window_in_one_line(tmp_path):

@@ -67,7 +67,8 @@ def pull_command(
     directory = out if out is not None else default_out_dir(flight)
     n = len(config.vehicles)
     err.print(f"pulling the PX4 logs that began {window.describe()} from {n} vehicle{'s' * (n != 1)} "
-              f"into {directory}/ ...", markup=False)
+              f"into {directory}/ (connecting: up to {config.mission.connect_timeout_s:g} s, "
+              "[mission] connect_timeout_s) ...", markup=False)
     results = asyncio.run(pull_fleet_logs(config, window, directory, lambda line: err.print(line, markup=False)))
     code = 0
     for r in results:
