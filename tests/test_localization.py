@@ -167,6 +167,32 @@ def test_many_long_ranges_are_gated_one_solve_each(monkeypatch):
     assert len(solves) == 13
 
 
+@pytest.mark.parametrize("m", [9, 16, 32])
+def test_above_the_trial_limit_the_largest_residual_drops_what_trying_every_removal_would(m, monkeypatch):
+    # The shortcut must choose as the exact search does: the same ranges rejected, the same fix.
+    rng = np.random.default_rng(m)
+    chosen = []
+    for _ in range(50):
+        angle = rng.uniform(0.0, 2.0 * np.pi, m)
+        anchors = np.c_[np.cos(angle), np.sin(angle)] * rng.uniform(5.0, 15.0, (m, 1))
+        heights = np.full(m, 5.0)
+        body = rng.uniform(-2.0, 2.0, 2)
+        ranges = ranges_to(body, anchors, heights) + rng.normal(0.0, 0.07, m)
+        long = rng.choice(m, rng.integers(1, m // 4 + 1), replace=False)
+        ranges[long] += rng.uniform(0.3, 1.5, len(long))
+        fixes = []
+        for limit in (multilateration.TRIAL_REMOVAL_MAX, m):  # m: try every removal at every size
+            monkeypatch.setattr(multilateration, "TRIAL_REMOVAL_MAX", limit)
+            fixes.append(multilaterate(anchors, heights, ranges, P, body))
+        shortcut, exact = fixes
+        monkeypatch.undo()
+        assert shortcut is not None and exact is not None
+        chosen.append(sorted(shortcut.rejected) == sorted(exact.rejected))
+        if chosen[-1]:
+            np.testing.assert_allclose(shortcut.pos_ne_m, exact.pos_ne_m, atol=1e-9)
+    assert sum(chosen) >= 49
+
+
 def test_with_three_ranges_an_inconsistent_fix_is_dropped_and_the_filter_coasts():
     body = np.array([0.0, 0.0])
     state = LocalizerState()

@@ -25,10 +25,11 @@ squared normalised residuals is chi-square with m - 2 degrees of freedom; above 
 removal makes the rest most consistent is dropped and the test repeated (at least three stay);
 with three, an inconsistent fix is dropped whole. Above :data:`TRIAL_REMOVAL_MAX` ranges the one
 with the largest residual is dropped instead: with many ranges the good ones hold the solution and
-the long one stands out, while trying every removal costs m solves per rejection (measured at
-N = 64, about 30 stale ranges rejected a tick: 1,800 solves, 240 ms; the largest residual: 6.5 ms,
-the same fixes). With few, one long range drags the solution toward itself and the largest residual
-may be a good range's.
+the long one stands out, while trying every removal costs m solves per rejection (`python -m bench
+control` at N = 64, about 30 stale ranges rejected a tick: localization 230 ms a tick before, 5 ms
+after, bench/RESULTS.md). With few, one long range drags the solution toward itself and the largest
+residual may be a good range's. tests/test_localization.py checks that above the limit both choices
+drop the same ranges (149 of 150 seeded sets).
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ __all__ = ["Fix", "RangeModel", "load_gate_limits", "multilaterate"]
 _GN_ITERATIONS = 8
 _GN_STEP_TOL_M = 1e-6
 _MIN_RANGE_M = 1e-6
-TRIAL_REMOVAL_MAX = 8  # ranges; in 300 random sets of 9-32 with 1 to m/4 long ones, both choices agree 99-100 %
+TRIAL_REMOVAL_MAX = 8  # ranges: above it, drop the largest residual rather than try every removal
 
 
 class RangeModel(Protocol):

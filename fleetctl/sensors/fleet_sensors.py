@@ -14,9 +14,9 @@ port says which vehicle the module sits on) and counted as ``local_node_mismatch
 
 Stamps are arrival times on the injected ``now`` clock (monotonic by default, the mission's
 ``WallClock``); the readers decode on their own threads, and :meth:`SerialSensors.frame` takes
-what they decoded since the previous call (call it from one thread: the loop). Rates are measured over the
-readings of the last :data:`RATE_WINDOW_S` seconds from their arrival stamps, so they do not count
-time spent connecting.
+what they decoded since the previous call (call it from one thread: the loop). Rates are measured
+over the readings of the last :data:`RATE_WINDOW_S` seconds from their arrival stamps, so they do
+not count time spent connecting.
 """
 
 from __future__ import annotations
