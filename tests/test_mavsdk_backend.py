@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import math
 import socket
+import threading
 import time
 import tomllib
 from dataclasses import astuple, replace
@@ -16,6 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fleetctl.config import config_from_mapping
 from fleetctl.drivers.mavsdk.connect import FleetConnectError, MavsdkVehicle, connect_fleet
+from fleetctl.drivers.mavsdk.link import open_link
 from fleetctl.drivers.mavsdk.probe import pymavlink_device
 from fleetctl.geo import LocalFrame
 from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
@@ -206,6 +208,29 @@ async def test_missing_vehicle_is_named_with_its_url_and_all_links_close(emulato
     assert error.vehicle_id == "ghost"
     assert "ghost" in str(error) and config.vehicles[1].url in str(error)
     assert "1 of 2" in str(error)
+
+
+async def test_mavsdk_callbacks_keep_one_python_thread_state(emulator):
+    """MAVSDK's callback thread is not Python's; without ``keep_thread_state`` each callback runs in
+    a thread state of its own, made and deleted around it (an mmap and a munmap each), so what a
+    callback leaves in a ``threading.local`` is gone by the next one."""
+    emu = emulator(1)
+    link = await open_link("v0", f"udpin://127.0.0.1:{emu.base_port}", 10.0)
+    marker = threading.local()
+    seen: list[tuple[int, bool]] = []
+
+    def put(name: str, value: object) -> None:
+        seen.append((threading.get_ident(), getattr(marker, "set", False)))
+        marker.set = True
+
+    unsubscribe = link.subscribe(put)
+    try:
+        await until(lambda: len(seen) >= 30, 5, "30 telemetry callbacks")
+    finally:
+        unsubscribe()
+        link.close()
+    assert len({ident for ident, _ in seen}) == 1  # one callback thread
+    assert [kept for _, kept in seen[1:30]] == [True] * 29
 
 
 async def test_duplicate_system_ids_are_refused(emulator):

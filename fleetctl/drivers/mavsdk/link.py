@@ -16,7 +16,9 @@ The links of a fleet share one ``Mavsdk`` (``network.py``); a link opened alone 
 from __future__ import annotations
 
 import asyncio
+import ctypes
 import json
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -36,6 +38,7 @@ __all__ = [
     "VIBRATION_HZ",
     "VIBRATION_ID",
     "MavsdkLink",
+    "keep_thread_state",
     "open_link",
     "raise_rates",
     "set_message_rate",
@@ -60,6 +63,21 @@ RAW_MESSAGES = (  # cache name -> MAVLink message, through mavlink_direct
 MAV_CMD_SET_MESSAGE_INTERVAL = 511  # common.xml
 VIBRATION_ID, VIBRATION_HZ = 241, 1.0  # PX4 SITL's onboard link sends it at 0.5 Hz (measured)
 
+_thread_state = threading.local()
+
+
+def keep_thread_state() -> None:
+    """Keep the calling thread's Python thread state after the callback returns.
+
+    MAVSDK's callback thread is not Python's: ctypes makes a thread state for each callback
+    (``PyGILState_Ensure``) and deletes it after (``PyGILState_Release``), and in CPython 3.11 each
+    new state maps and unmaps its frame stack, an mmap and a munmap (with its TLB shootdown on the
+    other core) per callback, counted with ``strace -c`` (docs/mavsdk-fleet.md). One unmatched
+    ``PyGILState_Ensure`` on that thread keeps its state for the life of the thread."""
+    if not getattr(_thread_state, "kept", False):
+        ctypes.pythonapi.PyGILState_Ensure()
+        _thread_state.kept = True
+
 
 @dataclass
 class MavsdkLink:
@@ -82,20 +100,25 @@ class MavsdkLink:
         three; mavsdk telemetry_impl.cpp ``process_global_position_int``). Returns the unsubscriber."""
         telemetry, direct, system = self.telemetry._plugin, self.direct._plugin, self.system._system  # noqa: SLF001
 
+        def on_value(name: str, value: Any) -> None:
+            keep_thread_state()
+            put(name, value)
+
         def on_position(position: Any, _: Any) -> None:
+            keep_thread_state()
             put("velocity_ned", telemetry.velocity_ned())
             put("heading", telemetry.heading())
             put("position", position)
 
         handles: list[tuple[Callable[[Any], None], Any]] = [
             (telemetry.unsubscribe_position, telemetry.subscribe_position(on_position)),
-            (system.unsubscribe_is_connected, system.subscribe_is_connected(lambda up, _: put("connected", up))),
+            (system.unsubscribe_is_connected, system.subscribe_is_connected(lambda up, _: on_value("connected", up))),
         ]
         for name in STREAMS[1:]:
-            handle = getattr(telemetry, f"subscribe_{name}")(lambda value, _, name=name: put(name, value))
+            handle = getattr(telemetry, f"subscribe_{name}")(lambda value, _, name=name: on_value(name, value))
             handles.append((getattr(telemetry, f"unsubscribe_{name}"), handle))
         for name, message in RAW_MESSAGES:
-            handle = direct.subscribe_message(message, lambda m, _, name=name: put(name, json.loads(m.fields_json)))
+            handle = direct.subscribe_message(message, lambda m, _, n=name: on_value(n, json.loads(m.fields_json)))
             handles.append((direct.unsubscribe_message, handle))
 
         def unsubscribe() -> None:
