@@ -1,9 +1,14 @@
 import json
+import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from fleetctl.config import default_config
+from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.estimation.ranging import RangeGate, fused_pair_ranges
+from fleetctl.flight.inputs import FleetInputs
 from fleetctl.flightlog import FlightLogError, FlightLogWriter, read_flight_log
 
 
@@ -89,3 +94,21 @@ def test_not_a_flight_log(tmp_path, text, message):
     path.write_text(text)
     with pytest.raises(FlightLogError, match=message):
         read_flight_log(path)
+
+
+async def test_a_vehicle_without_a_position_leaves_the_others_gnss_distances_alone():
+    """Its row and column are NaN (``gnss_distance_matrix_m``); it is not placed at 0 N 0 E, which
+    moved the frame the others' distances were taken in by thousands of kilometres."""
+    config = default_config()
+    fleet = build_sim_fleet(config, "hover", "square", seed=3)
+    for v in fleet.vehicles:
+        await v.connect(1.0)
+    inputs = FleetInputs(fleet.vehicles, fleet.sensors, config)
+    now, released = fleet.clock.now(), np.zeros(4, bool)
+    every = inputs.gather(now, released).state.gnss_distance_m
+    with_position = fleet.vehicles[3].telemetry
+    fleet.vehicles[3].telemetry = lambda: replace(with_position(), lat_deg=math.nan, lon_deg=math.nan)
+    three = inputs.gather(now, released).state.gnss_distance_m
+    assert np.isnan(three[3]).all() and np.isnan(three[:, 3]).all()
+    np.testing.assert_allclose(three[:3, :3], every[:3, :3], atol=1e-6)
+    assert every[0, 1] > 1.0

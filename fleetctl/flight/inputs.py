@@ -87,7 +87,7 @@ class FleetInputs:
             height_m=np.nan_to_num(height),
             heading_deg=np.array([t.heading_deg for t in tel]),
             pair_range_m=fused_pair_ranges(fresh[:, :n]),
-            gnss_distance_m=gnss_distance_matrix_m(np.nan_to_num(lat), np.nan_to_num(lon)),
+            gnss_distance_m=gnss_distance_matrix_m(lat, lon),
             target_range_m=fresh[:, n],
             active=linked & ~released,
         )
