@@ -263,10 +263,9 @@ class Vehicle(Protocol):
 
     async def disarm(self) -> None: ...
 
-    async def set_velocity_ned(
-        self, north_m_s: float, east_m_s: float, down_m_s: float, yaw_deg: float
-    ) -> None:
-        """Set the offboard velocity setpoint (NED, m/s) and absolute yaw (compass degrees)."""
+    async def set_velocity_ned(self, north_m_s: float, east_m_s: float, down_m_s: float, yaw_deg: float) -> None:
+        """Set the offboard velocity setpoint (NED, m/s) and yaw (compass degrees); return once it is
+        queued, not waiting for the vehicle (the mission awaits the fleet's sends in turn)."""
         ...
 
     async def start_offboard(self) -> None:

@@ -10,6 +10,7 @@ from fleetctl.config import default_config
 from fleetctl.control.step import Goal
 from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission, MissionAborted
+from fleetctl.flight.orders import FleetOrders
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
 from fleetctl.sensors.base import SensorFrame
 from fleetctl.vehicle import CommandRejected, FlightMode
@@ -156,6 +157,27 @@ async def test_an_exception_holds_every_vehicle_and_the_log_survives(tmp_path):
     flight = read_flight_log(tmp_path / "f.jsonl")
     assert not flight.truncated
     assert any("flight aborted: simulated bug" in e["text"] and e["level"] == "error" for e in flight.events)
+
+
+async def test_a_failing_setpoint_does_not_keep_the_others_from_theirs():
+    """The sends are awaited in turn (flight/orders.py): the first failure is raised after the
+    rest of the fleet got its setpoint, as when they ran side by side."""
+
+    class Recording:
+        def __init__(self, fails: bool) -> None:
+            self.fails, self.setpoints = fails, []
+
+        async def set_velocity_ned(self, *setpoint):
+            if self.fails:
+                raise RuntimeError("simulated bug in a backend")
+            self.setpoints.append(setpoint)
+
+    vehicles = [Recording(fails=i == 1) for i in range(4)]
+    orders = FleetOrders(vehicles, events=None)
+    command = np.arange(12.0).reshape(4, 3)
+    with pytest.raises(RuntimeError, match="simulated bug"):
+        await orders.send(command, np.array([10.0, 20.0, 30.0, 40.0]), np.array([True, True, True, False]))
+    assert [v.setpoints for v in vehicles] == [[(0.0, 1.0, 2.0, 10.0)], [], [(6.0, 7.0, 8.0, 30.0)], []]
 
 
 async def test_a_vehicle_that_refuses_to_arm_leaves_the_fleet_disarmed(tmp_path):

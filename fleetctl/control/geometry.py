@@ -12,6 +12,8 @@ the code uses.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -25,9 +27,19 @@ __all__ = [
     "gnss_distance_matrix_m",
     "horizontal_distance_m",
     "isometric_latitude",
+    "pair_indices",
     "rhumb_bearing_deg",
     "unit_vectors_ne",
 ]
+
+
+@lru_cache(maxsize=8)
+def pair_indices(n: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``(i, j)`` of every pair i < j of ``n`` vehicles, in ``np.triu_indices(n, 1)`` order; made
+    once per fleet size (read-only), not every tick."""
+    i, j = np.triu_indices(n, 1)
+    i.flags.writeable = j.flags.writeable = False
+    return i, j
 
 
 def rhumb_bearing_deg(

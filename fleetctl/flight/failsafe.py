@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.config import SafetyConfig
+from fleetctl.control.geometry import pair_indices
 from fleetctl.vehicle import FlightMode, Telemetry
 
 __all__ = ["Failsafe", "FailsafeMonitor"]
@@ -187,7 +188,7 @@ class FailsafeMonitor:
                    and guarded[k[1], k[2]] >= s.min_separation_m * 1.5]
         self._latched.difference_update(relaxed)
         # N (N - 1) / 2 pairs (2016 at N = 64): only the ones close or in disagreement, one by one
-        i_idx, j_idx = np.triu_indices(len(self.ids), 1)
+        i_idx, j_idx = pair_indices(len(self.ids))
         with np.errstate(invalid="ignore"):
             near = guarded[i_idx, j_idx] < max(s.separation_floor_m, s.min_separation_m)
             apart = np.abs(gnss - uwb)[i_idx, j_idx] > s.uwb_gnss_margin_m  # False where UWB is NaN

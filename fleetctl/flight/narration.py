@@ -31,6 +31,8 @@ class Narrator:
 
         One line for all of them: a fleet without UWB has N (N - 1) / 2 such pairs, and an event
         per pair at N = 32 made the first mission tick overrun the watchdog (bench/RESULTS.md)."""
+        if np.array_equal(fallback, self._pair_fallback):  # most ticks: nothing to say
+            return
         lost = np.argwhere(np.triu(fallback & ~self._pair_fallback, 1))
         back = np.argwhere(np.triu(~fallback & self._pair_fallback, 1))
         if len(lost):

@@ -4,7 +4,6 @@ vehicle), vehicles released from the formation, and the ones told to land."""
 
 from __future__ import annotations
 
-import asyncio
 import math
 from collections.abc import Sequence
 
@@ -29,14 +28,20 @@ class FleetOrders:
         self.commanded_s = np.full(n, -np.inf)  # when each was last told to hold or land
 
     async def send(self, command: NDArray[np.float64], yaw: NDArray[np.float64], active: NDArray[np.bool_]) -> None:
-        """Velocity setpoints (NED, m/s) and yaw (deg) to the ``active`` vehicles."""
-        await asyncio.gather(
-            *(
-                v.set_velocity_ned(float(c[0]), float(c[1]), float(c[2]), float(y))
-                for v, c, y, a in zip(self.vehicles, command, yaw, active & ~self.released, strict=True)
-                if a
-            )
-        )
+        """Velocity setpoints (NED, m/s) and yaw (deg) to the ``active`` vehicles.
+
+        A setpoint is stored and queued, not waited for (``Vehicle.set_velocity_ned``), so the sends
+        are awaited in turn, not as a task each (N tasks and two more turns of the event loop a tick).
+        One that fails does not keep the others from theirs; the first failure is raised after."""
+        failure: Exception | None = None
+        for v, c, y, a in zip(self.vehicles, command, yaw, active & ~self.released, strict=True):
+            if a:
+                try:
+                    await v.set_velocity_ned(float(c[0]), float(c[1]), float(c[2]), float(y))
+                except Exception as exc:  # noqa: BLE001 - raised below, after the others' setpoints
+                    failure = failure or exc
+        if failure is not None:
+            raise failure
 
     async def stop(self, vehicles: Sequence[Vehicle]) -> None:
         """A zero-velocity setpoint at the current heading: what MAVSDK then resends by itself

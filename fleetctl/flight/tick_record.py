@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from fleetctl.control.geometry import pair_indices
 from fleetctl.control.step import ControlOutput, FleetState, LawState
 from fleetctl.flightlog import rounded
 from fleetctl.vehicle import Telemetry
@@ -55,7 +56,7 @@ def tick_record(
                 "cmd": cmd,
             }
         )
-    i_idx, j_idx = np.triu_indices(len(ids), 1)
+    i_idx, j_idx = pair_indices(len(ids))
     pairs = state.pair_range_m[i_idx, j_idx]
     seen = np.flatnonzero(np.isfinite(pairs))  # N (N - 1) / 2 pairs: not one by one (N = 64: 2016)
     return {
