@@ -216,8 +216,8 @@ async def test_idle_port_is_reopened() -> None:
     server = await Server(b"").start()
     options = ReaderOptions(read_timeout_s=0.01, backoff_initial_s=0.02, idle_reconnect_s=0.15)
     async with evo_reader(server.url, now=fixed_clock(0.0), send_init=False, options=options) as r:
-        await wait_until(lambda: len(server.received) >= 2)
-        assert r.counters.reconnects >= 1
+        # the server counts the second connection before the reader thread counts its reopen
+        await wait_until(lambda: len(server.received) >= 2 and r.counters.reconnects >= 1)
         assert server.received[0] == b""  # send_init=False wrote nothing
         assert r.last_error is not None and "no data" in r.last_error
     await server.stop()
