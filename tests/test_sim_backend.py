@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from fleetctl.config import FleetConfig, SimConfig
 from fleetctl.drivers.sim import build_sim_fleet
+from fleetctl.sim.autopilot import SimAutopilot
 from fleetctl.sim.emulate.mavlink_telemetry import TelemetryBuilder
 from fleetctl.sim.emulate.px4_state import Px4State, StartupModel, VehicleFaults
-from fleetctl.vehicle import CommandRejected, Severity, StatusText
+from fleetctl.vehicle import CommandRejected, FlightMode, Severity, StatusText
 
 
 def sim_fleet(n: int = 2, **sim: float):
@@ -64,3 +66,30 @@ def test_autopilot_texts_are_bounded_until_drained() -> None:
         autopilot.say(float(k), Severity.INFO, f"text {k}")
     texts = fleet.vehicles[0].drain_status_texts()
     assert len(texts) < 500 and texts[-1].text == "text 499"
+
+
+def test_a_vehicle_landed_from_offboard_is_in_offboard_for_a_second_after_its_disarm() -> None:
+    """PX4 returns on disarm to the last commanded mode that allows arming (UserModeIntention::onDisarm):
+    Offboard after an offboard flight ended by Land, then Hold about COM_OF_LOSS_T later without
+    setpoints (PX4 SITL's ULog: Offboard at the disarm, Loiter 0.9 s later, the last setpoint 14 s
+    before); Hold when Hold was the last such command (docs/sitl.md, "The mode after Land")."""
+    ap = SimAutopilot()
+    ground, air = np.zeros(3), np.array([0.0, 0.0, -5.0])
+    ap.arm(0.0, ground)
+    ap.set_setpoint(0.0, (0.0, 0.0, -1.0), 0.0)
+    ap.start_offboard(0.0)
+    ap.set_setpoint(0.5, (0.0, 0.0, 0.0), 0.0)  # the last one: MAVSDK stops resending in Land
+    ap.update(1.0, air, on_ground=False)
+    ap.land(air)
+    ap.update(15.0, ground, on_ground=True)  # touchdown: disarmed
+    assert not ap.armed and ap.mode is FlightMode.OFFBOARD
+    ap.update(15.9, ground, on_ground=True)
+    assert ap.mode is FlightMode.OFFBOARD
+    ap.update(16.1, ground, on_ground=True)
+    assert ap.mode is FlightMode.HOLD
+    ap.arm(20.0, ground)
+    ap.hold(air)
+    ap.update(21.0, air, on_ground=False)
+    ap.land(air)
+    ap.update(30.0, ground, on_ground=True)
+    assert not ap.armed and ap.mode is FlightMode.HOLD

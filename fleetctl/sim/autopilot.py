@@ -10,7 +10,11 @@ applies that fleetctl must live with:
   (commander_params.yaml: 0 Position, 1 Altitude, 2 Stabilized, 3 Return, 4 Land, 5 Hold,
   6 Terminate, 7 Disarm; 0-2 are modelled as Hold, 3 as Return, 6-7 as disarm);
 - a vehicle armed but not taken off is disarmed after ``COM_DISARM_PRFLT`` seconds (default 10);
-- Land descends at ``MPC_LAND_SPEED`` (default 0.7 m/s) and disarms on touchdown.
+- Land descends at ``MPC_LAND_SPEED`` (default 0.7 m/s) and disarms on touchdown;
+- on disarm the mode goes back to the last one commanded that allows arming (Offboard or Hold; Land
+  and Return prevent arming: PX4 ``UserModeIntention::onDisarm``), and a disarmed Offboard becomes
+  Hold ``COM_OF_LOSS_T`` after the disarm once no setpoint came for as long (docs/sitl.md, "The
+  mode after Land": measured in PX4 SITL's ULog).
 
 It also keeps the status texts PX4's commander would send (STATUSTEXT, MAVLink ``MAV_SEVERITY``):
 the reason of every refusal at CRITICAL (as ``mavlink_log_critical`` does for a denied arm or mode
@@ -59,12 +63,14 @@ class SimAutopilot:
     params: AutopilotParams = field(default_factory=AutopilotParams)
     armed: bool = False
     mode: FlightMode = FlightMode.HOLD
+    mode_after_disarm: FlightMode = FlightMode.HOLD  # PX4's _nav_state_after_disarming
     setpoint_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     setpoint_yaw_deg: float = math.nan
     setpoint_stamp_s: float = -math.inf
     hold_pos_ned_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     home_ned_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     armed_at_s: float = -math.inf
+    disarmed_at_s: float = -math.inf
     has_taken_off: bool = False
     status_texts: list[StatusText] = field(default_factory=list)  # not yet drained, oldest first
 
@@ -101,7 +107,7 @@ class SimAutopilot:
     def disarm(self, t_s: float, in_air: bool) -> None:
         if in_air:
             raise self.refuse(t_s, "disarming denied: vehicle in air")
-        self._disarm()
+        self._disarm(t_s)
 
     def set_setpoint(self, t_s: float, vel_ned_m_s: tuple[float, float, float], yaw_deg: float) -> None:
         self.setpoint_ned_m_s = vel_ned_m_s
@@ -111,10 +117,10 @@ class SimAutopilot:
     def start_offboard(self, t_s: float) -> None:
         if t_s - self.setpoint_stamp_s > self.params.offboard_accept_window_s:
             raise self.refuse(t_s, "offboard rejected: no setpoint stream")
-        self.mode = FlightMode.OFFBOARD
+        self.mode = self.mode_after_disarm = FlightMode.OFFBOARD
 
     def hold(self, pos_ned_m: NDArray[np.float64]) -> None:
-        self.mode = FlightMode.HOLD
+        self.mode = self.mode_after_disarm = FlightMode.HOLD
         self.hold_pos_ned_m = pos_ned_m.copy()
 
     def land(self, pos_ned_m: NDArray[np.float64]) -> None:
@@ -129,6 +135,9 @@ class SimAutopilot:
     def update(self, t_s: float, pos_ned_m: NDArray[np.float64], on_ground: bool) -> None:
         """Apply the time-driven rules (offboard loss, preflight disarm, touchdown)."""
         if not self.armed:
+            quiet_s = t_s - max(self.setpoint_stamp_s, self.disarmed_at_s)
+            if self.mode is FlightMode.OFFBOARD and quiet_s > self.params.com_of_loss_t_s:
+                self.mode = FlightMode.HOLD  # disarmed, so no failsafe text
             return
         if not on_ground:
             self.has_taken_off = True
@@ -139,14 +148,14 @@ class SimAutopilot:
             and t_s - self.armed_at_s > self.params.com_disarm_prflt_s
         ):
             self.say(t_s, Severity.WARNING, "Disarmed: no takeoff (COM_DISARM_PRFLT)")
-            self._disarm()
+            self._disarm(t_s)
             return
         if self.mode is FlightMode.OFFBOARD and t_s - self.setpoint_stamp_s > self.params.com_of_loss_t_s:
             self.say(t_s, Severity.WARNING, "Offboard lost: failsafe (COM_OBL_RC_ACT)")
-            self._offboard_loss_action(pos_ned_m)
+            self._offboard_loss_action(t_s, pos_ned_m)
         if self.mode in (FlightMode.LAND, FlightMode.RETURN) and on_ground and self.has_taken_off:
             self.say(t_s, Severity.INFO, "Landing detected")
-            self._disarm()
+            self._disarm(t_s)
 
     def velocity_target(self, pos_ned_m: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
         """The velocity (NED, m/s) and yaw (deg, NaN = keep heading) the vehicle should follow."""
@@ -178,17 +187,18 @@ class SimAutopilot:
             v *= self.params.hold_max_speed_m_s / speed
         return v
 
-    def _offboard_loss_action(self, pos_ned_m: NDArray[np.float64]) -> None:
+    def _offboard_loss_action(self, t_s: float, pos_ned_m: NDArray[np.float64]) -> None:
         action = self.params.com_obl_rc_act
         if action == 3:
             self.return_to_launch()
         elif action == 4:
             self.land(pos_ned_m)
         elif action in (6, 7):
-            self._disarm()
+            self._disarm(t_s)
         else:
             self.hold(pos_ned_m)
 
-    def _disarm(self) -> None:
+    def _disarm(self, t_s: float) -> None:
         self.armed = False
-        self.mode = FlightMode.HOLD
+        self.disarmed_at_s = t_s
+        self.mode = self.mode_after_disarm
