@@ -60,6 +60,17 @@ def test_an_existing_log_is_never_overwritten(tmp_path):
     assert path.read_text() == "precious\n"
 
 
+def test_an_existing_log_is_refused_before_connecting_to_real_vehicles(tmp_path):
+    path = tmp_path / "f.jsonl"
+    path.write_text("precious\n")
+    fleet = tmp_path / "fleet.toml"  # nobody sends there: connecting would wait out the timeout
+    fleet.write_text('[mission]\nconnect_timeout_s = 2\n\n[[vehicles]]\nid = "a"\nurl = "udpin://127.0.0.1:9"\n')
+    result = run("hover", "-c", str(fleet), "--yes", "--log", str(path))
+    assert result.exit_code == 2
+    assert result.output.strip() == f"fleetctl: error: {path}: the flight log already exists; choose another --log"
+    assert path.read_text() == "precious\n"
+
+
 def test_a_flight_prints_its_summary_and_log_path(tmp_path):
     path = tmp_path / "f.jsonl"
     result = run("hover", "--sim", "--duration", "20", "--log", str(path), "--end-action", "hold")

@@ -107,6 +107,9 @@ def _check_request(config: FleetConfig, goal: Goal, scenario: str, sim: bool) ->
             )
 
 
+_EXISTING_LOG = "{path}: the flight log already exists; choose another --log"
+
+
 async def fly_sim(
     config: FleetConfig,
     goal: Goal,
@@ -143,6 +146,8 @@ async def fly_real(
     MAVSDK's own warnings go to the flight log, rate-limited (flight/library_logs.py). A refusal
     before the flight is still an outcome (``--json``)."""
     path = log_path or default_log_path(goal.mode)
+    if path.exists():  # said before connecting and preflight, not after (the writer checks again)
+        raise ConfigError(_EXISTING_LOG.format(path=path))
     with captured_library_logs() as library_logs:
         code, outcome = await _fly_real(config, goal, duration_s, path, yes, skip_preflight, library_logs, screen)
     if screen.pull_logs and outcome["flight_log"] is not None:
@@ -237,7 +242,7 @@ async def run_mission(
     try:
         writer = FlightLogWriter(path)
     except FileExistsError:
-        raise ConfigError(f"{path}: the flight log already exists; choose another --log") from None
+        raise ConfigError(_EXISTING_LOG.format(path=path)) from None
     except OSError as exc:
         raise ConfigError(f"{path}: cannot write the flight log: {exc.strerror}") from None
     expected = formation_pair_distances_m(len(fleet.vehicles), swarm_gains(config))
