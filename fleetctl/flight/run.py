@@ -31,6 +31,7 @@ from fleetctl.flight.status import print_event, summary_table
 from fleetctl.flightlog import FlightLogWriter, default_log_path, read_flight_log
 
 __all__ = ["Screen", "fly_command", "fly_real", "fly_sim", "run_mission"]
+_EXISTING_LOG = "{path}: the flight log already exists; choose another --log"
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,9 +108,6 @@ def _check_request(config: FleetConfig, goal: Goal, scenario: str, sim: bool) ->
             )
 
 
-_EXISTING_LOG = "{path}: the flight log already exists; choose another --log"
-
-
 async def fly_sim(
     config: FleetConfig,
     goal: Goal,
@@ -142,9 +140,8 @@ async def fly_real(
     skip_preflight: bool,
     screen: Screen = Screen(),
 ) -> int:
-    """Preflight (a failure refuses to arm, a warning asks unless --yes), confirm, fly, close;
-    MAVSDK's own warnings go to the flight log, rate-limited (flight/library_logs.py). A refusal
-    before the flight is still an outcome (``--json``)."""
+    """Preflight (a failure refuses to arm, a warning asks unless --yes), confirm, fly, close; MAVSDK's
+    warnings go to the flight log, rate-limited (library_logs.py); a refusal is an outcome too (--json)."""
     path = log_path or default_log_path(goal.mode)
     if path.exists():  # said before connecting and preflight, not after (the writer checks again)
         raise ConfigError(_EXISTING_LOG.format(path=path))
