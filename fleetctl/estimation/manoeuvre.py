@@ -70,19 +70,30 @@ class ManoeuvreState:
         return math.nan if self.prob is None else float(self.prob[1])
 
 
+# The state is (north, east) per derivative: the 6 x 6 matrices are the 3 x 3 per-axis ones times the
+# 2 x 2 identity (np.kron(a, np.eye(2))), built by indexing: kron made 20 small arrays a call, twice a tick.
+_AXIS = np.array([0, 0, 1, 1, 2, 2])
+_SAME_AXIS = np.kron(np.ones((3, 3)), np.eye(2))
+
+
+def _per_axis(blocks: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``np.kron(b, np.eye(2))`` of each 3 x 3 ``b`` in ``blocks`` (m x 3 x 3 -> m x 6 x 6)."""
+    return blocks[:, _AXIS][:, :, _AXIS] * _SAME_AXIS
+
+
 def _models(dt: float, params: ManoeuvreParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Transition matrices and process noises of the two models (2 x 6 x 6 each), per axis pair."""
-    ca = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
-    cv = np.array([[1.0, dt, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])  # the acceleration is dropped
-    q_ca = params.quiet_jerk_m_s3**2 * np.array(
-        [[dt**5 / 20, dt**4 / 8, dt**3 / 6], [dt**4 / 8, dt**3 / 3, dt**2 / 2], [dt**3 / 6, dt**2 / 2, dt]]
-    )
-    q_cv = params.manoeuvre_accel_m_s2**2 * np.array(
-        [[dt**3 / 3, dt**2 / 2, 0.0], [dt**2 / 2, dt, 0.0], [0.0, 0.0, 1e-6]]
-    )  # (a tiny acceleration noise keeps the covariance positive definite)
-    f = np.stack([np.kron(ca, np.eye(2)), np.kron(cv, np.eye(2))])
-    q = np.stack([np.kron(q_ca, np.eye(2)), np.kron(q_cv, np.eye(2))])
-    return f, q
+    dt2, dt3 = dt * dt, dt * dt * dt
+    f = np.array([
+        [[1.0, dt, dt2 / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]],  # quiet: constant acceleration
+        [[1.0, dt, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]],  # manoeuvre: constant velocity, the acceleration dropped
+    ])
+    jerk, accel = params.quiet_jerk_m_s3**2, params.manoeuvre_accel_m_s2**2
+    q = np.array([
+        [[dt2 * dt3 / 20, dt2 * dt2 / 8, dt3 / 6], [dt2 * dt2 / 8, dt3 / 3, dt2 / 2], [dt3 / 6, dt2 / 2, dt]],
+        [[dt3 / 3, dt2 / 2, 0.0], [dt2 / 2, dt, 0.0], [0.0, 0.0, 1e-6]],  # (a tiny acceleration noise keeps
+    ]) * np.array([jerk, accel])[:, None, None]  # the covariance positive definite)
+    return _per_axis(f), _per_axis(q)
 
 
 def imm_step(state: ManoeuvreState, fix: Fix | None, t_s: float, params: ManoeuvreParams) -> ManoeuvreState:
