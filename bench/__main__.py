@@ -5,9 +5,10 @@ writes ``bench/RESULTS.md``.
     python -m bench sim         simulated seconds per wall second (lockstep simulator)
     python -m bench realpath    fleetctl hover against the emulator in real time, N = 4 .. 64
     python -m bench floor       a minimal pymavlink ground station against the same emulator
+    python -m bench mavsdk-floor  fleetctl's MAVSDK links without the laws, against the same emulator
     python -m bench px4         fleetctl hover against four real PX4 SITL autopilots (its section of RESULTS.md)
     python -m bench repeat      the N = 32 flight ten times in a row: no crash, 20 Hz held
-    python -m bench all         all of the above -> bench/RESULTS.md (about 18 minutes on 2 cores)
+    python -m bench all         all of the above -> bench/RESULTS.md (about 20 minutes on 2 cores)
     python -m bench scenarios   the thesis scenarios -> docs/results.md (not part of ``all``)
 """
 
@@ -20,7 +21,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from bench import control, floor, px4_sitl, realpath, repeat, sim_speed
+from bench import control, floor, mavsdk_floor, px4_sitl, realpath, repeat, sim_speed
 from bench.common import Section, machine, markdown_table
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
@@ -33,6 +34,7 @@ def _parser() -> argparse.ArgumentParser:
     sim_speed.add_arguments(sub.add_parser("sim", help="simulator speed"))
     realpath.add_arguments(sub.add_parser("realpath", help="fleetctl hover against the emulator"))
     floor.add_arguments(sub.add_parser("floor", help="the pymavlink floor"))
+    mavsdk_floor.add_arguments(sub.add_parser("mavsdk-floor", help="fleetctl's MAVSDK links without the laws"))
     px4_sitl.add_arguments(sub.add_parser("px4", help="fleetctl hover against real PX4 SITL, N = 4"))
     repeat.add_arguments(sub.add_parser("repeat", help="one flight again and again (crashes)"))
     every = sub.add_parser("all", help="every benchmark, writes bench/RESULTS.md")
@@ -61,11 +63,12 @@ def run_all(args: argparse.Namespace) -> int:
     sections.append(sim_speed.run(argparse.Namespace(duration=30.0, repeats=2)))
     floor_section = floor.run(argparse.Namespace(duration=8.0, sizes=""))
     per_vehicle = floor_section.data["per_vehicle_ms_s"]
+    mavsdk_section = mavsdk_floor.run(argparse.Namespace(duration=8.0, sizes=""), per_vehicle)
     real = realpath.run(argparse.Namespace(duration=args.duration, sizes="", sensor_sizes="", forward_sizes="",
                                            profile=32), per_vehicle)
     px4 = px4_sitl.run(argparse.Namespace(duration=args.duration, px4=None), per_vehicle)
     repeated = repeat.run(argparse.Namespace(n=32, runs=10, duration=10.0))
-    sections += [real, px4, repeated, floor_section]
+    sections += [real, px4, repeated, floor_section, mavsdk_section]
     from bench.findings import findings
 
     text = _header(started, time.monotonic() - t0) + "\n" + findings(sections) + "\n" + "\n".join(
@@ -96,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
         px4_sitl.write_section(section)
         print(section.markdown())
         return 0
-    module = {"control": control, "sim": sim_speed, "realpath": realpath, "floor": floor, "repeat": repeat}[args.name]
+    module = {"control": control, "sim": sim_speed, "realpath": realpath, "floor": floor, "repeat": repeat,
+              "mavsdk-floor": mavsdk_floor}[args.name]
     print(module.run(args).markdown())
     return 0
 

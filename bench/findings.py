@@ -91,6 +91,26 @@ def _issue_12(mav: list[Flight], sensors_4: Flight | None, floor: dict[int, floa
     return [f"- Issue 12's rules: {'; '.join(rules)}."] if rules else []
 
 
+def _mavsdk_floor(mav: list[Flight], section: Section | None, floor: dict[int, float]) -> list[str]:
+    """How far fleetctl's MAVSDK backend alone is from the pymavlink floor, and fleetctl from it."""
+    if section is None:
+        return []
+    steps: dict[int, dict[str, float]] = section.data["per_vehicle_ms_s"]
+    by_n = {f.n: f for f in mav}
+    parts = []
+    for n, ms in steps.items():
+        text = (f"N = {n}: {fmt(ms['links'], 2)} / {fmt(ms['subscribed'], 2)} / {fmt(ms['setpoints'], 2)} ms/s "
+                f"per vehicle")
+        if floor.get(n, 0) > 0:
+            text += f" (setpoints x{ms['setpoints'] / floor[n]:.1f} the pymavlink floor)"
+        if (f := by_n.get(n)) is not None and math.isfinite(f.cpu_per_vehicle_ms_s) and ms["setpoints"] > 0:
+            text += f", fleetctl x{f.cpu_per_vehicle_ms_s / ms['setpoints']:.1f} it"
+        parts.append(text)
+    return ["- fleetctl's MAVSDK links without the laws (`python -m bench mavsdk-floor`: connections and stream "
+            "rates only / with fleetctl's subscriptions / and a setpoint per vehicle at 20 Hz): " + "; ".join(parts)
+            + "."] if parts else []
+
+
 def findings(sections: list[Section]) -> str:
     lines = ["## Findings", ""]
     real = _by_title(sections, "Real path")
@@ -142,6 +162,7 @@ def findings(sections: list[Section]) -> str:
                 "into Python on its one callback thread, which writes the telemetry cache; the streams the laws "
                 "read (position with velocity and heading, the distance sensor) come at the loop's 20 Hz.")
         lines += _issue_12(mav, next((f for f in with_sensors if f.n == 4), None), per_vehicle)
+        lines += _mavsdk_floor(mav, _by_title(sections, "MAVSDK floor"), per_vehicle)
         costs = []
         for f in forwarded:
             plain = next((m for m in mav if m.n == f.n), None)
