@@ -336,7 +336,7 @@ def test_an_interrupted_flight_has_its_localization_error_and_says_its_windows_a
     err = np.hypot(*(est[mission] - body[mission, :2]).T)
     mission_s = t[mission][-1] - t[mission][0]
     assert mission_s == pytest.approx(5.8, abs=0.06)
-    name = f"localization error, whole mission ({mission_s:.1f} s < 20 s)"
+    name = f"localization error, whole mission ({mission_s:.1f} s < 21 s)"
     assert numbers(value_cell(output, name)) == pytest.approx([err.mean(), 95, np.percentile(err, 95), err.max()],
                                                              abs=6e-4)
     short = f"whole mission, {mission_s:.1f} s < 10 s"
@@ -345,6 +345,28 @@ def test_an_interrupted_flight_has_its_localization_error_and_says_its_windows_a
     assert "last 10 s" not in output
     assert value_cell(output, "tracking error, max after 15 s") == f"- (the mission lasted {mission_s:.1f} s)"
     assert f"phases: climb 3.5 s, mission {mission_s:.1f} s, held 10.0 s" in output  # then it lands
+
+
+def test_a_mission_as_long_as_the_settling_time_measures_the_whole_mission_not_its_last_tick(fly):
+    """``track --duration 20`` printed "localization error mean 0.044 m, p95 0.044 m, max 0.044 m": the
+    one tick at 20 s, the only one "after 20 s" of a 20.0 s mission."""
+    from fleetctl.analysis.metrics import summarize
+
+    log = fly("track", "--duration", "20")
+    s = summarize(log, settle_s=15.0, localization_settle_s=20.0)
+    ticks, mission, t, truth, body = raw(log)
+    assert s.mission_s == pytest.approx(20.0, abs=0.06)
+    frame = LocalFrame(log.header["origin"]["lat"], log.header["origin"]["lon"])
+    est = np.array([frame.to_ned(x["target_estimate"]["lat"], x["target_estimate"]["lon"])[:2]
+                    if x["target_estimate"] else [np.nan, np.nan] for x in ticks])
+    err = np.hypot(*(est[mission] - body[mission, :2]).T)
+    err = err[np.isfinite(err)]
+    assert not s.localization_settled
+    assert [s.localization_error_mean_m, s.localization_error_max_m] == pytest.approx([err.mean(), err.max()])
+    assert s.localization_error_max_m > s.localization_error_mean_m  # many ticks, not one
+    assert s.settled  # 5 s after the tracking error's 15 s
+    longer = summarize(fly("track", "--duration", "22"), localization_settle_s=20.0)
+    assert longer.localization_settled
 
 
 def test_a_corrupt_line_in_the_middle_is_skipped_and_counted(fly, tmp_path, capsys):

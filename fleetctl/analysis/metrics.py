@@ -4,7 +4,9 @@ Positions come from the simulator's ``truth`` when the log has it, else from the
 fixes in the local frame of the log's origin (:mod:`fleetctl.analysis.arrays`). "Steady state" is
 the last ``window_s`` seconds of the mission phase. A mission shorter than a window is measured over
 all of it, and the summary says so (``steady_s``, ``settled``, ``localization_settled``): a 5.8 s
-mission has no "last 10 s". The end-of-flight summary, ``fleetctl report`` and the tests use
+mission has no "last 10 s". A window after a settling time needs ``MIN_AFTER_SETTLING_S`` of mission
+after it: a 20.0 s mission has one tick after 20 s, and one tick's error is no mean, p95 or max.
+The end-of-flight summary, ``fleetctl report`` and the tests use
 these; :mod:`fleetctl.analysis.summary` renders them.
 """
 
@@ -24,7 +26,9 @@ from fleetctl.control.yaw import desired_heading_deg, wrap_deg
 from fleetctl.flightlog import FlightLog
 from fleetctl.formation_geometry import rest_pair_distances_m
 
-__all__ = ["FlightSummary", "expected_pair_distances_m", "missed_ticks", "summarize"]
+__all__ = ["MIN_AFTER_SETTLING_S", "FlightSummary", "expected_pair_distances_m", "missed_ticks", "summarize"]
+
+MIN_AFTER_SETTLING_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -66,8 +70,8 @@ class FlightSummary:
 
     @property
     def settled(self) -> bool:
-        """The mission lasted longer than ``settle_s``: there is a "max after settling"."""
-        return self.mission_s >= self.settle_s
+        """The mission lasted ``MIN_AFTER_SETTLING_S`` longer than ``settle_s``: there is a "max after settling"."""
+        return self.mission_s >= self.settle_s + MIN_AFTER_SETTLING_S
 
 
 def expected_pair_distances_m(n: int, swarm: dict[str, Any]) -> NDArray[np.float64]:
@@ -120,13 +124,13 @@ def summarize(
         after = t - t[0] >= settle_s
         track_mean = float(track_err[steady].mean())
         track_rms = float(np.sqrt(np.mean(track_err[steady] ** 2)))
-        track_max = float(track_err[after].max()) if after.any() else math.nan
+        track_max = float(track_err[after].max()) if t[-1] - t[0] >= settle_s + MIN_AFTER_SETTLING_S else math.nan
         track_final = float(track_err[-1])
 
     loc: dict[str, Any] = {}
     target = target_track(log, offline=offline_localization) if arr.target_ned_m is not None else None
     late = t - t[0] >= localization_settle_s
-    if not late.any():  # a mission shorter than the settling time: over all of it, and said so
+    if t[-1] - t[0] < localization_settle_s + MIN_AFTER_SETTLING_S:  # too short to settle: all of it, and said so
         late, loc["localization_settled"] = np.ones(len(t), bool), False
     if target is not None:
         loc_err = localization_error_m(arr, target)[late]

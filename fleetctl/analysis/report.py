@@ -31,6 +31,7 @@ from fleetctl.analysis.flight_report import (
     analyze,
     describe_flight,
 )
+from fleetctl.analysis.metrics import MIN_AFTER_SETTLING_S
 from fleetctl.analysis.summary import events_table, goto_rows, metric_table, steady_window
 from fleetctl.analysis.ulogs import linked_ulogs, ulog_dir
 from fleetctl.control.feedforward import FEEDFORWARD, THESIS
@@ -85,7 +86,7 @@ def metric_rows(report: FlightReport) -> list[tuple[str, str]]:
     if s.localization_source:
         how = "logged" if s.localization_source == "log" else "computed from the log's ranges (none logged)"
         after = (f"after {LOCALIZATION_SETTLE_S:g} s" if s.localization_settled
-                 else f"whole mission ({s.mission_s:.1f} s < {LOCALIZATION_SETTLE_S:g} s)")
+                 else f"whole mission ({s.mission_s:.1f} s < {LOCALIZATION_SETTLE_S + MIN_AFTER_SETTLING_S:g} s)")
         rows += [
             ("target estimate", how),
             (f"localization error, {after}",

@@ -13,7 +13,7 @@ import math
 from rich.table import Table
 from rich.text import Text
 
-from fleetctl.analysis.metrics import FlightSummary
+from fleetctl.analysis.metrics import MIN_AFTER_SETTLING_S, FlightSummary
 from fleetctl.flightlog import FlightLog
 
 __all__ = ["LEVEL_STYLE", "events_table", "goto_rows", "metric_table", "steady_window", "summary_rows", "summary_table"]
@@ -75,7 +75,8 @@ def summary_rows(s: FlightSummary) -> list[tuple[str, str]]:
         (f"altitude error ({w}, max)", f"{s.altitude_error_max_m:.3f} m"),
     ]
     if math.isfinite(s.tracking_error_mean_m):
-        settled = _m(s.tracking_error_max_after_m) if s.settled else f"- (mission shorter than {s.settle_s:g} s)"
+        shortest = s.settle_s + MIN_AFTER_SETTLING_S
+        settled = _m(s.tracking_error_max_after_m) if s.settled else f"- (mission shorter than {shortest:g} s)"
         rows += [
             (f"tracking error ({w}, mean)", f"{s.tracking_error_mean_m:.3f} m"),
             ("tracking error (max after settling)", settled),
