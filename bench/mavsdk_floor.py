@@ -1,6 +1,6 @@
 """The MAVSDK floor: what fleetctl's MAVSDK links cost before any law runs.
 
-    python -m bench mavsdk-floor [--duration 8] [--sizes 4,8,16,32,64]
+    python -m bench mavsdk-floor [--duration 15] [--sizes 4,8,16,32,64]
 
 Issue 12 compares fleetctl's CPU with a bare pymavlink ground station (``bench/floor.py``). This
 measures, against the same emulator, how much of fleetctl's CPU its MAVSDK backend spends with
@@ -31,6 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench import floor
 from bench.common import Section, fmt, free_udp_base_port, markdown_table, proc_sample
 from bench.procs import emulator, python_module, started, wait_for_line
 from bench.realpath import fleet_file
@@ -40,7 +41,6 @@ from fleetctl.drivers.mavsdk.connect import connect_fleet
 from fleetctl.drivers.mavsdk.link import MavsdkLink, open_link, raise_rates
 from fleetctl.drivers.mavsdk.network import MavsdkNetwork
 
-SIZES = (4, 8, 16, 32, 64)
 VARIANTS = ("links", "subscribed", "setpoints")
 RATE_HZ = 20.0
 CONNECT_TIMEOUT_S = 60.0
@@ -110,9 +110,9 @@ def fly(n: int, variant: str, duration_s: float, directory: Path) -> dict:
     return json.loads(out.strip().splitlines()[-1])
 
 
-def run(args: argparse.Namespace, floor: dict[int, float] | None = None) -> Section:
-    """``floor``: the pymavlink floor's CPU per vehicle (ms/s) by N, for the ratio column."""
-    sizes = tuple(int(s) for s in args.sizes.split(",")) if args.sizes else SIZES
+def run(args: argparse.Namespace, pymavlink_floor: dict[int, float] | None = None) -> Section:
+    """``pymavlink_floor``: its CPU per vehicle (ms/s) by N, for the ratio column."""
+    sizes = tuple(int(s) for s in args.sizes.split(",")) if args.sizes else floor.SIZES
     columns = ["N", *(f"{v} ms/s per vehicle" for v in VARIANTS), "setpoints x pymavlink floor",
                "peak RSS MB (setpoints)"]
     rows, per_vehicle = [], {}
@@ -121,7 +121,7 @@ def run(args: argparse.Namespace, floor: dict[int, float] | None = None) -> Sect
             results = {v: fly(n, v, args.duration, Path(tmp)) for v in VARIANTS}
             ms = {v: 1000.0 * r["cpu_s"] / r["wall_s"] / n for v, r in results.items()}
             per_vehicle[n] = ms
-            ratio = ms["setpoints"] / floor[n] if floor and n in floor else math.nan
+            ratio = ms["setpoints"] / pymavlink_floor[n] if pymavlink_floor and n in pymavlink_floor else math.nan
             rows.append([str(n), *(fmt(ms[v], 2) for v in VARIANTS), fmt(ratio, 1),
                          fmt(results["setpoints"]["peak_rss_mb"], 0)])
             print(f"mavsdk floor: N={n}: " + ", ".join(f"{v} {ms[v]:.2f}" for v in VARIANTS) + " ms/s per vehicle",
@@ -140,9 +140,7 @@ def run(args: argparse.Namespace, floor: dict[int, float] | None = None) -> Sect
                    data={"per_vehicle_ms_s": per_vehicle})
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--duration", type=float, default=8.0, help="measured seconds per fleet size and step")
-    parser.add_argument("--sizes", default="", help="comma-separated fleet sizes [default: 4,8,16,32,64]")
+add_arguments = floor.add_arguments  # the same sizes, and seconds per size (here: per step)
 
 
 def main(argv: list[str] | None = None) -> int:
