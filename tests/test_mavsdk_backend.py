@@ -9,10 +9,12 @@ import threading
 import time
 import tomllib
 from dataclasses import astuple, replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from emulator_support import free_base_port
+from mavsdk.asyncio.plugins.offboard import OffboardError, OffboardResult, VelocityNedYaw
 from pymavlink.dialects.v20 import common as mavlink
 
 from fleetctl.config import config_from_mapping
@@ -21,7 +23,16 @@ from fleetctl.drivers.mavsdk.link import open_link
 from fleetctl.drivers.mavsdk.probe import pymavlink_device
 from fleetctl.geo import LocalFrame
 from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
-from fleetctl.vehicle import CommandRejected, ConnectError, FlightMode, Severity, StatusText, Vehicle, Vibration
+from fleetctl.vehicle import (
+    CommandRejected,
+    ConnectError,
+    FlightMode,
+    LinkLost,
+    Severity,
+    StatusText,
+    Vehicle,
+    Vibration,
+)
 
 FAST = StartupModel(settle_s=0.3, first_arm_denied=True)
 
@@ -121,6 +132,25 @@ async def test_telemetry_is_invalid_before_connect():
     tel = vehicle.telemetry()
     assert not tel.is_valid and math.isnan(tel.lat_deg) and tel.stamp_s == -math.inf
     assert "position" in vehicle.readiness()
+
+
+async def test_a_setpoint_mavsdk_refuses_raises_at_once_without_waiting_for_a_reason():
+    """FleetOrders.send awaits the fleet's setpoints in turn, so a refused one must not hold up the next
+    vehicle's while it waits for a status text: MAVSDK refuses a setpoint itself (its message not
+    queued, offboard_impl.cpp), and PX4 never explains one."""
+
+    class RefusingOffboard:  # MAVSDK's sync plugin as it answers when the message cannot be queued
+        def set_velocity_ned(self, setpoint: VelocityNedYaw) -> None:
+            raise OffboardError(OffboardResult.CONNECTION_ERROR, "set_velocity_ned()", setpoint)
+
+    vehicle = MavsdkVehicle("a1", "udpin://127.0.0.1:9", time.monotonic)
+    vehicle._link = SimpleNamespace(offboard=SimpleNamespace(_plugin=RefusingOffboard()))  # noqa: SLF001
+    send = vehicle.set_velocity_ned(1.0, 0.0, 0.0, 90.0)
+    try:
+        with pytest.raises(LinkLost, match="set velocity: CONNECTION_ERROR$"):
+            send.send(None)  # one step: it raises without suspending (a wait would yield a future here)
+    finally:
+        send.close()
 
 
 async def test_offboard_rejected_without_setpoint_or_when_px4_denies(emulator):

@@ -206,8 +206,8 @@ class MavsdkVehicle:
         self._setpoint = setpoint
         try:  # no executor: MAVSDK stores it and queues the message (offboard_impl.cpp set_velocity_ned)
             self._connected().offboard._plugin.set_velocity_ned(setpoint)  # noqa: SLF001 - see module doc
-        except OffboardError as exc:
-            raise translate(self._id, "set velocity", exc, await self._reason()) from exc
+        except OffboardError as exc:  # MAVSDK's own refusal: no status text explains it, none is awaited
+            raise translate(self._id, "set velocity", exc) from exc  # (the next vehicle's send waits on this one)
 
     async def start_offboard(self) -> None:
         offboard = self._connected().offboard
