@@ -18,7 +18,7 @@ from fleetctl.sensors.linktrack import LinkTrackDecoder
 from fleetctl.sitl import launcher
 from fleetctl.sitl.fleet_file import fleet_toml
 from fleetctl.sitl.launcher import SitlError, SitlVehicle, find_px4_build, home_e7, pick_instances
-from fleetctl.sitl.readiness import TRIMMED_STREAMS, GcsLink, Position
+from fleetctl.sitl.readiness import TRIMMED_STREAMS, UWB_STREAMS, GcsLink, Position
 from fleetctl.sitl.uwb import UwbServer
 
 
@@ -149,6 +149,40 @@ def test_the_gcs_link_reads_armable_from_px4s_prearm_bit_and_trims_the_fast_stre
     assert [int(m.param1) for m in again] == [mavlink.MAVLINK_MSG_ID_ATTITUDE]
 
 
+def test_with_uwb_the_gcs_link_asks_for_heights_at_20_hz_until_they_come_so():
+    clock = [100.0]
+    link = GcsLink(system_id=2, streams={**TRIMMED_STREAMS, **UWB_STREAMS}, clock=lambda: clock[0])
+    transport = FakeTransport()
+    link.connection_made(transport)
+    asked = {int(m.param1): m.param2 for m in mavlink.MAVLink(None).parse_buffer(b"".join(transport.sent))}
+    assert asked[mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR] == 50_000
+    assert mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT not in asked  # the link's own 50 Hz is left alone
+
+    def distance(cm):  # as SIH's rangefinder: 0.1 .. 100 m
+        return mavlink.MAVLink_distance_sensor_message(0, 10, 10_000, cm, 0, 0, 25, 0)
+
+    def position(up_mm):
+        return mavlink.MAVLink_global_position_int_message(0, 454671160, -737578370, 30000, up_mm, 0, 0, 0, 0)
+
+    def asked_again():
+        transport.sent.clear()
+        link.poll()
+        return [int(m.param1) for m in mavlink.MAVLink(None).parse_buffer(b"".join(transport.sent)) or []]
+
+    link.datagram_received(px4_bytes(distance(512), position(3400)), ("127.0.0.1", 18572))
+    assert link.state.position.relative_alt_m == 3.4 and link.state.position.ground_m == 5.12  # SIH's true height
+    clock[0] += 0.3  # the reading is 0.3 s old: no height but the EKF's
+    link.datagram_received(px4_bytes(position(3500)), ("127.0.0.1", 18572))
+    assert link.state.position.ground_m is None
+    link.datagram_received(px4_bytes(distance(65535), position(3500)), ("127.0.0.1", 18572))
+    assert link.state.position.ground_m is None  # 655.35 m: SIH's "out of range"
+    clock[0] += 0.8
+    assert asked_again() == [mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR]  # 2 in 1.1 s, as at the link's 0.5 Hz
+    link.datagram_received(px4_bytes(*[distance(500)] * 20), ("127.0.0.1", 18572))
+    clock[0] += 1.0
+    assert asked_again() == []  # 20 in the second: as asked
+
+
 HOMES = [(lat * 1e-7, lon * 1e-7) for lat, lon in (home_e7(k, 3) for k in range(3))]
 
 
@@ -173,6 +207,19 @@ def test_uwb_ranges_are_the_distances_between_px4s_positions_and_to_the_moving_t
     frame = server.ranges(stale, 10.0)
     assert np.all(np.isnan(frame.uwb_m[1])) and np.all(np.isnan(frame.uwb_m[:, 1]))
     assert np.isfinite(frame.uwb_m[0, 2]) and np.isfinite(frame.uwb_m[2, 3])
+
+
+def test_uwb_heights_are_the_distance_sensors_where_one_came_else_px4s_height_above_home():
+    server = UwbServer(HOMES, 0, scenario="line", seed=3)
+    frame_ned = [server.frame.to_ned(lat, lon)[:2] for lat, lon in HOMES]
+    heights = [5.0, 4.0, None]  # SIH's true heights; px4-2 without a reading
+    where = [Position(lat, lon, 3.0, 10.0, ground) for (lat, lon), ground in zip(HOMES, heights, strict=True)]
+    server.sigma_m = 0.0
+    ranges = server.ranges(where, 10.0).uwb_m
+    up = np.array([5.0, 4.0, 3.0])
+    to_tag = [math.hypot(np.linalg.norm(ne), h) for ne, h in zip(frame_ned, up, strict=True)]  # the tag: at the centre
+    assert ranges[:, 3] == pytest.approx(to_tag)
+    assert ranges[0, 1] == pytest.approx(math.hypot(np.linalg.norm(frame_ned[0] - frame_ned[1]), 1.0))
 
 
 def test_the_tag_waits_for_the_takeoff_moves_while_any_is_armed_and_starts_over_after_landing():

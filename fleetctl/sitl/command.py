@@ -37,7 +37,7 @@ from fleetctl.sitl.launcher import (
     start_vehicles,
     stop_vehicles,
 )
-from fleetctl.sitl.readiness import GcsLink, open_gcs_link
+from fleetctl.sitl.readiness import TRIMMED_STREAMS, UWB_STREAMS, GcsLink, open_gcs_link
 from fleetctl.sitl.uwb import UwbServer
 
 __all__ = ["SitlOptions", "run_sitl_command"]
@@ -135,7 +135,8 @@ class _Session:
             self.vehicles = start_vehicles(self.build, self.instances, self.root)
             for v in self.vehicles:
                 self.say(f"{v.vehicle_id}: PX4 instance {v.instance} started (pid {v.pid}, system id {v.system_id})")
-                link = await open_gcs_link(v.gcs_port, v.system_id)
+                streams = {**TRIMMED_STREAMS, **UWB_STREAMS} if self.uwb is not None else TRIMMED_STREAMS
+                link = await open_gcs_link(v.gcs_port, v.system_id, streams)
                 link.on_text = self._texter(v)
                 self.links.append(link)
             code = await self._boot()

@@ -7,7 +7,15 @@ API link would see a second system, and PX4 would count fleetctl sitl as a groun
 data-link-loss failsafe could then never fire when fleetctl dies). It sends only
 MAV_CMD_SET_MESSAGE_INTERVAL requests addressed to the autopilot, which turn off the 50 Hz
 streams that link carries and nobody here reads (attitude, targets, outputs), again for every
-one still heard a second later; that also tells PX4 where to send.
+one still heard a second later; that also tells PX4 where to send. With ``--uwb`` it also asks
+for :data:`UWB_STREAMS`: DISTANCE_SENSOR at 20 Hz (the link's normal mode sends it at 0.5 Hz,
+``src/modules/mavlink/mavlink_main.cpp``; GLOBAL_POSITION_INT already comes at 50 Hz,
+``etc/init.d-posix/px4-rc.mavlink``), again while it comes at under half that rate.
+
+Heights: SIH's distance sensor is its true height over the ground (``current_distance =
+-_lpos(2) / _q.dcm_z()(2)``, ``src/modules/simulation/simulator_sih/sih.cpp``), while
+GLOBAL_POSITION_INT's ``relative_alt`` is the EKF's, which drifted up to 1.8 m from it in a
+flight; a :class:`Position` carries the distance sensor's latest reading (``ground_m``).
 
 Armable: PX4 sets ``MAV_SYS_STATUS_PREARM_CHECK`` in SYS_STATUS ``onboard_control_sensors_health``
 when its arming checks allow arming in the current mode (``health_report.can_arm_mode_flags`` for
@@ -27,7 +35,15 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
-__all__ = ["HEARTBEAT_TIMEOUT_S", "TRIMMED_STREAMS", "GcsLink", "LinkState", "Position", "open_gcs_link"]
+__all__ = [
+    "HEARTBEAT_TIMEOUT_S",
+    "TRIMMED_STREAMS",
+    "UWB_STREAMS",
+    "GcsLink",
+    "LinkState",
+    "Position",
+    "open_gcs_link",
+]
 
 HEARTBEAT_TIMEOUT_S = 3.0
 RESEND_S = 1.0
@@ -44,16 +60,20 @@ TRIMMED_STREAMS = {
     mavlink.MAVLINK_MSG_ID_RC_CHANNELS: -1,
     mavlink.MAVLINK_MSG_ID_OPTICAL_FLOW_RAD: -1,
 }
+UWB_STREAMS = {mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR: 50_000}  # the UWB server's heights, at its 20 Hz
+GROUND_STALE_S = 0.2  # a distance sensor reading older than this is not a position's height
 
 
 @dataclass(frozen=True, slots=True)
 class Position:
-    """GLOBAL_POSITION_INT: degrees, metres above home, and when it arrived (monotonic s)."""
+    """GLOBAL_POSITION_INT: degrees, metres above home, and when it arrived (monotonic s); with the
+    distance sensor's height over the ground, m, if one came within ``GROUND_STALE_S`` (else None)."""
 
     lat_deg: float
     lon_deg: float
     relative_alt_m: float
     stamp_s: float
+    ground_m: float | None = None
 
 
 @dataclass
@@ -67,6 +87,7 @@ class LinkState:
     prearm_ok: bool = False
     home_set: bool = False
     position: Position | None = None
+    ground: tuple[float, float] | None = None  # the distance sensor's latest valid reading: m, when
     texts: list[tuple[int, str]] = field(default_factory=list)  # (severity, text), newest last
     messages: int = 0
 
@@ -108,8 +129,8 @@ class GcsLink(asyncio.DatagramProtocol):
         self._mav = mavlink.MAVLink(self._writer, srcSystem=SOURCE_SYSTEM, srcComponent=SOURCE_COMPONENT)
         self._mav.robust_parsing = True
         self._streams = dict(TRIMMED_STREAMS if streams is None else streams)
-        self._heard: set[int] = set()  # trimmed streams heard since the last requests
-        self._sent_s = -math.inf
+        self._heard: dict[int, int] = {}  # asked-for streams: messages since the last requests
+        self._window_s = -math.inf  # since when self._heard counts
         self.on_text: Callable[[int, str], None] | None = None
 
     # --- asyncio ---------------------------------------------------------------------------
@@ -133,15 +154,22 @@ class GcsLink(asyncio.DatagramProtocol):
     # --- what is sent ----------------------------------------------------------------------
 
     def poll(self) -> None:
-        """Ask for every stream until PX4 is heard, then again for those still heard; every ``RESEND_S``."""
+        """Ask for every stream until PX4 is heard, then again for those not yet as asked (one asked
+        off still heard, one asked at a rate coming at under half of it); every ``RESEND_S``."""
         now = self._clock()
-        if now - self._sent_s < RESEND_S:
+        if now - self._window_s < RESEND_S:
             return
-        wanted = self._streams if self.state.messages == 0 else {k: self._streams[k] for k in self._heard}
-        self._heard.clear()
+        elapsed, self._window_s = now - self._window_s, now
+        heard, self._heard = self._heard, {}
+        if self.state.messages == 0:
+            wanted = self._streams
+        else:
+            wanted = {
+                k: us for k, us in self._streams.items()
+                if (us < 0 and heard.get(k, 0) > 0) or (us > 0 and heard.get(k, 0) < 0.5 * elapsed * 1e6 / us)
+            }  # fmt: skip
         if not wanted:
             return
-        self._sent_s = now
         for message_id, interval_us in wanted.items():
             self._mav.send(
                 self._mav.command_long_encode(
@@ -156,9 +184,12 @@ class GcsLink(asyncio.DatagramProtocol):
         state, now, kind = self.state, self._clock(), msg.get_type()
         state.messages += 1
         if msg.get_msgId() in self._streams:
-            self._heard.add(msg.get_msgId())
+            self._heard[msg.get_msgId()] = self._heard.get(msg.get_msgId(), 0) + 1
         if kind == "GLOBAL_POSITION_INT":
-            state.position = Position(msg.lat * 1e-7, msg.lon * 1e-7, msg.relative_alt * 1e-3, now)
+            ground = state.ground[0] if state.ground is not None and now - state.ground[1] <= GROUND_STALE_S else None
+            state.position = Position(msg.lat * 1e-7, msg.lon * 1e-7, msg.relative_alt * 1e-3, now, ground)
+        elif kind == "DISTANCE_SENSOR" and msg.min_distance <= msg.current_distance <= msg.max_distance:
+            state.ground = (msg.current_distance * 1e-2, now)  # cm; SIH reports 655.35 m beyond its range
         elif kind == "HEARTBEAT" and msg.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1:
             if state.first_heartbeat_s == -math.inf:
                 state.first_heartbeat_s = now

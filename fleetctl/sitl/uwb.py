@@ -4,8 +4,11 @@ Vehicle i's module serves NodeFrame3 bytes on TCP ``127.0.0.1:(base_port + i)`` 
 ``socket://127.0.0.1:P``), at ``[sim] uwb_rate_hz`` (20 Hz): its ranges to every other vehicle and
 to the reference body's tag, each the 3-D distance between the positions plus Gaussian noise of
 ``[sim] uwb_sigma_m`` (0.05 m). Positions are PX4's own GLOBAL_POSITION_INT (latitude, longitude,
-height above home; every home is on the same flat ground in SIH); a vehicle whose position is
-older than ``STALE_S`` (PX4 killed or frozen) sends nothing and is not ranged to.
+50 Hz), heights SIH's distance sensor (20 Hz), its true height over the flat ground every home is on
+(``fleetctl/sitl/readiness.py``; PX4's height above home where no reading came: the EKF's, which
+drifts from the truth by up to a metre or two, and the ranges then disagree with the geometry a
+real module would see); a vehicle whose position is older than ``STALE_S`` (PX4 killed or frozen)
+sends nothing and is not ranged to.
 
 The tag starts on the ground at the centre of the homes and moves as a simulator scenario's body
 does (``sim/scenarios.py``: line, broken, random, circle; ``hover``: no tag). Its clock runs while
@@ -138,7 +141,7 @@ class UwbServer:
         ned = self.frame.to_ned([p.lat_deg for p in known], [p.lon_deg for p in known])
         rows = [i for i, p in enumerate(positions) if p is not None]
         pos[rows, :2] = ned[:, :2]
-        pos[rows, 2] = [-p.relative_alt_m for p in known]
+        pos[rows, 2] = [-(p.relative_alt_m if p.ground_m is None else p.ground_m) for p in known]
         pos[self.n] = self.tag.pos_ned_m + np.array([0.0, 0.0, -self.tag_altitude_m])
         reachable = np.append(fresh, self.tag.present)
         true = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)[: self.n]

@@ -230,8 +230,11 @@ def test_track_follows_the_uwb_tag_with_ranges_from_px4s_positions(px4, tmp_path
         if t["target_estimate"]:
             estimate = frame.to_ned(t["target_estimate"]["lat"], t["target_estimate"]["lon"])[:2]
             estimate_errors.append(np.linalg.norm(estimate - tag))
-    assert np.mean(errors) <= 4.0, errors
-    assert estimate_errors and np.mean(estimate_errors) <= 3.0, estimate_errors
+    assert np.mean(errors) <= 4.0, errors  # the thesis law swings along the track with PX4 (2-3 m at 10-20 s)
+    # ranges from SIH's true heights (fleetctl/sitl/readiness.py): an estimate every tick, within a
+    # decimetre or two of the tag (with PX4's EKF heights: 12 % of the ticks without one, 0.6-1.1 m off)
+    assert np.mean([t["target_estimate"] is not None for t in ticks]) >= 0.95
+    assert estimate_errors and np.mean(estimate_errors) <= 1.0, estimate_errors
     states = px4.wait_down(timeout_s=5)
     assert all(s.down for s in states.values()), states
 
