@@ -628,3 +628,24 @@ def test_png_resolution_follows_dpi_and_the_caption_is_in_the_metadata(circle_re
     info = Image.open(tmp_path / "tracking_error.png").info
     assert info["Title"] == "Tracking error, horizontal"
     assert info["Description"].startswith(f"fleetctl report of {log.path.name}: track on sim, body circle")
+
+
+def test_the_velocity_response_fit_finds_the_simulators_time_constant_and_the_report_prints_it(
+    fly, tmp_path, capsys
+):
+    """The simulator's vehicles follow a first-order lag of ``[sim] velocity_tau_s`` exactly; PX4
+    SITL's fit 1.0-1.15 s in a track flight (docs/sitl.md)."""
+    from fleetctl.analysis.response import velocity_response
+
+    slow = tmp_path / "slow.toml"
+    slow.write_text("[sim]\nvelocity_tau_s = 1.0\n")
+    default = velocity_response(fly("track", "--duration", "20"))
+    sluggish_log = fly("track", "--duration", "20", "--config", str(slow))
+    sluggish = velocity_response(sluggish_log)
+    assert default is not None and sluggish is not None
+    assert default.tau_s == pytest.approx([0.3] * 4, abs=0.01)
+    assert sluggish.tau_s == pytest.approx([1.0] * 4, abs=0.03)
+    assert np.all(sluggish.gap_rms_m_s > default.gap_rms_m_s)  # a slower vehicle lags its commands more
+    assert run_report(sluggish_log.path, tmp_path / "out", csv=False) == 0
+    row = value_cell(capsys.readouterr().out, "velocity response, first-order fit")
+    assert row.startswith("tau 1.00 s (1.00 .. 1.00 over the vehicles); |command - velocity| RMS ")

@@ -19,6 +19,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rich.console import Console
 from rich.table import Table
 from rich.text import Text
@@ -32,6 +33,7 @@ from fleetctl.analysis.flight_report import (
     describe_flight,
 )
 from fleetctl.analysis.metrics import MIN_AFTER_SETTLING_S
+from fleetctl.analysis.response import velocity_response
 from fleetctl.analysis.summary import events_table, goto_rows, metric_table, steady_window
 from fleetctl.analysis.ulogs import linked_ulogs, ulog_dir
 from fleetctl.control.feedforward import FEEDFORWARD, THESIS
@@ -97,12 +99,24 @@ def metric_rows(report: FlightReport) -> list[tuple[str, str]]:
     elif report.target is not None:
         why = "no estimate during the mission" if s.has_body_truth else "no truth of the body in the log: error unknown"
         rows.append(("target estimate", why))
+    rows += velocity_response_rows(log)
     rows += [
         ("loop late p50 / p99 / max", f"{s.late_ms_p50:.3f} / {s.late_ms_p99:.3f} / {s.late_ms_max:.3f} ms"),
         ("loop compute p99", f"{s.compute_ms_p99:.3f} ms"),
         ("missed ticks", f"{s.missed_ticks} of {len(log.ticks) + s.missed_ticks}"),
     ]
     return rows
+
+
+def velocity_response_rows(log: FlightLog) -> list[tuple[str, str]]:
+    """How the vehicles followed their velocity setpoints (``analysis/response.py``)."""
+    r = velocity_response(log)
+    if r is None or not np.isfinite(r.tau_s).any():
+        return []
+    tau = r.tau_s[np.isfinite(r.tau_s)]
+    spread = f" ({tau.min():.2f} .. {tau.max():.2f} over the vehicles)" if len(tau) > 1 else ""
+    return [("velocity response, first-order fit", f"tau {np.median(tau):.2f} s{spread}; |command - velocity| "
+             f"RMS {np.nanmedian(r.gap_rms_m_s):.2f} m/s")]
 
 
 def tracking_law_rows(log: FlightLog) -> list[tuple[str, str]]:
