@@ -34,6 +34,7 @@ import pytest
 from geographiclib.geodesic import Geodesic
 from px4_support import NAV_LAND, NAV_LOITER, NAV_OFFBOARD, SitlFleet, log_records, mission_started, wait_for
 
+from fleetctl.analysis.response import velocity_response
 from fleetctl.flightlog import FlightLog, read_flight_log
 from fleetctl.geo import LocalFrame
 from fleetctl.sitl.launcher import home_e7
@@ -235,6 +236,8 @@ def test_track_follows_the_uwb_tag_with_ranges_from_px4s_positions(px4, tmp_path
     # decimetre or two of the tag (with PX4's EKF heights: 12 % of the ticks without one, 0.6-1.1 m off)
     assert np.mean([t["target_estimate"] is not None for t in ticks]) >= 0.95
     assert estimate_errors and np.mean(estimate_errors) <= 1.0, estimate_errors
+    response = velocity_response(flight)  # PX4 follows setpoints slower than the simulator (0.3 s); docs/sitl.md
+    assert response is not None and np.all((response.tau_s > 0.5) & (response.tau_s < 2.5)), response
     states = px4.wait_down(timeout_s=5)
     assert all(s.down for s in states.values()), states
 
