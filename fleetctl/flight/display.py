@@ -39,6 +39,7 @@ class FlightProgress:
         self.duration_s = duration_s
         self.min_interval_s = 1.0 / refresh_hz
         self._last_draw = -math.inf
+        self._last_record: dict[str, Any] | None = None
         self._mission_t0 = math.nan
         self._progress = Progress(
             TextColumn("{task.description}"),
@@ -55,9 +56,12 @@ class FlightProgress:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if self._last_record is not None:  # the last frame is the flight's end, however fast it came
+            self.update(self._last_record, force=True)
         self._progress.stop()
 
     def update(self, record: dict[str, Any], force: bool = False) -> None:
+        self._last_record = record
         phase, t = str(record["phase"]), float(record["t"])
         if phase == "mission" and math.isnan(self._mission_t0):
             self._mission_t0 = t
