@@ -267,7 +267,7 @@ def test_in_the_simulator_the_estimate_is_within_half_a_metre_95_percent_of_the_
     assert 0.5 < np.sqrt(np.nanmean(z**2)) < 1.5
 
 
-def _follow(velocity_of, seed: int, ticks: int, start=(0.0, 0.0)):  # noqa: ANN001, ANN202
+def _follow(velocity_of, seed: int, ticks: int, start=(0.0, 0.0), params=P):  # noqa: ANN001, ANN202
     """Per tick: (the body's true velocity, the estimate, the localizer's state), for a body that
     starts at ``start`` and moves at ``velocity_of(t, rng)`` from the second tick; the anchors fly
     along, GNSS, lasers and ranges noisy."""
@@ -279,7 +279,7 @@ def _follow(velocity_of, seed: int, ticks: int, start=(0.0, 0.0)):  # noqa: ANN0
         pos = pos + (0.05 * v if k else 0.0)
         anchors = SQUARE + pos + rng.normal(0, 0.05, SQUARE.shape)
         ranges = ranges_to(pos, SQUARE + pos) + rng.normal(0, 0.05, 4)
-        est, state = estimate_target(state, anchors, HEIGHTS + rng.normal(0, 0.02, 4), ranges, t, P)
+        est, state = estimate_target(state, anchors, HEIGHTS + rng.normal(0, 0.02, 4), ranges, t, params)
         assert est is not None
         out.append((v, est, state))
     return out
@@ -298,11 +298,37 @@ def test_the_imm_velocity_is_smooth_on_a_line_and_turns_with_the_body():
     line = r[200:400]  # 10-20 s
     imm_rms = np.sqrt(np.mean(np.sum((line[:, :2] - [1.0, 0.0]) ** 2, axis=1)))
     kf_rms = np.sqrt(np.mean(np.sum((line[:, 2:4] - [1.0, 0.0]) ** 2, axis=1)))
-    assert imm_rms < 0.02 and imm_rms < kf_rms / 5  # 0.011 against 0.136 m/s (the velocity IMM)
+    assert imm_rms < 0.02 and imm_rms < kf_rms / 5  # 0.0047 against 0.136 m/s (the velocity IMM)
     assert line[:, 4].max() < 0.1  # the quiet model holds
     assert r[405, 4] > 0.9  # 0.25 s after the turn: manoeuvring
     assert r[440, 4] < 0.5  # 2 s after: quiet again,
     np.testing.assert_allclose(r[440, :2], [0.0, 1.0], atol=0.15)  # on the new course
+
+
+def test_the_velocity_imms_steady_model_smooths_a_line_and_leaves_a_steady_turn_alone():
+    """The third model (estimation/manoeuvre.py: constant acceleration with a jerk of 0.0002 m/s^3):
+    on a straight line the fed-forward velocity's error falls by two thirds (0.0042 against 0.0120
+    m/s, seed 3); on the 10 m circle it is no worse (0.0461 against 0.0464: the quiet model carries
+    the turn)."""
+    from dataclasses import replace
+
+    from fleetctl.estimation.manoeuvre import FEEDFORWARD_VELOCITY
+
+    assert FEEDFORWARD_VELOCITY.steady_jerk_m_s3 == 0.0002
+    two_models = replace(P, feedforward=replace(FEEDFORWARD_VELOCITY, steady_jerk_m_s3=None))
+
+    def error_rms(velocity_of, params):  # noqa: ANN001, ANN202
+        rows = np.array([(*est.ff_vel_ne_m_s, *v) for v, est, _ in _follow(velocity_of, 3, 800, params=params)])[200:]
+        return float(np.sqrt(np.mean(np.sum((rows[:, :2] - rows[:, 2:]) ** 2, axis=1))))
+
+    def north(t, rng):  # noqa: ANN001, ANN202
+        return np.array([1.0, 0.0])
+
+    def circle(t, rng):  # noqa: ANN001, ANN202
+        return np.array([-np.sin(0.1 * t), np.cos(0.1 * t)])
+
+    assert error_rms(north, P) < 0.5 * error_rms(north, two_models)
+    assert error_rms(circle, P) < 1.05 * error_rms(circle, two_models)
 
 
 def test_a_fix_with_a_rejected_range_does_not_enter_the_imm():

@@ -2,7 +2,9 @@
 two motion models on the localizer's accepted fixes (docs/localization.md).
 
 A "quiet" constant-acceleration model with little process noise gives a smooth velocity on a line
-or a steady turn; a "manoeuvre" constant-velocity model with much gives a fast one after a break.
+or a steady turn; a "manoeuvre" constant-velocity model with much gives a fast one after a break;
+optionally a "steady" one, constant acceleration with less jerk still, a smoother one while the
+body holds its course.
 The IMM (Mazor, Averbuch, Bar-Shalom and Dayan, IEEE Trans. AES 34(1), 1998) mixes the two each
 step through a Markov chain, runs each model's Kalman filter, and weighs the models by the fix's
 likelihood under each, so the velocity is smooth while the body holds its course and follows a
@@ -35,24 +37,27 @@ class ManoeuvreParams:
     initial_accel_sigma_m_s2: float = 0.5
     gate: float = 13.82  # a fix that even the manoeuvre model finds this unlikely (chi-square, 2 dof, 1e-3) is
     max_gated: int = 3  # skipped (a long range seen through an obstacle), unless this many in a row were
+    steady_jerk_m_s3: float | None = None  # a third, "steady" model: constant acceleration with this jerk
 
 
 # The same filter tuned for the velocity it feeds forward rather than for telling a manoeuvre: more
 # jerk for the quiet model (the 10 m circle at 1 m/s turns its acceleration at 0.01 m/s^3) and a
-# fix trusted less, so a smoother velocity that follows a steady turn. Its weights tell a break
-# from the random walk less well (docs/localization.md), so the defaults above stay the detector's.
-FEEDFORWARD_VELOCITY = ManoeuvreParams(quiet_jerk_m_s3=0.005, fix_sigma_m=0.075)
+# fix trusted less, so a smoother velocity that follows a steady turn, and a steady model for the
+# straight line, where the quiet model's jerk is noise. Its weights tell a break from the random
+# walk less well (docs/localization.md), so the defaults above stay the detector's.
+FEEDFORWARD_VELOCITY = ManoeuvreParams(quiet_jerk_m_s3=0.005, fix_sigma_m=0.075, steady_jerk_m_s3=0.0002)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class ManoeuvreState:
-    """Per model (quiet, manoeuvre): the state (north, east, v_north, v_east, a_north, a_east) in m,
-    m/s and m/s^2, its covariance, and the model's probability; ``None``: not started."""
+    """Per model ([steady,] quiet, manoeuvre: the manoeuvre model last): the state (north, east,
+    v_north, v_east, a_north, a_east) in m, m/s and m/s^2, its covariance, and the model's
+    probability; ``None``: not started."""
 
     t_s: float = math.nan
-    x: NDArray[np.float64] | None = None  # 2 x 6
-    cov: NDArray[np.float64] | None = None  # 2 x 6 x 6
-    prob: NDArray[np.float64] | None = None  # 2
+    x: NDArray[np.float64] | None = None  # models x 6
+    cov: NDArray[np.float64] | None = None  # models x 6 x 6
+    prob: NDArray[np.float64] | None = None  # models
     gated: int = 0  # fixes skipped in a row by the gate
 
     @property
@@ -67,7 +72,7 @@ class ManoeuvreState:
 
     @property
     def manoeuvre_prob(self) -> float:
-        return math.nan if self.prob is None else float(self.prob[1])
+        return math.nan if self.prob is None else float(self.prob[-1])
 
 
 # The state is (north, east) per derivative: the 6 x 6 matrices are the 3 x 3 per-axis ones times the
@@ -82,18 +87,19 @@ def _per_axis(blocks: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _models(dt: float, params: ManoeuvreParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Transition matrices and process noises of the two models (2 x 6 x 6 each), per axis pair."""
+    """Transition matrices and process noises of the models ([steady,] quiet, manoeuvre; models x 6 x 6
+    each), per axis pair."""
     dt2, dt3 = dt * dt, dt * dt * dt
-    f = np.array([
-        [[1.0, dt, dt2 / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]],  # quiet: constant acceleration
-        [[1.0, dt, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]],  # manoeuvre: constant velocity, the acceleration dropped
-    ])
-    jerk, accel = params.quiet_jerk_m_s3**2, params.manoeuvre_accel_m_s2**2
-    q = np.array([
-        [[dt2 * dt3 / 20, dt2 * dt2 / 8, dt3 / 6], [dt2 * dt2 / 8, dt3 / 3, dt2 / 2], [dt3 / 6, dt2 / 2, dt]],
-        [[dt3 / 3, dt2 / 2, 0.0], [dt2 / 2, dt, 0.0], [0.0, 0.0, 1e-6]],  # (a tiny acceleration noise keeps
-    ]) * np.array([jerk, accel])[:, None, None]  # the covariance positive definite)
-    return _per_axis(f), _per_axis(q)
+    ca = np.array([[1.0, dt, dt2 / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])  # constant acceleration
+    cv = np.array([[1.0, dt, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])  # constant velocity, the acceleration dropped
+    ca_q = np.array(
+        [[dt2 * dt3 / 20, dt2 * dt2 / 8, dt3 / 6], [dt2 * dt2 / 8, dt3 / 3, dt2 / 2], [dt3 / 6, dt2 / 2, dt]]
+    )  # per unit of white jerk; the constant velocity's per unit of white acceleration, with a tiny
+    cv_q = np.array([[dt3 / 3, dt2 / 2, 0.0], [dt2 / 2, dt, 0.0], [0.0, 0.0, 1e-6]])  # acceleration noise that
+    f, q = [ca, cv], [ca_q * params.quiet_jerk_m_s3**2, cv_q * params.manoeuvre_accel_m_s2**2]  # keeps the
+    if params.steady_jerk_m_s3 is not None:  # covariance positive definite
+        f, q = [ca, *f], [ca_q * params.steady_jerk_m_s3**2, *q]
+    return _per_axis(np.array(f)), _per_axis(np.array(q))
 
 
 def imm_step(state: ManoeuvreState, fix: Fix | None, t_s: float, params: ManoeuvreParams) -> ManoeuvreState:
@@ -106,9 +112,11 @@ def imm_step(state: ManoeuvreState, fix: Fix | None, t_s: float, params: Manoeuv
         cov[2:4, 2:4] = np.eye(2) * params.initial_speed_sigma_m_s**2
         cov[4:, 4:] = np.eye(2) * params.initial_accel_sigma_m_s2**2
         x = np.concatenate([fix.pos_ne_m, np.zeros(4)])
-        return ManoeuvreState(t_s, np.stack([x, x]), np.stack([cov, cov]), np.array([0.5, 0.5]))
+        m = 2 if params.steady_jerk_m_s3 is None else 3
+        return ManoeuvreState(t_s, np.stack([x] * m), np.stack([cov] * m), np.full(m, 1.0 / m))
     p, mu = params.stay_prob, state.prob
-    trans = np.array([[p, 1 - p], [1 - p, p]])  # trans[i, j]: from model i to model j
+    trans = np.full((len(mu), len(mu)), (1 - p) / (len(mu) - 1))  # trans[i, j]: from model i to model j
+    np.fill_diagonal(trans, p)
     c = mu @ trans
     w = trans * mu[:, None] / c[None, :]  # w[i, j]: weight of model i in model j's mixed start
     x0 = w.T @ state.x
