@@ -26,9 +26,21 @@ from fleetctl.control.yaw import desired_heading_deg, wrap_deg
 from fleetctl.flightlog import FlightLog
 from fleetctl.formation_geometry import rest_pair_distances_m
 
-__all__ = ["MIN_AFTER_SETTLING_S", "FlightSummary", "expected_pair_distances_m", "missed_ticks", "summarize"]
+__all__ = [
+    "MIN_AFTER_SETTLING_S",
+    "FlightSummary",
+    "expected_pair_distances_m",
+    "lasts_past",
+    "missed_ticks",
+    "summarize",
+]
 
 MIN_AFTER_SETTLING_S = 1.0
+
+
+def lasts_past(mission_s: float, settle_s: float) -> bool:
+    """The mission has a window after ``settle_s`` to measure: ``MIN_AFTER_SETTLING_S`` of it or more."""
+    return mission_s >= settle_s + MIN_AFTER_SETTLING_S
 
 
 @dataclass(frozen=True)
@@ -71,7 +83,7 @@ class FlightSummary:
     @property
     def settled(self) -> bool:
         """The mission lasted ``MIN_AFTER_SETTLING_S`` longer than ``settle_s``: there is a "max after settling"."""
-        return self.mission_s >= self.settle_s + MIN_AFTER_SETTLING_S
+        return lasts_past(self.mission_s, self.settle_s)
 
 
 def expected_pair_distances_m(n: int, swarm: dict[str, Any]) -> NDArray[np.float64]:
@@ -124,13 +136,13 @@ def summarize(
         after = t - t[0] >= settle_s
         track_mean = float(track_err[steady].mean())
         track_rms = float(np.sqrt(np.mean(track_err[steady] ** 2)))
-        track_max = float(track_err[after].max()) if t[-1] - t[0] >= settle_s + MIN_AFTER_SETTLING_S else math.nan
+        track_max = float(track_err[after].max()) if lasts_past(t[-1] - t[0], settle_s) else math.nan
         track_final = float(track_err[-1])
 
     loc: dict[str, Any] = {}
     target = target_track(log, offline=offline_localization) if arr.target_ned_m is not None else None
     late = t - t[0] >= localization_settle_s
-    if t[-1] - t[0] < localization_settle_s + MIN_AFTER_SETTLING_S:  # too short to settle: all of it, and said so
+    if not lasts_past(t[-1] - t[0], localization_settle_s):  # too short to settle: all of it, and said so
         late, loc["localization_settled"] = np.ones(len(t), bool), False
     if target is not None:
         loc_err = localization_error_m(arr, target)[late]

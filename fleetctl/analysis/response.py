@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from fleetctl.analysis.arrays import as_float
 from fleetctl.flightlog import FlightLog
 
 __all__ = ["MIN_SAMPLES", "VelocityResponse", "velocity_response"]
@@ -45,7 +46,7 @@ def velocity_response(log: FlightLog) -> VelocityResponse | None:
     n = len(ticks[0]["vehicles"])
     tau, gap = np.full(n, math.nan), np.full(n, math.nan)
     for i in range(n):
-        vel = np.array([[_num(x["vehicles"][i]["vn"]), _num(x["vehicles"][i]["ve"])] for x in ticks])
+        vel = np.array([[as_float(x["vehicles"][i]["vn"]), as_float(x["vehicles"][i]["ve"])] for x in ticks])
         cmd = np.array([_command(x["vehicles"][i].get("cmd")) for x in ticks])
         ok = np.isfinite(cmd).all(axis=1) & np.isfinite(vel).all(axis=1)
         if ok.any():
@@ -61,9 +62,5 @@ def velocity_response(log: FlightLog) -> VelocityResponse | None:
     return VelocityResponse(tau, gap)
 
 
-def _num(x: float | None) -> float:
-    return math.nan if x is None else float(x)
-
-
 def _command(cmd: dict[str, float] | None) -> tuple[float, float]:
-    return (math.nan, math.nan) if not cmd else (_num(cmd.get("vn")), _num(cmd.get("ve")))
+    return (math.nan, math.nan) if not cmd else (as_float(cmd.get("vn")), as_float(cmd.get("ve")))

@@ -112,7 +112,7 @@ def imm_step(state: ManoeuvreState, fix: Fix | None, t_s: float, params: Manoeuv
         cov[2:4, 2:4] = np.eye(2) * params.initial_speed_sigma_m_s**2
         cov[4:, 4:] = np.eye(2) * params.initial_accel_sigma_m_s2**2
         x = np.concatenate([fix.pos_ne_m, np.zeros(4)])
-        m = 2 if params.steady_jerk_m_s3 is None else 3
+        m = len(_models(0.0, params)[0])
         return ManoeuvreState(t_s, np.stack([x] * m), np.stack([cov] * m), np.full(m, 1.0 / m))
     p, mu = params.stay_prob, state.prob
     trans = np.full((len(mu), len(mu)), (1 - p) / (len(mu) - 1))  # trans[i, j]: from model i to model j
