@@ -42,6 +42,7 @@ SENSORS: dict[str, dict[str, Any]] = {
 }
 AFTER_S = 30.0  # the issue's "after the first 30 s" of the mission
 STEADY_S = 10.0  # "steady": the last 10 s, as fleetctl report
+NOISE_M = 0.001  # "no worse" comparisons closer than this are listed apart: a millimetre is a flight's noise
 
 
 @dataclass(frozen=True)
@@ -144,9 +145,9 @@ def issue_checks(results: dict[tuple[str, str, str, int], dict[str, Errors]]) ->
         lines.append(f"- {'holds' if ok else '**does not hold**'}: {text}")
 
     circle = max(r["feedforward"].steady_mean_m for r in over("default", "circle"))
-    say(f"circle steady mean < 0.03 m (worst seed {circle:.3f} m)", circle < 0.03)
+    say(f"circle steady mean < 0.03 m (worst seed {circle:.4f} m)", circle < 0.03)
     line = max(r["feedforward"].steady_mean_m for r in over("default", "line"))
-    say(f"line steady mean < 0.02 m (worst seed {line:.3f} m)", line < 0.02)
+    say(f"line steady mean < 0.02 m (worst seed {line:.4f} m)", line < 0.02)
     broken = over("default", "broken")
     ratio = max(r["feedforward"].rms_after_m / r["thesis"].rms_after_m for r in broken)
     say(f"broken RMS after 30 s below half the thesis law's (worst seed: {ratio:.2f} of it)", ratio < 0.5)
@@ -156,14 +157,18 @@ def issue_checks(results: dict[tuple[str, str, str, int], dict[str, Errors]]) ->
     say(f"random RMS after 30 s < 0.10 m (worst seed {rnd:.3f} m)", rnd < 0.10)
     for sensors in ("nlos 0.1", "dropout 0.2"):
         worse = [
-            f"{s} {m}"
+            (f"{s} seed {seed} {label}", getattr(r["feedforward"], m) - getattr(r["thesis"], m))
             for s in SCENARIOS
-            for r in over(sensors, s)
-            for m in ("rms_after_m", "max_after_m")
+            for (sn, sc, st, seed), r in results.items()
+            if sn == sensors and sc == s and st == "square"
+            for m, label in (("rms_after_m", "RMS"), ("max_after_m", "max"))
             if getattr(r["feedforward"], m) > getattr(r["thesis"], m)
         ]
+        clear = [f"{what} +{1000 * by:.0f} mm" for what, by in worse if by > NOISE_M]
+        listed = ": " + ", ".join(clear) if clear else ""
         say(f"{sensors}: no worse than the thesis law (RMS and max after 30 s; worse in {len(worse)} of "
-            f"{2 * len(SCENARIOS) * len(over(sensors, 'line'))} comparisons)", not worse)  # fmt: skip
+            f"{2 * len(SCENARIOS) * len(over(sensors, 'line'))} comparisons, by more than "
+            f"{1000 * NOISE_M:.0f} mm in {len(clear)}{listed})", not worse)  # fmt: skip
     return lines
 
 
@@ -176,8 +181,9 @@ def section(rows: list[list[str]], checks: list[str], seeds: list[int], duration
 Regenerate with `python -m bench.tracking_laws`. Every tracking scenario from every start, seeds
 {", ".join(map(str, seeds))}, {duration_s:g} s of mission after the climb, table 5.1 parameters, flown with
 `[track] law = "thesis"` (eq. 4.14-4.15) and `law = "feedforward"` (the body's velocity from the
-two-model IMM filter of [localization.md](localization.md#velocity-for-the-feed-forward-tracker-imm), fed
-forward on top of the thesis's PI; [control.md](control.md#the-feed-forward-tracker)); default sensors, then
+velocity IMM of [localization.md](localization.md#velocity-for-the-feed-forward-tracker-imm), fed
+forward on top of the thesis's PI with its noise band; [control.md](control.md#the-feed-forward-tracker));
+default sensors, then
 from the square start with `[sim] uwb_nlos_prob = 0.1` and with `uwb_dropout_prob = 0.2`.
 Tracking error = horizontal distance from the swarm centre to the body, from the simulator's truth:
 steady mean (the last {STEADY_S:g} s), RMS and max after the first {AFTER_S:g} s of the mission; "ff acted" = the

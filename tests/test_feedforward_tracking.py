@@ -1,5 +1,5 @@
 """The feed-forward tracker (issue 14, control/feedforward.py): what it feeds forward, when it does
-not trust the estimate, the bumpless switch, the yaw reference, the fleet file, and three flights;
+not trust the estimate, the bumpless switch, the noise band, the yaw reference, the fleet file, and flights;
 the IMM velocity filter it feeds forward (estimation/manoeuvre.py)."""
 
 import numpy as np
@@ -13,12 +13,14 @@ from fleetctl.control.feedforward import (
     FeedforwardState,
     distrust_reason,
     feedforward_tracking_ne,
+    noise_band_scaled,
 )
 from fleetctl.control.tracking import TrackingState, tracking_velocity_ne
 from fleetctl.flight.control_params import control_params
 
 DT, GAMMA, V_MAX = 0.05, 50.0, 5.0
-GAINS = FeedforwardGains(max_sigma_m=0.15, nlos_holdoff_s=0.5)
+GAINS = FeedforwardGains(max_sigma_m=0.15, nlos_holdoff_s=0.5, noise_gain=1.0)  # P as eq. 4.14 gives it: the
+# noise band has tests of its own
 
 
 def estimate(vn=1.0, ve=0.5, sigma=0.05, ranges=4, accepted=True, nlos=False, an=0.0, manoeuvre=0.0):
@@ -49,6 +51,32 @@ def test_the_feed_forward_can_be_smoothed_and_lead_by_the_estimated_acceleration
     # the defaults: the IMM's velocity as it is, no lead
     v, _, _ = step([0, 0], TrackingState(), FeedforwardState(), estimate(vn=2.0, ve=0.0, an=0.4))
     np.testing.assert_allclose(v, [2.0, 0.0])
+
+
+def test_inside_the_noise_band_the_correction_has_less_gain_and_beyond_it_all():
+    band = FeedforwardGains()  # the defaults: half the gain at zero error, the full gain from |P| = 0.4 m/s
+    np.testing.assert_allclose(noise_band_scaled(np.array([0.1, 0.0]), band), [0.1 * (0.5 + 0.5 * 0.25), 0.0])
+    np.testing.assert_allclose(noise_band_scaled(np.array([0.0, -0.2]), band), [0.0, -0.2 * 0.75])
+    np.testing.assert_array_equal(noise_band_scaled(np.array([0.3, 0.4]), band), [0.3, 0.4])  # |P| = 0.5
+    np.testing.assert_array_equal(noise_band_scaled(np.zeros(2), band), [0.0, 0.0])
+    sizes = np.linspace(0.0, 1.0, 101)
+    scaled = [noise_band_scaled(np.array([m, 0.0]), band)[0] for m in sizes]
+    assert np.all(np.diff(scaled) > 0)  # a bigger error always gets a bigger correction
+    for off in (FeedforwardGains(noise_gain=1.0), FeedforwardGains(noise_band_m_s=0.0)):
+        np.testing.assert_array_equal(noise_band_scaled(np.array([0.1, 0.0]), off), [0.1, 0.0])
+
+
+def test_the_noise_band_acts_on_the_feed_forward_laws_p_and_integral_not_on_the_thesis_laws():
+    band = FeedforwardGains()
+    p, integral = np.array([0.1, 0.0]), TrackingState(0.3, 0.0)
+    v, tracking, state = step(p, integral, FeedforwardState(), estimate(vn=1.0, ve=0.0), gains=band)
+    assert state.law == "feedforward"
+    np.testing.assert_allclose(v, [1.0 + 0.0625 + 0.3, 0.0])  # v_ff + P' + I
+    np.testing.assert_allclose(tracking.integral_ne, [0.3 + 0.0625 / GAMMA, 0.0])
+    v, tracking, state = step(p, integral, FeedforwardState(), estimate(sigma=0.5), gains=band)  # not trusted
+    assert state.law == "thesis"
+    np.testing.assert_allclose(v, [0.1 + 0.3, 0.0])  # eq. 4.14-4.15 as they are
+    np.testing.assert_allclose(tracking.integral_ne, [0.3 + 0.1 / GAMMA, 0.0])
 
 
 @pytest.mark.parametrize(
@@ -175,13 +203,17 @@ def test_the_handover_and_manoeuvre_gains_come_from_the_fleet_file(tmp_path):
     path = tmp_path / "ff.toml"
     path.write_text(
         '[track]\nlaw = "feedforward"\nff_manoeuvre_s = 2.0\nff_max_manoeuvre = 0.6\n'
-        "ff_handover_ticks = 3\nff_hold_integral_above = 0.8\n"
+        "ff_handover_ticks = 3\nff_hold_integral_above = 0.8\nff_noise_gain = 0.7\nff_noise_band_m_s = 0.2\n"
     )
     ff = control_params(load_config(path)).track.feedforward
     assert (ff.manoeuvre_s, ff.max_manoeuvre, ff.handover_ticks, ff.hold_integral_above) == (2.0, 0.6, 3, 0.8)
+    assert (ff.noise_gain, ff.noise_band_m_s) == (0.7, 0.2)
     assert control_params(default_config()).track.feedforward == FeedforwardGains(min_ranges=3)  # same defaults
     path.write_text("[track]\nff_handover_ticks = 0\n")
     with pytest.raises(ConfigError, match=r"\[track\] ff_handover_ticks: .*1"):
+        load_config(path)
+    path.write_text("[track]\nff_noise_gain = 0\n")
+    with pytest.raises(ConfigError, match=r"\[track\] ff_noise_gain: expected a number in \(0, 1\], got 0"):
         load_config(path)
 
 
@@ -213,6 +245,19 @@ def test_on_the_circle_the_feed_forward_removes_most_of_the_thesis_lag(fly, ff_c
     speeds = [np.hypot(x["target_estimate"]["imm_vn"], x["target_estimate"]["imm_ve"]) for x in late]
     assert np.mean(speeds) == pytest.approx(1.0, abs=0.05)  # the IMM's velocity, logged: the circle's 1 m/s
     assert all(x["track_distrust"] is None for x in late if x["track_law"] == "feedforward")
+
+
+def test_on_the_line_the_noise_band_flies_less_of_the_ranges_noise(fly, ff_config, tmp_path_factory):
+    # the ranges' 0.05 m of noise through eq. 4.14's 2 /s is what is left of the error on a line once
+    # the feed-forward carries the body's velocity; half that gain inside the band flies less of it
+    full = tmp_path_factory.mktemp("ff-full") / "ff.toml"
+    full.write_text('[track]\nlaw = "feedforward"\nff_noise_gain = 1.0\n')
+    args = ("track", "--scenario", "line", "--duration", "60")
+    t, err = tracking_error(fly(*args, "--config", ff_config))
+    t_full, err_full = tracking_error(fly(*args, "--config", str(full)))
+    rms, rms_full = (np.sqrt(np.mean(e[tt >= 30] ** 2)) for tt, e in ((t, err), (t_full, err_full)))
+    assert rms < 0.93 * rms_full, (rms, rms_full)
+    assert err[t >= 30].max() < 0.05
 
 
 def test_a_body_that_moves_at_random_is_left_to_the_thesis_law(fly, ff_config):

@@ -18,6 +18,7 @@ from dataclasses import MISSING, field, fields
 from typing import Any
 
 __all__ = [
+    "FRACTION",
     "LATITUDE",
     "LONGITUDE",
     "NON_NEGATIVE",
@@ -42,6 +43,7 @@ Check = tuple[Callable[[Any], bool], str]  # (predicate, what is expected)
 POSITIVE: Check = (lambda v: v > 0, "a number > 0")
 NON_NEGATIVE: Check = (lambda v: v >= 0, "a number >= 0")
 PROBABILITY: Check = (lambda v: 0 <= v <= 1, "a probability in [0, 1]")
+FRACTION: Check = (lambda v: 0 < v <= 1, "a number in (0, 1]")
 PERCENTAGE: Check = (lambda v: 0 <= v <= 100, "a percentage in [0, 100]")
 LATITUDE: Check = (lambda v: -90 <= v <= 90, "a latitude in [-90, 90] degrees")
 LONGITUDE: Check = (lambda v: -180 <= v <= 180, "a longitude in [-180, 180] degrees")

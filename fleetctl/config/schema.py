@@ -12,7 +12,17 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from fleetctl.config.fields import LATITUDE, LONGITUDE, NON_NEGATIVE, PERCENTAGE, POSITIVE, PROBABILITY, at_least, opt
+from fleetctl.config.fields import (
+    FRACTION,
+    LATITUDE,
+    LONGITUDE,
+    NON_NEGATIVE,
+    PERCENTAGE,
+    POSITIVE,
+    PROBABILITY,
+    at_least,
+    opt,
+)
 from fleetctl.config.preflight import PreflightConfig
 
 __all__ = [  # the whole file, then its sections in the order of SECTIONS
@@ -95,6 +105,8 @@ class TrackConfig:
     ff_max_manoeuvre: float = opt(0.3, PROBABILITY)  # above it (low-passed) the body is unpredictable: thesis law
     ff_handover_ticks: int = opt(5, at_least(1))  # the thesis law takes over with the feed-forward this many ticks old
     ff_hold_integral_above: float = opt(0.5, PROBABILITY)  # the integral holds while the manoeuvre probability is above
+    ff_noise_gain: float = opt(0.5, FRACTION)  # the correction's gain at zero error, a fraction of eq. 4.14's
+    ff_noise_band_m_s: float = opt(0.4, NON_NEGATIVE)  # |P| from which it has its full gain (0: always full)
 
 
 @dataclass(frozen=True, slots=True)

@@ -2,11 +2,13 @@
 the thesis's PI on the range-derived error (eq. 4.14-4.15, docs/control.md "The feed-forward
 tracker").
 
-    v_track = v_ff + P + I,   v_ff = v_imm (+ lead_s * a_imm; both low-passed over smoothing_s)
+    v_track = v_ff + P' + I,   v_ff = v_imm (+ lead_s * a_imm; both low-passed over smoothing_s)
 
-P is eq. 4.14, I the integral of P with the thesis law's anti-windup (control/tracking.py): the
+P is eq. 4.14, I the integral of P' with the thesis law's anti-windup (control/tracking.py): the
 loop is the thesis's, and the feed-forward only removes what the PI must otherwise build up, so
 the integral settles near zero instead of at the body's velocity and a turn no longer waits for it.
+P' is P with less gain inside the ranges' noise (:func:`noise_band_scaled`): once the feed-forward
+carries the body's velocity, a small P is mostly the ranges' noise, which the full gain would fly.
 v_imm and a_imm are the body's velocity and acceleration from the velocity IMM of
 ``estimation/manoeuvre.py``; the manoeuvre probability below is the detector IMM's (the localizer
 runs both on the same fixes, docs/localization.md).
@@ -41,6 +43,7 @@ __all__ = [
     "FeedforwardState",
     "distrust_reason",
     "feedforward_tracking_ne",
+    "noise_band_scaled",
     "smoothed_velocity_ne",
 ]
 
@@ -85,6 +88,8 @@ class FeedforwardGains:
     handover_ticks: int = 5  # the thesis law takes over with the feed-forward of this many ticks before
     max_manoeuvre: float = 0.3  # above it (low-passed) the body moves unpredictably: the thesis law acts
     hold_integral_above: float = 0.5  # the integral holds while the (raw) manoeuvre probability is above it
+    noise_gain: float = 0.5  # P's gain at zero error, as a fraction of eq. 4.14's (1: P as it is)
+    noise_band_m_s: float = 0.4  # |P| from which P has its full gain (about 0.2 m of error at 2 /s)
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,6 +139,17 @@ def smoothed_velocity_ne(
     return v_old + k * (v_new - v_old), a_old + k * (a_new - a_old)
 
 
+def noise_band_scaled(proportional_ne: NDArray[np.float64], gains: FeedforwardGains) -> NDArray[np.float64]:
+    """P times g0 + (1 - g0) min(1, |P| / band): gain ``noise_gain`` (g0) at zero error, rising
+    linearly with |P| to eq. 4.14's full gain at ``noise_band_m_s`` and beyond. |P'| grows with |P|
+    everywhere (its slope is g0 + 2 (1 - g0) |P| / band > 0), so the correction keeps its sign and
+    order; it is the thesis loop with a gain in [g0, 1] times eq. 4.14's (docs/control.md)."""
+    if gains.noise_band_m_s <= 0 or gains.noise_gain >= 1:
+        return proportional_ne
+    share = min(1.0, float(np.hypot(proportional_ne[0], proportional_ne[1])) / gains.noise_band_m_s)
+    return proportional_ne * (gains.noise_gain + (1.0 - gains.noise_gain) * share)
+
+
 def feedforward_tracking_ne(
     proportional_ne: NDArray[np.float64],
     tracking: TrackingState,
@@ -145,7 +161,7 @@ def feedforward_tracking_ne(
     ranges_ok: bool,
     dt_s: float,
 ) -> tuple[NDArray[np.float64], TrackingState, FeedforwardState]:
-    """v_track = v_ff + P + I with a trusted estimate, else the thesis law (eq. 4.15 on P);
+    """v_track = v_ff + P' + I with a trusted estimate, else the thesis law (eq. 4.15 on P);
     the next states. ``state.law`` of the returned state: the law that acted this tick."""
     suspect = estimate is not None and estimate.nlos_suspect
     holdoff = gains.nlos_holdoff_s if suspect else max(0.0, state.holdoff_s - dt_s)
@@ -165,8 +181,9 @@ def feedforward_tracking_ne(
         integral = integral + (np.array(state.recent_ne[0]) if law == THESIS else -ff)
     sent = (float(ff[0]), float(ff[1]))
     recent = () if law == THESIS else (state.recent_ne + (sent,))[-gains.handover_ticks :]
+    correction = noise_band_scaled(proportional_ne, gains) if law == FEEDFORWARD else proportional_ne
     track, tracking = tracking_velocity_ne(
-        proportional_ne, TrackingState(float(integral[0]), float(integral[1])), gamma, v_max, ranges_ok,
+        correction, TrackingState(float(integral[0]), float(integral[1])), gamma, v_max, ranges_ok,
         feedforward_ne=ff if law == FEEDFORWARD else None,
         integrate=law == THESIS or not manoeuvring,
     )  # fmt: skip

@@ -30,6 +30,8 @@ def track_gains(config: FleetConfig) -> TrackGains:
         handover_ticks=tr.ff_handover_ticks,
         max_manoeuvre=tr.ff_max_manoeuvre,
         hold_integral_above=tr.ff_hold_integral_above,
+        noise_gain=tr.ff_noise_gain,
+        noise_band_m_s=tr.ff_noise_band_m_s,
     )
     return TrackGains(tr.k_p, tr.beta, tr.gamma, tr.v_max, tr.min_vehicles, law=tr.law, feedforward=feedforward)
 
