@@ -14,6 +14,7 @@ from fleetctl.control.feedforward import (
     distrust_reason,
     feedforward_tracking_ne,
     noise_band_scaled,
+    returned_feedforward_ne,
 )
 from fleetctl.control.tracking import TrackingState, tracking_velocity_ne
 from fleetctl.flight.control_params import control_params
@@ -137,6 +138,37 @@ def test_the_thesis_law_takes_over_with_the_feed_forward_of_a_few_ticks_before()
     assert state.law == "thesis" and state.recent_ne == ()
     np.testing.assert_allclose(tracking.integral_ne, [1.0, 0.0])
     np.testing.assert_allclose(v, [1.0, 0.0])
+
+
+def test_back_from_a_short_spell_of_the_thesis_law_in_a_manoeuvre_the_integral_gives_back_what_it_took():
+    # a break the estimate did not trust for a tick: the integral took in the old velocity (1, 0);
+    # the feed-forward comes back with the new one (0, -1) while the IMM still sees the manoeuvre, so
+    # the integral is held: moving the new velocity out would leave the jump (1, 1) in it
+    tracking, state = TrackingState(), FeedforwardState()
+    for _ in range(6):
+        _, tracking, state = step([0, 0], tracking, state, estimate(vn=1.0, ve=0.0))
+    _, tracking, state = step([0, 0], tracking, state, estimate(vn=1.0, ve=0.0, sigma=0.5))
+    assert state.law == "thesis" and state.moved_ne == (1.0, 0.0) and state.thesis_s == pytest.approx(DT)
+    np.testing.assert_allclose(tracking.integral_ne, [1.0, 0.0])
+    back = estimate(vn=0.0, ve=-1.0, manoeuvre=0.9)
+    v, held, after = step([0, 0], tracking, state, back)
+    w = 1 - np.exp(-DT / (GAMMA * DT))  # the share of the change the integral could have learnt in a tick
+    assert after.law == "feedforward" and after.thesis_s == 0.0
+    np.testing.assert_allclose(held.integral_ne, [w, w])  # (1, 0) - (w (0, -1) + (1 - w) (1, 0))
+    np.testing.assert_allclose(v, [w, -1.0 + w])  # the new velocity, nearly all of it
+    # with a body that does not manoeuvre the switch stays bumpless: the command carries on
+    v, smooth, _ = step([0, 0], tracking, state, estimate(vn=0.0, ve=-1.0))
+    np.testing.assert_allclose(smooth.integral_ne, [1.0, 1.0])
+    np.testing.assert_allclose(v, [1.0, 0.0])
+
+
+def test_after_a_long_spell_the_thesis_laws_integral_has_learnt_the_velocity_and_all_of_the_new_one_moves_out():
+    ff, moved = np.array([0.0, -1.0]), (1.0, 0.0)
+    for seconds, share in ((GAMMA * DT, 1 - np.exp(-1)), (5 * GAMMA * DT, 1 - np.exp(-5))):
+        state = FeedforwardState(law="thesis", moved_ne=moved, thesis_s=seconds)
+        out = returned_feedforward_ne(state, ff, True, GAMMA, DT)
+        np.testing.assert_allclose(out, share * ff + (1 - share) * np.array(moved))
+        np.testing.assert_array_equal(returned_feedforward_ne(state, ff, False, GAMMA, DT), ff)
 
 
 def test_while_the_body_manoeuvres_the_feed_forward_law_holds_its_integral():
@@ -289,3 +321,21 @@ def test_with_many_nlos_readings_the_thesis_law_takes_the_suspect_ticks(fly, tmp
     assert row.startswith(f"feed-forward {100 * share:.1f} % of mission ticks; thesis: NLOS "), row
     t, err = tracking_error(log)
     assert err[t >= 15].max() < 0.2
+
+
+def test_with_nlos_readings_at_the_breaks_the_feed_forward_law_recovers_at_least_as_well_as_the_thesis_law(
+    fly, tmp_path_factory
+):
+    # seed 3's broken line: ranges seen through obstacles at a break hand a few ticks to the thesis
+    # law; coming back during the manoeuvre the integral gives back what it took in
+    # (returned_feedforward_ne). Moving the new velocity out instead left the break's jump in the
+    # held integral: RMS 0.240 m after 30 s against the thesis law's 0.208 m (now 0.171 m)
+    directory = tmp_path_factory.mktemp("ff-nlos-broken")
+    for law in ("thesis", "feedforward"):
+        (directory / f"{law}.toml").write_text(f'[track]\nlaw = "{law}"\n[sim]\nuwb_nlos_prob = 0.1\n')
+    args = ("track", "--scenario", "broken", "--seed", "3", "--duration", "60")
+    rms = {}
+    for law in ("thesis", "feedforward"):
+        t, err = tracking_error(fly(*args, "--config", str(directory / f"{law}.toml")))
+        rms[law] = np.sqrt(np.mean(err[t >= 30] ** 2))
+    assert rms["feedforward"] < 0.9 * rms["thesis"], rms

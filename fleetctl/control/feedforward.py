@@ -23,7 +23,10 @@ law acts that tick. The switch is bumpless: going to the thesis law, the feed-fo
 the integral, which then holds the body's velocity as the thesis law's own integral would; the
 value moved is the one sent ``handover_ticks`` ticks before, so that the ranges that raised the
 suspicion (seen a tick or two late) do not leave their mark in the integral. Coming back, the new
-feed-forward moves out of the integral. Pure: no I/O, no clock.
+feed-forward moves out of the integral (:func:`returned_feedforward_ne`): all of it after a long
+spell of the thesis law, whose integral has learnt the body's velocity by then, but after a short
+one during a manoeuvre mostly the value moved in, since the velocity change the new one carries is
+not in the integral yet. Pure: no I/O, no clock.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ __all__ = [
     "distrust_reason",
     "feedforward_tracking_ne",
     "noise_band_scaled",
+    "returned_feedforward_ne",
     "smoothed_velocity_ne",
 ]
 
@@ -95,8 +99,9 @@ class FeedforwardGains:
 @dataclass(frozen=True, slots=True)
 class FeedforwardState:
     """Between ticks: the smoothed velocity and acceleration (None: not started), the law of the
-    last tick, the hold-off left after NLOS signs, the low-passed manoeuvre probability, and the
-    feed-forward sent on the last ticks (empty while the thesis law acts)."""
+    last tick, the hold-off left after NLOS signs, the low-passed manoeuvre probability, the
+    feed-forward sent on the last ticks (empty while the thesis law acts), and the one moved into the
+    integral when the thesis law last took over, with how long it has acted since."""
 
     velocity_ne: tuple[float, float] | None = None
     accel_ne: tuple[float, float] = (0.0, 0.0)
@@ -105,6 +110,8 @@ class FeedforwardState:
     manoeuvre: float = 0.0  # the low-passed manoeuvre probability
     recent_ne: tuple[tuple[float, float], ...] = ()  # the feed-forward of the last handover_ticks ticks, oldest first
     distrust: str = ""  # why the thesis law acted on the last tick (distrust_reason); "" when the feed-forward did
+    moved_ne: tuple[float, float] = (0.0, 0.0)  # the feed-forward moved into the integral at the last handover
+    thesis_s: float = 0.0  # how long the thesis law has acted since (0 while the feed-forward acts)
 
 
 def distrust_reason(
@@ -150,6 +157,25 @@ def noise_band_scaled(proportional_ne: NDArray[np.float64], gains: FeedforwardGa
     return proportional_ne * (gains.noise_gain + (1.0 - gains.noise_gain) * share)
 
 
+def returned_feedforward_ne(
+    state: FeedforwardState, ff: NDArray[np.float64], manoeuvring: bool, gamma: float, dt_s: float
+) -> NDArray[np.float64]:
+    """What moves out of the integral when the feed-forward law takes over again with ``ff``.
+
+    The integral took in ``state.moved_ne`` at the handover and has since learnt a change of the
+    body's velocity at the pace of eq. 4.15's integral, a time constant of about gamma ticks; the
+    share w = 1 - exp(-t / (gamma dt)) of the change ``ff - moved`` is in it after t s of the thesis
+    law. Moving out w ff + (1 - w) moved leaves the integral what it held before the handover plus
+    what the thesis law learnt besides. Only while the body manoeuvres: then the integral is held
+    (:class:`FeedforwardGains` ``hold_integral_above``), and moving out the whole new ``ff`` after a
+    break would leave the break's velocity jump in it, frozen for as long as the manoeuvre lasts
+    (docs/control.md). Otherwise ``ff``: the command carries on unchanged (bumpless)."""
+    if not manoeuvring:
+        return ff
+    w = 1.0 - float(np.exp(-state.thesis_s / (gamma * dt_s)))
+    return w * ff + (1.0 - w) * np.array(state.moved_ne)
+
+
 def feedforward_tracking_ne(
     proportional_ne: NDArray[np.float64],
     tracking: TrackingState,
@@ -177,8 +203,13 @@ def feedforward_tracking_ne(
         law, ff = FEEDFORWARD, np.array(velocity) + gains.lead_s * np.array(accel)
     integral = tracking.integral_ne
     manoeuvring = estimate is not None and estimate.manoeuvre_prob > gains.hold_integral_above
-    if state.law and law != state.law:  # bumpless: the sum feed-forward + integral carries on
-        integral = integral + (np.array(state.recent_ne[0]) if law == THESIS else -ff)
+    moved, thesis_s = state.moved_ne, state.thesis_s + dt_s if law == THESIS else 0.0
+    if state.law and law != state.law:  # the sum feed-forward + integral carries on (see returned_feedforward_ne)
+        if law == THESIS:
+            moved, thesis_s = state.recent_ne[0], dt_s
+            integral = integral + np.array(moved)
+        else:
+            integral = integral - returned_feedforward_ne(state, ff, manoeuvring, gamma, dt_s)
     sent = (float(ff[0]), float(ff[1]))
     recent = () if law == THESIS else (state.recent_ne + (sent,))[-gains.handover_ticks :]
     correction = noise_band_scaled(proportional_ne, gains) if law == FEEDFORWARD else proportional_ne
@@ -187,4 +218,5 @@ def feedforward_tracking_ne(
         feedforward_ne=ff if law == FEEDFORWARD else None,
         integrate=law == THESIS or not manoeuvring,
     )  # fmt: skip
-    return track, tracking, FeedforwardState(velocity, accel, law, holdoff, manoeuvre, recent, distrust)
+    next_state = FeedforwardState(velocity, accel, law, holdoff, manoeuvre, recent, distrust, moved, thesis_s)
+    return track, tracking, next_state
