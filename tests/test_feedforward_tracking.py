@@ -11,6 +11,7 @@ from fleetctl.control.feedforward import (
     BodyEstimate,
     FeedforwardGains,
     FeedforwardState,
+    correction_ranges,
     distrust_reason,
     feedforward_tracking_ne,
     noise_band_scaled,
@@ -78,6 +79,16 @@ def test_the_noise_band_acts_on_the_feed_forward_laws_p_and_integral_not_on_the_
     assert state.law == "thesis"
     np.testing.assert_allclose(v, [0.1 + 0.3, 0.0])  # eq. 4.14-4.15 as they are
     np.testing.assert_allclose(tracking.integral_ne, [0.3 + 0.1 / GAMMA, 0.0])
+
+
+def test_the_correction_leaves_out_the_ranges_the_localizer_dropped_while_three_remain():
+    valid = np.array([True, True, True, True])
+    dropped = BodyEstimate(1.0, 0.0, 0.05, 3, True, True, dropped=(2,))
+    np.testing.assert_array_equal(correction_ranges(valid, dropped, 3), [True, True, False, True])
+    np.testing.assert_array_equal(correction_ranges(valid, None, 3), valid)
+    np.testing.assert_array_equal(correction_ranges(valid, estimate(), 3), valid)  # nothing dropped
+    stale = np.array([True, False, True, True])  # with one range stale, dropping another leaves 2: all kept
+    np.testing.assert_array_equal(correction_ranges(stale, dropped, 3), stale)
 
 
 @pytest.mark.parametrize(
@@ -339,3 +350,17 @@ def test_with_nlos_readings_at_the_breaks_the_feed_forward_law_recovers_at_least
         t, err = tracking_error(fly(*args, "--config", str(directory / f"{law}.toml")))
         rms[law] = np.sqrt(np.mean(err[t >= 30] ** 2))
     assert rms["feedforward"] < 0.9 * rms["thesis"], rms
+
+
+def test_a_range_the_localizer_drops_as_nlos_does_not_pull_the_feed_forward_trackers_correction(fly, tmp_path_factory):
+    # seed 3's line with uwb_nlos_prob = 0.1: the thesis law flies the long ranges' bias (max 0.447 m
+    # after 30 s); eq. 4.14 without the ranges the residual test dropped peaks at 0.072 m (0.450 m with them)
+    directory = tmp_path_factory.mktemp("ff-nlos-line")
+    for law in ("thesis", "feedforward"):
+        (directory / f"{law}.toml").write_text(f'[track]\nlaw = "{law}"\n[sim]\nuwb_nlos_prob = 0.1\n')
+    args = ("track", "--scenario", "line", "--seed", "3", "--duration", "60")
+    peak = {}
+    for law in ("thesis", "feedforward"):
+        t, err = tracking_error(fly(*args, "--config", str(directory / f"{law}.toml")))
+        peak[law] = err[t >= 30].max()
+    assert peak["feedforward"] < 0.5 * peak["thesis"], peak

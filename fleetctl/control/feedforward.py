@@ -9,6 +9,7 @@ loop is the thesis's, and the feed-forward only removes what the PI must otherwi
 the integral settles near zero instead of at the body's velocity and a turn no longer waits for it.
 P' is P with less gain inside the ranges' noise (:func:`noise_band_scaled`): once the feed-forward
 carries the body's velocity, a small P is mostly the ranges' noise, which the full gain would fly.
+P itself leaves out the ranges the localizer dropped as non-line-of-sight (:func:`correction_ranges`).
 v_imm and a_imm are the body's velocity and acceleration from the velocity IMM of
 ``estimation/manoeuvre.py``; the manoeuvre probability below is the detector IMM's (the localizer
 runs both on the same fixes, docs/localization.md).
@@ -46,6 +47,7 @@ __all__ = [
     "FeedforwardState",
     "distrust_reason",
     "feedforward_tracking_ne",
+    "correction_ranges",
     "noise_band_scaled",
     "returned_feedforward_ne",
     "smoothed_velocity_ne",
@@ -69,6 +71,7 @@ class BodyEstimate:
     an_m_s2: float = 0.0
     ae_m_s2: float = 0.0
     manoeuvre_prob: float = 0.0  # the detector IMM's weight on its manoeuvre model
+    dropped: tuple[int, ...] = ()  # the vehicles whose range the localizer's residual test dropped from this fix
 
     @property
     def velocity_ne(self) -> NDArray[np.float64]:
@@ -131,6 +134,20 @@ def distrust_reason(
     if manoeuvre > gains.max_manoeuvre:
         return "manoeuvring"
     return ""
+
+
+def correction_ranges(
+    valid: NDArray[np.bool_], estimate: BodyEstimate | None, min_ranges: int
+) -> NDArray[np.bool_]:
+    """The ranges eq. 4.14 takes under the feed-forward tracker: the ``valid`` ones without those the
+    localizer's residual test dropped from this tick's fix (a range seen through an obstacle, longer
+    than the geometry of the rest allows), as long as ``min_ranges`` remain. On every tick, whichever
+    law acts: the thesis law would fly such a range's bias (docs/control.md)."""
+    if estimate is None or not estimate.dropped:
+        return valid
+    kept = valid.copy()
+    kept[list(estimate.dropped)] = False
+    return kept if int(kept.sum()) >= min_ranges else valid
 
 
 def smoothed_velocity_ne(

@@ -16,6 +16,7 @@ from fleetctl.control.feedforward import (
     BodyEstimate,
     FeedforwardGains,
     FeedforwardState,
+    correction_ranges,
     feedforward_tracking_ne,
 )
 from fleetctl.control.geometry import bearing_matrix_deg, horizontal_distance_m, unit_vectors_ne
@@ -196,6 +197,8 @@ def control_step(
     elif goal.mode == "track":
         valid = active & np.isfinite(state.target_range_m)
         ranges_ok = int(valid.sum()) >= tr.min_vehicles
+        if tr.law == FEEDFORWARD:
+            valid = correction_ranges(valid, state.target_estimate, tr.feedforward.min_ranges)
         p = tracking_proportional_ne(state.target_range_m, unit, tr.beta, valid)
         p = p * tracking_pair_scale(int(active.sum()))
         if tr.law == FEEDFORWARD:
