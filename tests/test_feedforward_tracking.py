@@ -334,33 +334,32 @@ def test_with_many_nlos_readings_the_thesis_law_takes_the_suspect_ticks(fly, tmp
     assert err[t >= 15].max() < 0.2
 
 
+def errors_after_30_s_with_nlos(fly, tmp_path_factory, scenario, seed):
+    """Both laws' tracking errors after the first 30 s of a 60 s mission with uwb_nlos_prob = 0.1."""
+    directory = tmp_path_factory.mktemp(f"ff-nlos-{scenario}")
+    errors = {}
+    for law in ("thesis", "feedforward"):
+        (directory / f"{law}.toml").write_text(f'[track]\nlaw = "{law}"\n[sim]\nuwb_nlos_prob = 0.1\n')
+        args = ("track", "--scenario", scenario, "--seed", str(seed), "--duration", "60")
+        t, err = tracking_error(fly(*args, "--config", str(directory / f"{law}.toml")))
+        errors[law] = err[t >= 30]
+    return errors
+
+
 def test_with_nlos_readings_at_the_breaks_the_feed_forward_law_recovers_at_least_as_well_as_the_thesis_law(
     fly, tmp_path_factory
 ):
     # seed 3's broken line: ranges seen through obstacles at a break hand a few ticks to the thesis
     # law; coming back during the manoeuvre the integral gives back what it took in
     # (returned_feedforward_ne). Moving the new velocity out instead left the break's jump in the
-    # held integral: RMS 0.240 m after 30 s against the thesis law's 0.208 m (now 0.171 m)
-    directory = tmp_path_factory.mktemp("ff-nlos-broken")
-    for law in ("thesis", "feedforward"):
-        (directory / f"{law}.toml").write_text(f'[track]\nlaw = "{law}"\n[sim]\nuwb_nlos_prob = 0.1\n')
-    args = ("track", "--scenario", "broken", "--seed", "3", "--duration", "60")
-    rms = {}
-    for law in ("thesis", "feedforward"):
-        t, err = tracking_error(fly(*args, "--config", str(directory / f"{law}.toml")))
-        rms[law] = np.sqrt(np.mean(err[t >= 30] ** 2))
+    # held integral: RMS 0.228 m after 30 s against the thesis law's 0.208 m (0.153 m with the fix)
+    errors = errors_after_30_s_with_nlos(fly, tmp_path_factory, "broken", 3)
+    rms = {law: np.sqrt(np.mean(err**2)) for law, err in errors.items()}
     assert rms["feedforward"] < 0.9 * rms["thesis"], rms
 
 
 def test_a_range_the_localizer_drops_as_nlos_does_not_pull_the_feed_forward_trackers_correction(fly, tmp_path_factory):
-    # seed 3's line with uwb_nlos_prob = 0.1: the thesis law flies the long ranges' bias (max 0.447 m
-    # after 30 s); eq. 4.14 without the ranges the residual test dropped peaks at 0.072 m (0.450 m with them)
-    directory = tmp_path_factory.mktemp("ff-nlos-line")
-    for law in ("thesis", "feedforward"):
-        (directory / f"{law}.toml").write_text(f'[track]\nlaw = "{law}"\n[sim]\nuwb_nlos_prob = 0.1\n')
-    args = ("track", "--scenario", "line", "--seed", "3", "--duration", "60")
-    peak = {}
-    for law in ("thesis", "feedforward"):
-        t, err = tracking_error(fly(*args, "--config", str(directory / f"{law}.toml")))
-        peak[law] = err[t >= 30].max()
+    # seed 3's line: the thesis law flies the long ranges' bias (max 0.447 m after 30 s); eq. 4.14
+    # without the ranges the residual test dropped peaks at 0.072 m (0.450 m with them)
+    peak = {law: err.max() for law, err in errors_after_30_s_with_nlos(fly, tmp_path_factory, "line", 3).items()}
     assert peak["feedforward"] < 0.5 * peak["thesis"], peak
