@@ -136,8 +136,11 @@ def row(case: tuple[str, str, str, int], th: Errors, ff: Errors) -> list[str]:
 def issue_checks(results: dict[tuple[str, str, str, int], dict[str, Errors]]) -> list[str]:
     """Issue 14's criteria on the square start, every seed: one line each, held or not, with the worst case."""
 
+    def by_seed(sensors: str, scenario: str) -> dict[int, dict[str, Errors]]:
+        return {seed: r for (sn, s, st, seed), r in results.items() if (sn, s, st) == (sensors, scenario, "square")}
+
     def over(sensors: str, scenario: str) -> list[dict[str, Errors]]:
-        return [r for (sn, s, st, _), r in results.items() if sn == sensors and s == scenario and st == "square"]
+        return list(by_seed(sensors, scenario).values())
 
     lines = []
 
@@ -159,8 +162,7 @@ def issue_checks(results: dict[tuple[str, str, str, int], dict[str, Errors]]) ->
         worse = [
             (f"{s} seed {seed} {label}", getattr(r["feedforward"], m) - getattr(r["thesis"], m))
             for s in SCENARIOS
-            for (sn, sc, st, seed), r in results.items()
-            if sn == sensors and sc == s and st == "square"
+            for seed, r in by_seed(sensors, s).items()
             for m, label in (("rms_after_m", "RMS"), ("max_after_m", "max"))
             if getattr(r["feedforward"], m) > getattr(r["thesis"], m)
         ]

@@ -45,9 +45,9 @@ __all__ = [
     "BodyEstimate",
     "FeedforwardGains",
     "FeedforwardState",
+    "correction_ranges",
     "distrust_reason",
     "feedforward_tracking_ne",
-    "correction_ranges",
     "noise_band_scaled",
     "returned_feedforward_ne",
     "smoothed_velocity_ne",
@@ -220,10 +220,10 @@ def feedforward_tracking_ne(
         law, ff = FEEDFORWARD, np.array(velocity) + gains.lead_s * np.array(accel)
     integral = tracking.integral_ne
     manoeuvring = estimate is not None and estimate.manoeuvre_prob > gains.hold_integral_above
-    moved, thesis_s = state.moved_ne, state.thesis_s + dt_s if law == THESIS else 0.0
+    moved, thesis_s = state.moved_ne, state.thesis_s + dt_s if law == THESIS else 0.0  # (0 while ff acts)
     if state.law and law != state.law:  # the sum feed-forward + integral carries on (see returned_feedforward_ne)
         if law == THESIS:
-            moved, thesis_s = state.recent_ne[0], dt_s
+            moved = state.recent_ne[0]
             integral = integral + np.array(moved)
         else:
             integral = integral - returned_feedforward_ne(state, ff, manoeuvring, gamma, dt_s)

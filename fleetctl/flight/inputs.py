@@ -124,7 +124,7 @@ class FleetInputs:
             an_m_s2=e.ff_accel_ne_m_s2[0],
             ae_m_s2=e.ff_accel_ne_m_s2[1],
             manoeuvre_prob=e.manoeuvre_prob,
-            dropped=tuple(e.rejected),
+            dropped=e.rejected,
         )
 
     def _laser_heights(
