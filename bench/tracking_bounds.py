@@ -9,7 +9,9 @@ Two measurements, both with the limits of eq. 2.19-2.21 as the fleet file sets t
    velocity replaced by the simulator's (acceleration 0): the best any velocity estimator could
    give this loop. On ``random`` this oracle knows the velocity the body will move at during the
    coming tick, which no causal estimator can; it is flown once with the law's manoeuvre test (it
-   then leaves ``random`` to the thesis law) and once trusting every tick.
+   then leaves ``random`` to the thesis law) and once trusting every tick. On ``broken`` it is also
+   flown with the true velocity of ``DELAYS_S`` seconds before (the velocity at t - d, acceleration
+   0, the manoeuvre test on): an otherwise perfect estimate that sees each break d s late.
 2. **The random walk's floor in an idealised loop.** No ranges, no swarm law: one point with the
    simulator's vehicle model (first-order velocity lag ``velocity_tau_s``, ``max_accel_m_s2``)
    follows the body of ``random`` from its position measured with ``uwb_sigma_m`` of white noise
@@ -17,7 +19,7 @@ Two measurements, both with the limits of eq. 2.19-2.21 as the fleet file sets t
    command) found on a grid, its command limited as fleetctl limits it (``[safety]
    max_accel_m_s2`` per tick, ``max_speed_h_m_s``); and once without the rate limit.
 
-About 3 minutes on 2 cores.
+About 4 minutes on 2 cores.
 """
 
 from __future__ import annotations
@@ -42,16 +44,18 @@ from fleetctl.sim.world import World
 
 BEGIN, END = "<!-- tracking-bounds:begin -->", "<!-- tracking-bounds:end -->"
 SCENARIOS = ("line", "circle", "broken", "random")
+DELAYS_S = (0.1, 0.2, 0.3)  # the late true velocities flown on ``broken``
 
 
 @contextlib.contextmanager
-def true_body_velocity(world: World) -> Iterator[None]:
-    """Every tick's estimate gets the body's true velocity at the world's time (acceleration 0)."""
+def true_body_velocity(world: World, delay_s: float = 0.0) -> Iterator[None]:
+    """Every tick's estimate gets the body's true velocity ``delay_s`` before the world's time
+    (acceleration 0); before the world's start, its first velocity."""
     body, body_estimate = world.body, FleetInputs._body_estimate
     assert body is not None
 
     def with_truth(self: FleetInputs, estimate, active):  # noqa: ANN001, ANN202
-        v = body.velocity_ned_m_s(world.t_s)
+        v = body.velocity_ned_m_s(max(0.0, world.t_s - delay_s))
         return dataclasses.replace(
             body_estimate(self, estimate, active), vn_m_s=float(v[0]), ve_m_s=float(v[1]), an_m_s2=0.0, ae_m_s2=0.0
         )
@@ -63,9 +67,11 @@ def true_body_velocity(world: World) -> Iterator[None]:
         FleetInputs._body_estimate = body_estimate  # type: ignore[method-assign,assignment]
 
 
-def fly_with_true_velocity(config: FleetConfig, scenario: str, seed: int, duration_s: float, path: Path) -> Errors:
+def fly_with_true_velocity(
+    config: FleetConfig, scenario: str, seed: int, duration_s: float, path: Path, delay_s: float = 0.0
+) -> Errors:
     fleet = build_sim_fleet(config, scenario, "square", seed)
-    with true_body_velocity(fleet.world):
+    with true_body_velocity(fleet.world, delay_s):
         return fly_fleet(fleet, config, scenario, "square", seed, duration_s, path)
 
 
@@ -147,7 +153,8 @@ def best_idealised(limits: LoopLimits, seeds: list[int], rate_limited: bool) -> 
     return float(rms[best]), tuple(float(x) for x in GAIN_GRID[best])
 
 
-def section(rows: list[str], ideal: list[str], seeds: list[int], duration_s: float) -> str:
+def section(rows: list[str], late: list[str], ideal: list[str], seeds: list[int], duration_s: float) -> str:
+    delays = " | ".join(f"{d:g} s late" for d in DELAYS_S)
     return f"""{BEGIN}
 ## What the loop can do at best (issue 14's criteria against bounds)
 
@@ -162,6 +169,14 @@ above, after the first {AFTER_S:g} s.
 |---|---|---:|---:|---:|---:|---|
 {chr(10).join(rows)}
 
+`broken` with the true velocity fed forward d s late (the velocity of t - d, acceleration 0, the
+manoeuvre test on): an otherwise perfect estimate that sees each break d s after it happens. RMS
+after {AFTER_S:g} s, in brackets its ratio to the thesis law's:
+
+| seed | thesis law | feed-forward law (IMM) | true velocity | {delays} |
+|---|---:|---:|---:|{"---:|" * len(DELAYS_S)}
+{chr(10).join(late)}
+
 The random walk in an idealised loop (one point, the simulator's vehicle model, its position seen
 with `uwb_sigma_m` of noise a tick late, the best full-state linear feedback of a
 {len(GAIN_GRID)}-point grid; RMS over 4000 ticks, mean of the seeds):
@@ -173,7 +188,7 @@ with `uwb_sigma_m` of noise a tick late, the best full-state linear feedback of 
 def main(argv: list[str] | None = None) -> int:
     seeds, duration_s, out = flight_arguments(__doc__, argv)
     started = time.perf_counter()
-    rows = []
+    rows, late = [], []
     asks = {"line": "steady mean < 0.02", "circle": "steady mean < 0.03", "broken": "RMS < half the thesis law's",
             "random": "RMS < 0.10"}  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
@@ -190,6 +205,11 @@ def main(argv: list[str] | None = None) -> int:
             if scenario == "broken":
                 ratios = [e.rms_after_m / thesis.rms_after_m for e in (imm, truth, trust)]
                 cells[1:] = [f"{c} ({r:.2f})" for c, r in zip(cells[1:], ratios, strict=True)]
+                delayed = [fly_with_true_velocity(ff, scenario, seed, duration_s, next(path), d) for d in DELAYS_S]
+                late.append(f"| {seed} | {thesis.rms_after_m:.3f} | " + " | ".join(
+                    f"{e.rms_after_m:.3f} ({e.rms_after_m / thesis.rms_after_m:.2f})" for e in (imm, truth, *delayed)
+                ) + " |")  # fmt: skip
+                print(late[-1], file=sys.stderr, flush=True)
             rows.append(f"| {scenario} | {seed} | " + " | ".join(cells) + f" | {asks[scenario]} |")
             print(rows[-1], file=sys.stderr, flush=True)
     limits = LoopLimits.from_config(default_config())
@@ -201,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
                  else "no limit on the command's change")  # fmt: skip
         ideal.append(f"- {label}: best RMS {rms:.3f} m (a = {a:g} /s, b = {b:g}, c = {c:g})")
         print(ideal[-1], file=sys.stderr, flush=True)
-    text = section(rows, ideal, seeds, duration_s)
+    text = section(rows, late, ideal, seeds, duration_s)
     publish(text, out, started)
     return 0
 
