@@ -85,13 +85,15 @@ class FlightLogWriter:
         self._file: IO[bytes] | None = self.path.open("xb")
 
     def header(
-        self, *, mode: str, backend: str, config: Mapping[str, Any], origin: Mapping[str, float], **extra: Any
+        self, *, mode: str, backend: str, config: Mapping[str, Any], origin: Mapping[str, float],
+        started: datetime | None = None, **extra: Any,
     ) -> None:
+        """``started``: the wall-clock time of the ticks' t = 0 (default: now)."""
         self._write(
             {
                 "type": "header",
                 "version": FLIGHT_LOG_VERSION,
-                "started": datetime.now(UTC).isoformat(),
+                "started": (started or datetime.now(UTC)).isoformat(),
                 "mode": mode,
                 "backend": backend,
                 "config": config,

@@ -8,6 +8,7 @@ own status text adds ``"px4_severity"`` (MAVLink's severity name).
 from __future__ import annotations
 
 from collections.abc import Callable
+from datetime import UTC, datetime
 from typing import Any
 
 from fleetctl.clock import Clock
@@ -25,6 +26,7 @@ class EventLog:
         self.log = log
         self.on_event = on_event
         self.t_start = clock.now()
+        self.started_utc = datetime.now(UTC)  # the wall-clock time of t = 0 (the log header's "started")
         self.events: list[dict[str, Any]] = []
 
     def __call__(self, level: str, text: str, vehicle: str | None = None, **fields: Any) -> None:

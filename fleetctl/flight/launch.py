@@ -46,6 +46,7 @@ class Launch:
             backend=self.fleet.backend,
             config=self.config.as_dict(),
             origin=origin,
+            started=self._events.started_utc,
             vehicles=[v.id for v in self.vehicles],
             goal=None if goal.mode != "goto" else {"lat": goal.lat_deg, "lon": goal.lon_deg},
             **self.plan.header,
