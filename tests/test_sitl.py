@@ -4,6 +4,7 @@ GCS link's reading of PX4's messages, and the UWB modules computed from PX4's po
 from __future__ import annotations
 
 import asyncio
+import json
 import math
 import subprocess
 import sys
@@ -222,17 +223,31 @@ def test_uwb_heights_are_the_distance_sensors_where_one_came_else_px4s_height_ab
     assert ranges[0, 1] == pytest.approx(math.hypot(np.linalg.norm(frame_ned[0] - frame_ned[1]), 1.0))
 
 
-def test_the_tag_waits_for_the_takeoff_moves_while_any_is_armed_and_starts_over_after_landing():
-    server = UwbServer(HOMES, 0, scenario="line", seed=3)
-    where, _ = positions(server, 0.0)
-    server.update(where, [False] * 3, 0.0)
-    server.update(where, [False] * 3, 5.0)
-    assert np.allclose(server.tag.pos_ned_m, 0.0)
-    server.update(where, [True, False, False], 6.0)
-    server.update(where, [True, False, False], 16.0)
-    assert np.allclose(server.tag.pos_ned_m[:2], 10.0 * np.array([math.cos(math.pi / 4)] * 2), atol=1e-6)
-    server.update(where, [False] * 3, 17.0)
-    assert np.allclose(server.tag.pos_ned_m, 0.0) and server.tag.t_s == 0.0
+async def test_the_tag_waits_for_the_takeoff_moves_while_armed_and_meets_the_next_flight_amid_the_fleet(tmp_path):
+    truth = tmp_path / "tag.jsonl"
+    server = UwbServer(HOMES, 0, scenario="line", seed=3, truth_path=truth)
+    await server.start()
+    try:
+        where, ned = positions(server, 0.0)
+        server.update(where, [False] * 3, 0.0)
+        server.update(where, [False] * 3, 5.0)
+        assert np.allclose(server.tag.pos_ned_m, 0.0)
+        server.update(where, [True, False, False], 6.0)
+        server.update(where, [True, False, False], 16.0)
+        ahead = 10.0 * np.array([math.cos(math.pi / 4)] * 2)  # line: 1 m/s toward north-east
+        assert np.allclose(server.tag.pos_ned_m[:2], ahead, atol=1e-6)
+        # the fleet lands 30 m north of the homes: the next flight's tag starts amid it, clock at zero
+        landed = [Position(*server.frame.to_geodetic(n + 30.0, e, 0.0)[:2], 0.0, 17.0) for n, e, _ in ned]
+        server.update(landed, [False] * 3, 17.0)
+        assert server.tag.t_s == 0.0
+        assert server.tag.pos_ned_m == pytest.approx([30.0 + ned[:, 0].mean(), ned[:, 1].mean(), 0.0], abs=1e-6)
+    finally:
+        await server.stop()
+    lines = [json.loads(line) for line in truth.read_text().splitlines()]
+    assert len(lines) == 2  # a line per range frame while armed: at 6 s and 16 s
+    north, east = server.frame.to_ned(lines[-1]["lat"], lines[-1]["lon"])[:2]
+    assert (north, east) == pytest.approx(ahead, abs=1e-3)
+    assert lines[-1]["t_s"] == pytest.approx(10.0) and lines[-1]["vn"] == pytest.approx(math.cos(math.pi / 4), abs=1e-3)
     assert not UwbServer(HOMES, 0, scenario="hover").tag.present
 
 

@@ -43,6 +43,7 @@ from fleetctl.sitl.uwb import UwbServer
 __all__ = ["SitlOptions", "run_sitl_command"]
 
 SUMMARY_EVERY_S = 10.0
+TAG_TRUTH = "tag.jsonl"  # in the working folder: the UWB tag's path while armed (sitl/uwb.py)
 SETTLE_S = 3.0  # armable this long without a break: EKF2's checks flap for a while after they first pass
 
 
@@ -162,7 +163,8 @@ class _Session:
     async def _start_uwb(self) -> UwbServer:
         n = self.options.vehicles
         homes = [(lat * 1e-7, lon * 1e-7) for lat, lon in (home_e7(k, n) for k in range(n))]
-        server = UwbServer(homes, self.options.uwb_port, scenario=self.options.scenario, seed=self.options.seed)
+        server = UwbServer(homes, self.options.uwb_port, scenario=self.options.scenario, seed=self.options.seed,
+                           truth_path=self.root / TAG_TRUTH)
         try:
             return await server.start()
         except OSError as exc:
@@ -234,6 +236,9 @@ class _Session:
         name = str(target) if target is not None else "FILE"
         self.say(f"fly them: `fleetctl params apply -c {name} --yes`, then `fleetctl hover -c {name} --yes`"
                  f"{' (or track)' if self.uwb is not None else ''}. Ctrl-C stops every PX4.")
+        if self.uwb is not None and self.uwb.truth_path is not None:
+            kept = "" if self.options.workdir is not None else " (removed at the end: keep it with --workdir)"
+            self.say(f"the UWB tag's true path, while any vehicle is armed: {self.uwb.truth_path}{kept}")
 
     async def _serve(self) -> None:
         period = 1.0 / self.uwb.rate_hz / 2 if self.uwb is not None else 0.5

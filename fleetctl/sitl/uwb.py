@@ -13,7 +13,14 @@ sends nothing and is not ranged to.
 The tag starts on the ground at the centre of the homes and moves as a simulator scenario's body
 does (``sim/scenarios.py``: line, broken, random, circle; ``hover``: no tag). Its clock runs while
 any vehicle is armed, so it waits for the fleet's takeoff; once every vehicle is disarmed again
-it goes back to its start and its clock to zero, so every flight meets the same tag.
+its clock goes back to zero and it moves to the centre of the fleet as it landed, so every flight
+meets the same tag amid the fleet, as the first one did (a fleet that landed 60 m down the line
+does not have to fly back to the homes first).
+
+With ``truth_path`` the tag's path is written there while any vehicle is armed, a JSON line per
+range frame (flushed as written): ``wall_s`` (``time.time()``, the flight log's clock), the tag's
+own clock ``t_s``, ``lat``, ``lon`` (degrees) and ``vn``, ``ve`` (m/s). It is the truth a track
+flight against PX4 is judged by (``python -m bench.px4_tracking``, ``tests/px4``).
 
 The bytes are ``sensors/linktrack.py``'s encoder (through ``sim/emulate/uwb_stream.py``), served
 by ``sim/emulate/sensor_ports.py``, as ``fleetctl emulate`` serves its modules.
@@ -22,8 +29,12 @@ by ``sim/emulate/sensor_ports.py``, as ``fleetctl emulate`` serves its modules.
 from __future__ import annotations
 
 import asyncio
+import json
 import math
+import time
 from collections.abc import Sequence
+from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -56,10 +67,11 @@ class Tag:
     def present(self) -> bool:
         return self.motion is not None
 
-    def reset(self) -> None:
+    def reset(self, start_ne_m: Sequence[float] = (0.0, 0.0)) -> None:
+        """Back to the scenario's first tick, standing at ``start_ne_m`` (the server's frame)."""
         self.motion = make_body_motion(self.scenario, np.random.default_rng(self.seed), self.tick_s)
         self.t_s = 0.0
-        self.pos_ned_m = np.zeros(3)
+        self.pos_ned_m = np.array([float(start_ne_m[0]), float(start_ne_m[1]), 0.0])
 
     def advance(self, dt_s: float) -> None:
         """Move for ``dt_s`` in steps of at most one tick."""
@@ -83,6 +95,7 @@ class UwbServer:
         target_node: int = 9,
         node_ids: Sequence[int] | None = None,
         host: str = LOOPBACK,
+        truth_path: Path | None = None,
     ) -> None:
         config = default_config()
         self.n = len(homes)
@@ -101,6 +114,8 @@ class UwbServer:
         self._last_s: float | None = None
         self._next_s = -math.inf
         self._was_armed = False
+        self.truth_path = truth_path
+        self._truth: TextIO | None = None
 
     def url(self, index: int) -> str:
         return f"socket://{self.host}:{self.ports[index].port}"
@@ -108,17 +123,22 @@ class UwbServer:
     async def start(self) -> UwbServer:
         """Bind every port; one that cannot be bound closes the others and raises OSError naming it."""
         self._servers = await open_ports(self.ports, self.host)
+        if self.truth_path is not None:
+            self._truth = self.truth_path.open("a", encoding="utf-8")
         return self
 
     async def stop(self) -> None:
         await close_ports(self._servers, self.ports)
         self._servers = []
+        if self._truth is not None:
+            self._truth.close()
+            self._truth = None
 
     def update(self, positions: Sequence[Position | None], armed: Sequence[bool], now_s: float) -> int:
         """Move the tag to ``now_s`` and, once per ``1 / rate_hz``, send every module's ranges; frames sent."""
         any_armed = any(armed)
         if self._was_armed and not any_armed:
-            self.tag.reset()
+            self.tag.reset(self.fleet_centre_ne_m(positions, now_s))
         if any_armed and self._was_armed and self._last_s is not None:  # from the first armed moment on
             self.tag.advance(now_s - self._last_s)
         self._was_armed, self._last_s = any_armed, now_s
@@ -128,7 +148,27 @@ class UwbServer:
         sent = 0
         for i, payload in self.streams.new_frames(self.ranges(positions, now_s), now_s):
             sent += deliver(self.ports[i], b"", payload, payload)
+        if any_armed:
+            self._write_truth()
         return sent
+
+    def fleet_centre_ne_m(self, positions: Sequence[Position | None], now_s: float) -> tuple[float, float]:
+        """The mean north/east of the fresh vehicles (the server's frame); the homes' centre if none is."""
+        fresh = [p for p in positions if p is not None and now_s - p.stamp_s <= STALE_S]
+        if not fresh:
+            return (0.0, 0.0)
+        ned = self.frame.to_ned([p.lat_deg for p in fresh], [p.lon_deg for p in fresh])
+        return (float(np.mean(ned[:, 0])), float(np.mean(ned[:, 1])))
+
+    def _write_truth(self) -> None:
+        if self._truth is None or self.tag.motion is None:
+            return
+        lat, lon, _ = self.frame.to_geodetic(*self.tag.pos_ned_m)
+        v = self.tag.motion.velocity_ned_m_s(self.tag.t_s)
+        record = {"wall_s": round(time.time(), 4), "t_s": round(self.tag.t_s, 4), "lat": round(float(lat), 8),
+                  "lon": round(float(lon), 8), "vn": round(float(v[0]), 4), "ve": round(float(v[1]), 4)}
+        self._truth.write(json.dumps(record) + "\n")
+        self._truth.flush()
 
     def ranges(self, positions: Sequence[Position | None], now_s: float) -> SensorFrame:
         """Every fresh vehicle's ranges to the other fresh vehicles and to the tag, stamped ``now_s``."""

@@ -35,6 +35,7 @@ from geographiclib.geodesic import Geodesic
 from px4_support import NAV_LAND, NAV_LOITER, NAV_OFFBOARD, SitlFleet, log_records, mission_started, wait_for
 
 from fleetctl.analysis.response import velocity_response
+from fleetctl.analysis.tag_truth import read_tag_path, tag_tracking
 from fleetctl.flightlog import FlightLog, read_flight_log
 from fleetctl.geo import LocalFrame
 from fleetctl.sitl.launcher import home_e7
@@ -211,9 +212,10 @@ def test_goto_40_m_north_with_a_negative_longitude_arrives_and_lands_there(px4, 
     assert np.hypot(*landed) <= 2.5, landed  # PX4's own positions: the fleet came down at the goal
 
 
-def test_track_follows_the_uwb_tag_with_ranges_from_px4s_positions(px4, tmp_path):
+@pytest.mark.parametrize("law", ["thesis", "feedforward"])
+def test_track_follows_the_uwb_tag_with_ranges_from_px4s_positions(px4, tmp_path, law):
     log = tmp_path / "track.jsonl"
-    config = px4.fleet_file("track", uwb=True, safety=SAFETY)
+    config = px4.fleet_file("track", uwb=True, safety=SAFETY, track={"law": law})
     result = fly(px4, log, "track", "-c", str(config), "--yes", "--duration", "20")
     assert result.returncode == 0, result.stderr[-3000:]
     flight = read_flight_log(log)
@@ -221,21 +223,18 @@ def test_track_follows_the_uwb_tag_with_ranges_from_px4s_positions(px4, tmp_path
     ranged = [sum(r is not None for r in t["uwb"]["target"]) >= 3 for t in ticks]
     assert np.mean(ranged) >= 0.9
     assert all(len(t["uwb"]["pairs"]) == 6 for t in ticks[-20:])
-    # the tag: from the homes' centre, 1 m/s toward north-east (scenario line) since the first arming
-    armed_at = next(t["t"] for t in flight.ticks if any(v["armed"] for v in t["vehicles"]))
-    frame = homes_centre()
-    errors, estimate_errors = [], []
-    for t in (t for t in ticks if t["t"] >= ticks[-1]["t"] - 5.0):
-        tag = (t["t"] - armed_at) * np.array([math.cos(math.pi / 4), math.sin(math.pi / 4)])
-        errors.append(np.linalg.norm(ned(frame, t["vehicles"]).mean(axis=0) - tag))
-        if t["target_estimate"]:
-            estimate = frame.to_ned(t["target_estimate"]["lat"], t["target_estimate"]["lon"])[:2]
-            estimate_errors.append(np.linalg.norm(estimate - tag))
-    assert np.mean(errors) <= 4.0, errors  # the thesis law swings along the track with PX4 (2-3 m at 10-20 s)
-    # ranges from SIH's true heights (fleetctl/sitl/readiness.py): an estimate every tick, within a
-    # decimetre or two of the tag (with PX4's EKF heights: 12 % of the ticks without one, 0.6-1.1 m off)
+    # judged by the tag's true path (fleetctl sitl's tag.jsonl: line, 1 m/s toward north-east, from
+    # the fleet's centre as it armed), at each tick's wall-clock time started + t
+    tracked = tag_tracking(flight, read_tag_path(px4.workdir / "tag.jsonl"))
+    last = tracked.t_s >= tracked.t_s[-1] - 5.0
+    assert np.mean(tracked.centre_m[last]) <= 1.0, tracked.centre_m[last]  # 0.1-0.2 m seen with both laws
+    # ranges from SIH's true heights (fleetctl/sitl/readiness.py): an estimate every tick, within a few
+    # centimetres of the tag (with PX4's EKF heights: 12 % of the ticks without one, 0.6-1.1 m off; with
+    # the log's started taken after connecting, not at t = 0: 0.26 m behind it)
     assert np.mean([t["target_estimate"] is not None for t in ticks]) >= 0.95
-    assert estimate_errors and np.mean(estimate_errors) <= 1.0, estimate_errors
+    assert np.nanmean(tracked.estimate_m[tracked.t_s >= 10.0]) <= 0.15, tracked.estimate_m
+    laws = [t["track_law"] for t in ticks if t["t"] >= ticks[-1]["t"] - 10.0]
+    assert laws.count(law) >= 0.8 * len(laws), laws  # the feed-forward law trusts PX4's estimate
     response = velocity_response(flight)  # PX4 follows setpoints slower than the simulator (0.3 s); docs/sitl.md
     assert response is not None and np.all((response.tau_s > 0.5) & (response.tau_s < 2.5)), response
     states = px4.wait_down(timeout_s=5)
