@@ -18,6 +18,7 @@ handle. The section replaces its own in ``bench/RESULTS.md`` (``python -m bench 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import re
 import signal
@@ -25,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,11 +63,24 @@ def _netns_works() -> bool:
         return False
 
 
-def fly_px4(duration_s: float, directory: Path, px4: Path) -> Flight:
-    config = directory / "sitl.toml"
+@dataclass(frozen=True)
+class SitlFleet:
+    """A booted ``fleetctl sitl`` fleet with its failsafe params applied."""
+
+    config: Path  # its fleet file
+    inside: list[str]  # the prefix that runs a command in its network namespace ([] without one)
+    pids: list[int]  # the PX4 processes
+    workdir: Path  # ``fleetctl sitl --workdir`` (the UWB tag's path is tag.jsonl there)
+
+
+@contextlib.contextmanager
+def sitl_fleet(directory: Path, px4: Path, *sitl_args: str) -> Iterator[SitlFleet]:
+    """``fleetctl sitl -n 4 [sitl_args]`` booted (in its own network namespace when it can be) and
+    ``fleetctl params apply``'d; stopped by its handle on leaving the block."""
+    config, workdir = directory / "sitl.toml", directory / "px4"
     netns = _netns_works()
     sitl_argv = python_module("fleetctl", "sitl", "-n", "4", "--px4", str(px4), "--no-px4-logs",
-                              "--workdir", str(directory / "px4"), "--write-config", str(config))
+                              "--workdir", str(workdir), "--write-config", str(config), *sitl_args)
     with started("fleetctl-sitl", [*NETNS, *sitl_argv] if netns else sitl_argv, directory) as sitl:
         inside = ["nsenter", f"--net=/proc/{sitl.pid}/ns/net", "--"] if netns else []
         deadline = time.monotonic() + BOOT_TIMEOUT_S
@@ -78,6 +93,12 @@ def fly_px4(duration_s: float, directory: Path, px4: Path) -> Flight:
                                  capture_output=True, text=True, timeout=120)
         if applied.returncode != 0:
             raise RuntimeError(f"params apply failed: {applied.stderr[-2000:]}")
+        yield SitlFleet(config, inside, pids, workdir)
+
+
+def fly_px4(duration_s: float, directory: Path, px4: Path) -> Flight:
+    with sitl_fleet(directory, px4) as fleet:
+        config, inside, pids = fleet.config, fleet.inside, fleet.pids
         px4s = PidGroup(pids)
         log = directory / "hover-px4.jsonl"
         tail = LogTail(log)
