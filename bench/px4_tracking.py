@@ -33,8 +33,9 @@ import numpy as np
 from bench.procs import python_module
 from bench.px4_sitl import SitlFleet, sitl_fleet
 from bench.tracking_laws import AFTER_S, LAWS, ROOT, STEADY_S, publish
+from fleetctl.analysis.body_path import read_body_path
 from fleetctl.analysis.response import velocity_response
-from fleetctl.analysis.tag_truth import read_tag_path, tag_tracking
+from fleetctl.analysis.tag_truth import tag_tracking
 from fleetctl.flightlog import read_flight_log
 from fleetctl.sitl.launcher import SitlError, find_px4_build
 
@@ -72,7 +73,7 @@ def fly_track(fleet: SitlFleet, law: str, duration_s: float, directory: Path) ->
             raise RuntimeError(f"fleetctl track ({law}) exited {done.returncode}: {done.stderr[-2000:]}")
         time.sleep(10.0)
     flight = read_flight_log(log)
-    tracked = tag_tracking(flight, read_tag_path(fleet.workdir / "tag.jsonl"))
+    tracked = tag_tracking(flight, read_body_path(fleet.workdir / "tag.jsonl"))
     after = tracked.t_s >= AFTER_S
     steady = tracked.t_s >= tracked.t_s[-1] - STEADY_S
     laws = [t.get("track_law") for t in flight.ticks if t.get("phase") == "mission"]

@@ -135,11 +135,16 @@ def report(
     fmt: Annotated[Literal["png", "pdf", "svg"], typer.Option("--format", help="The figures' file format.")] = "png",
     dpi: Annotated[int, typer.Option("--dpi", min=50, max=1200, help="Raster resolution, dots per inch.")] = 200,
     whole: Annotated[bool, typer.Option("--whole-flight", help="Time axes over every phase, not the mission.")] = False,
+    body_path: Annotated[
+        Path | None,
+        typer.Option("--body-path", dir_okay=False,
+                     help="The body's true path (fleetctl sitl --uwb's tag.jsonl): tracking errors against it."),
+    ] = None,
 ) -> int:
     """Metrics, paper-ready figures and CSV of a recorded flight."""
     from fleetctl.analysis.report import run_report
 
-    return run_report(flight, out, csv, fmt=fmt, dpi=dpi, whole_flight=whole)
+    return run_report(flight, out, csv, fmt=fmt, dpi=dpi, whole_flight=whole, body_path=body_path)
 
 
 @app.command()

@@ -1,6 +1,7 @@
-"""Judging a flight by a tag's true path (``fleetctl sitl --uwb``'s ``tag.jsonl``), checked on a
-simulated flight whose log holds the truth: the path written from that truth at ``started + t``
-must give the truth's own tracking error."""
+"""Judging a flight by the body's true path from outside its log (``fleetctl sitl --uwb``'s
+``tag.jsonl``), checked on a simulated flight whose log holds the truth: the path written from that
+truth at ``started + t`` must give the truth's own tracking error, in ``tag_tracking`` and in
+``fleetctl report --body-path`` of the same log with its truth taken out."""
 
 from __future__ import annotations
 
@@ -9,9 +10,14 @@ from datetime import datetime
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
 from fleetctl.analysis.arrays import flight_arrays, log_frame
-from fleetctl.analysis.tag_truth import read_tag_path, tag_tracking
+from fleetctl.analysis.body_path import read_body_path
+from fleetctl.analysis.metrics import summarize
+from fleetctl.analysis.tag_truth import tag_tracking
+from fleetctl.cli import app
+from fleetctl.config import ConfigError
 
 
 def write_tag_path(flight, path, shift_s=0.0):
@@ -29,13 +35,13 @@ def write_tag_path(flight, path, shift_s=0.0):
 def test_the_tag_path_at_started_plus_t_gives_the_truths_tracking_error(fly, tmp_path):
     flight = fly("track", "--scenario", "line", "--duration", "15")
     truth_error = write_tag_path(flight, tmp_path / "tag.jsonl")
-    tracked = tag_tracking(flight, read_tag_path(tmp_path / "tag.jsonl"))
+    tracked = tag_tracking(flight, read_body_path(tmp_path / "tag.jsonl"))
     assert tracked.t_s[0] == 0.0 and tracked.t_s[-1] == pytest.approx(15.0, abs=0.1)
     assert tracked.centre_m == pytest.approx(truth_error, abs=1e-3)
     assert np.nanmean(tracked.estimate_m[tracked.t_s >= 10.0]) < 0.1  # the localizer's estimate is on the body
     # a path 0.25 s late (the log's clock off by that much) puts the body 0.25 m off at 1 m/s
     write_tag_path(flight, tmp_path / "late.jsonl", shift_s=0.25)
-    late = tag_tracking(flight, read_tag_path(tmp_path / "late.jsonl"))
+    late = tag_tracking(flight, read_body_path(tmp_path / "late.jsonl"))
     assert np.nanmean(late.estimate_m[late.t_s >= 10.0]) == pytest.approx(0.25, abs=0.05)
 
 
@@ -44,9 +50,33 @@ def test_ticks_the_path_does_not_cover_have_no_error_and_a_bad_line_is_named(fly
     write_tag_path(flight, tmp_path / "tag.jsonl")
     lines = (tmp_path / "tag.jsonl").read_text().splitlines()
     (tmp_path / "half.jsonl").write_text("\n".join(lines[: len(lines) // 2]) + "\n")
-    tracked = tag_tracking(flight, read_tag_path(tmp_path / "half.jsonl"))
+    tracked = tag_tracking(flight, read_body_path(tmp_path / "half.jsonl"))
     assert np.isfinite(tracked.centre_m[: len(lines) // 2 - 5]).all()
     assert np.isnan(tracked.centre_m[len(lines) // 2 + 5 :]).all()
     (tmp_path / "bad.jsonl").write_text(lines[0] + "\n" + '{"wall_s": 1.0, "lat": 45.0}\n')
-    with pytest.raises(ValueError, match=r"bad\.jsonl:2: not a tag record"):
-        read_tag_path(tmp_path / "bad.jsonl")
+    with pytest.raises(ConfigError, match=r"bad\.jsonl:2: not a body path record \(KeyError: 'lon'\)"):
+        read_body_path(tmp_path / "bad.jsonl")
+
+
+def test_report_with_a_body_path_gives_the_tracking_error_of_a_log_without_truth(fly, tmp_path):
+    flight = fly("track", "--scenario", "circle", "--duration", "25")
+    write_tag_path(flight, tmp_path / "tag.jsonl")
+    with_truth = summarize(flight, settle_s=15.0)
+    bare = tmp_path / "bare.jsonl"  # as a flight on PX4 logs it: no simulator truth
+    lines = [json.loads(line) for line in flight.path.read_text().splitlines()]
+    bare.write_text("".join(json.dumps({k: v for k, v in r.items() if k != "truth"}) + "\n" for r in lines))
+    runner = CliRunner()
+    plain = runner.invoke(app, ["report", str(bare), "--out", str(tmp_path / "r0")])
+    assert plain.exit_code == 0, plain.output
+    assert "tracking error" not in plain.output and "no truth of the body in the log" in plain.output
+    judged = runner.invoke(
+        app, ["report", str(bare), "--out", str(tmp_path / "r1"), "--body-path", str(tmp_path / "tag.jsonl")]
+    )
+    assert judged.exit_code == 0, judged.output
+    assert f"the path in {tmp_path / 'tag.jsonl'}" in judged.output
+    row = next(line for line in judged.output.splitlines() if "tracking error, last 10 s" in line)
+    mean = float(row.split("mean ")[1].split(" m")[0])
+    # the centre from the vehicles' RTK fixes instead of their truth: within a few centimetres
+    assert mean == pytest.approx(with_truth.tracking_error_mean_m, abs=0.03)
+    missing = runner.invoke(app, ["report", str(bare), "--body-path", str(tmp_path / "none.jsonl")])
+    assert missing.exit_code == 2 and "none.jsonl: cannot read the body's path" in missing.output

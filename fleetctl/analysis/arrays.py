@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fleetctl.analysis.body_path import BodyPath, body_ne_at
 from fleetctl.flightlog import FlightLog
 from fleetctl.geo import LocalFrame
 
@@ -27,7 +28,7 @@ class FlightArrays:
 
     t_s: NDArray[np.float64]  # T, seconds since the log started
     pos_ned_m: NDArray[np.float64]  # T x N x 3
-    target_ned_m: NDArray[np.float64] | None  # T x 3, truth only
+    target_ned_m: NDArray[np.float64] | None  # T x 3, truth only (from a body path: down NaN, NaN where none)
     heading_deg: NDArray[np.float64]  # T x N
     track_ne_m_s: NDArray[np.float64]  # T x 2 (zeros when the mode has no tracking)
     late_ms: NDArray[np.float64]
@@ -41,10 +42,12 @@ class FlightArrays:
     estimate_ne_m: NDArray[np.float64] | None = None  # T x 2, the logged target_estimate (NaN: null); None: never
     estimate_sigma_m: NDArray[np.float64] | None = None  # T
     estimate_vel_ne_m_s: NDArray[np.float64] | None = None  # T x 2
+    target_from: str = ""  # "simulator", or the body path's file; "" without a truth of the body
 
 
-def flight_arrays(log: FlightLog, phase: str | None = "mission") -> FlightArrays:
-    """Arrays of the ticks of one phase (``None``: every tick)."""
+def flight_arrays(log: FlightLog, phase: str | None = "mission", body: BodyPath | None = None) -> FlightArrays:
+    """Arrays of the ticks of one phase (``None``: every tick). ``body``: the body's true path from
+    outside the log (``fleetctl sitl --uwb``'s tag), in place of the simulator's if the log has it."""
     ticks = [t for t in log.ticks if phase is None or t.get("phase", "mission") == phase]
     if not ticks:
         raise ValueError(f"{log.path}: no ticks in the {phase or 'any'} phase")
@@ -63,6 +66,11 @@ def flight_arrays(log: FlightLog, phase: str | None = "mission") -> FlightArrays
         pos = gnss.copy()
         pos[..., 2] = -alt
         target = None
+    t_s = np.array([t["t"] for t in ticks], float)
+    target_from = "simulator" if target is not None else ""
+    if body is not None:  # asked for: it judges the flight, whatever else the log holds
+        target = np.column_stack([body_ne_at(body, log, t_s, frame), np.full(len(t_s), math.nan)])
+        target_from = str(body.source)
     est_ne, est_sigma, est_vel = _logged_estimates(ticks, frame)
     track = np.array(
         [
@@ -71,7 +79,7 @@ def flight_arrays(log: FlightLog, phase: str | None = "mission") -> FlightArrays
         ]
     )
     return FlightArrays(
-        t_s=np.array([t["t"] for t in ticks], float),
+        t_s=t_s,
         pos_ned_m=pos,
         target_ned_m=target,
         heading_deg=np.array([[as_float(v["heading"]) for v in t["vehicles"]] for t in ticks]),
@@ -88,6 +96,7 @@ def flight_arrays(log: FlightLog, phase: str | None = "mission") -> FlightArrays
         estimate_ne_m=est_ne,
         estimate_sigma_m=est_sigma,
         estimate_vel_ne_m_s=est_vel,
+        target_from=target_from,
     )
 
 

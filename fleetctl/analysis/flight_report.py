@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.analysis.arrays import FlightArrays, flight_arrays, pair_distances_m
+from fleetctl.analysis.body_path import BodyPath
 from fleetctl.analysis.metrics import FlightSummary, summarize
 from fleetctl.analysis.target_estimates import TargetTrack, target_track
 from fleetctl.flightlog import FlightLog
@@ -85,12 +86,13 @@ def _roles(expected: NDArray[np.float64]) -> list[str]:
     return [names[int(np.argmin(np.abs(lengths - e)))] for e in expected]
 
 
-def analyze(log: FlightLog, window_s: float = WINDOW_S) -> FlightReport:
-    """Everything the report shows, from a flight log. ``ValueError``: no mission phase."""
+def analyze(log: FlightLog, window_s: float = WINDOW_S, body: BodyPath | None = None) -> FlightReport:
+    """Everything the report shows, from a flight log (and ``body``'s true path from outside it, if
+    given). ``ValueError``: no mission phase."""
     summary = summarize(log, window_s=window_s, settle_s=SETTLE_S,
-                        localization_settle_s=LOCALIZATION_SETTLE_S, offline_localization=True)
-    mission = flight_arrays(log)
-    whole = flight_arrays(log, phase=None)
+                        localization_settle_s=LOCALIZATION_SETTLE_S, offline_localization=True, body=body)
+    mission = flight_arrays(log, body=body)
+    whole = flight_arrays(log, phase=None, body=body)
     in_mission = np.array([t.get("phase", "mission") == "mission" for t in log.ticks])
     ids = vehicle_ids(log)
     expected = summary.expected_distances_m

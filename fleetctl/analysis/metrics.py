@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.analysis.arrays import flight_arrays, pair_distances_m
+from fleetctl.analysis.body_path import BodyPath
 from fleetctl.analysis.goto_result import GotoResult, goto_result
 from fleetctl.analysis.target_estimates import localization_error_m, target_track
 from fleetctl.control.yaw import desired_heading_deg, wrap_deg
@@ -110,10 +111,12 @@ def summarize(
     settle_s: float = 15.0,
     localization_settle_s: float = 20.0,
     offline_localization: bool = False,
+    body: BodyPath | None = None,
 ) -> FlightSummary:
     """The flight's numbers. Localization error: from the logged ``target_estimate``, or with
-    ``offline_localization`` replayed from the log's ranges when it has none (needs the truth)."""
-    arr = flight_arrays(log)
+    ``offline_localization`` replayed from the log's ranges when it has none (needs the truth: the
+    simulator's, or ``body``'s path from outside the log, NaN where it has none)."""
+    arr = flight_arrays(log, body=body)
     cfg = log.header["config"]
     sw, yaw = cfg["swarm"], cfg["yaw"]
     n = arr.pos_ned_m.shape[1]
@@ -123,7 +126,7 @@ def summarize(
     _, _, pair = pair_distances_m(arr)
     err = np.abs(np.sort(pair, axis=1) - expected) if n > 1 else np.zeros((len(t), 0))
     sides = np.sort(pair, axis=1)[:, :n] if n > 1 else np.zeros((len(t), 0))
-    whole = flight_arrays(log, phase=None)
+    whole = flight_arrays(log, phase=None, body=body)
     _, _, whole_pair = pair_distances_m(whole)
     sep = whole_pair.min(axis=1) if n > 1 else np.full(len(whole.t_s), math.inf)
     k = int(np.argmin(sep))
@@ -134,10 +137,13 @@ def summarize(
         centre = arr.pos_ned_m[:, :, :2].mean(axis=1)
         track_err = np.linalg.norm(centre - arr.target_ned_m[:, :2], axis=1)
         after = t - t[0] >= settle_s
-        track_mean = float(track_err[steady].mean())
-        track_rms = float(np.sqrt(np.mean(track_err[steady] ** 2)))
-        track_max = float(track_err[after].max()) if lasts_past(t[-1] - t[0], settle_s) else math.nan
-        track_final = float(track_err[-1])
+        known = np.isfinite(track_err)  # a body path from outside the log may not cover every tick
+        if (steady & known).any():
+            track_mean = float(track_err[steady & known].mean())
+            track_rms = float(np.sqrt(np.mean(track_err[steady & known] ** 2)))
+        if lasts_past(t[-1] - t[0], settle_s) and (after & known).any():
+            track_max = float(track_err[after & known].max())
+        track_final = float(track_err[known][-1]) if known.any() else math.nan
 
     loc: dict[str, Any] = {}
     target = target_track(log, offline=offline_localization) if arr.target_ned_m is not None else None

@@ -24,6 +24,7 @@ from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
+from fleetctl.analysis.body_path import read_body_path
 from fleetctl.analysis.flight_report import (
     LOCALIZATION_SETTLE_S,
     SETTLE_S,
@@ -49,6 +50,10 @@ def _m(x: float, digits: int = 3) -> str:
     return f"{x:.{digits}f} m" if math.isfinite(x) else "-"
 
 
+def _body_from(target_from: str) -> str:
+    return "simulator truth" if target_from == "simulator" else f"the path in {target_from} (at started + t)"
+
+
 def metric_rows(report: FlightReport) -> list[tuple[str, str]]:
     s, log = report.summary, report.log
     exp = s.expected_distances_m
@@ -57,6 +62,7 @@ def metric_rows(report: FlightReport) -> list[tuple[str, str]]:
     w = steady_window(s, f"last {s.window_s:g} s")
     rows = [
         ("positions from", "simulator truth" if report.mission.from_truth else "GNSS fixes"),
+        *([("body from", _body_from(report.mission.target_from))] if report.mission.target_from else []),
         ("mission time", f"{s.mission_s:.1f} s (t = {t0:.2f} .. {report.mission.t_s[-1]:.2f} s)"),
         *goto_rows(s),
     ]
@@ -193,19 +199,23 @@ def run_report(
     fmt: str = "png",
     dpi: int = 200,
     whole_flight: bool = False,
+    body_path: Path | None = None,
 ) -> int:
     """Print the metrics table and every event; write the figures as ``fmt`` (png, pdf, svg) at
     ``dpi`` (and with ``csv`` the ticks as CSV) to ``out_dir`` (default: ``<log stem>-report/``
-    beside the log). Time axes span the mission, or with ``whole_flight`` every phase. Returns the
-    exit code: 0, also for a log cut short (the report says what it could read)."""
+    beside the log). Time axes span the mission, or with ``whole_flight`` every phase. ``body_path``:
+    the body's true path from outside the log (``fleetctl sitl --uwb``'s ``tag.jsonl``), for the
+    tracking and localization errors (in place of the simulator's truth if the log has it). Returns the exit
+    code: 0, also for a log cut short (the report says what it could read)."""
     # not a terminal: no width to fit, so no line broken mid-sentence
     out = console or (Console(highlight=False, width=max(120, Console().width)) if Console().is_terminal
                       else Console(highlight=False, width=10_000))
     path = Path(path)
     log = read_flight_log(path)
+    body = read_body_path(Path(body_path)) if body_path is not None else None
     directory = Path(out_dir) if out_dir is not None else default_out_dir(path)
     try:
-        report: FlightReport | None = analyze(log)
+        report: FlightReport | None = analyze(log, body=body)
     except ValueError:
         report = None
     except (KeyError, TypeError, IndexError) as exc:

@@ -34,8 +34,9 @@ import pytest
 from geographiclib.geodesic import Geodesic
 from px4_support import NAV_LAND, NAV_LOITER, NAV_OFFBOARD, SitlFleet, log_records, mission_started, wait_for
 
+from fleetctl.analysis.body_path import read_body_path
 from fleetctl.analysis.response import velocity_response
-from fleetctl.analysis.tag_truth import read_tag_path, tag_tracking
+from fleetctl.analysis.tag_truth import tag_tracking
 from fleetctl.flightlog import FlightLog, read_flight_log
 from fleetctl.geo import LocalFrame
 from fleetctl.sitl.launcher import home_e7
@@ -225,7 +226,7 @@ def test_track_follows_the_uwb_tag_with_ranges_from_px4s_positions(px4, tmp_path
     assert all(len(t["uwb"]["pairs"]) == 6 for t in ticks[-20:])
     # judged by the tag's true path (fleetctl sitl's tag.jsonl: line, 1 m/s toward north-east, from
     # the fleet's centre as it armed), at each tick's wall-clock time started + t
-    tracked = tag_tracking(flight, read_tag_path(px4.workdir / "tag.jsonl"))
+    tracked = tag_tracking(flight, read_body_path(px4.workdir / "tag.jsonl"))
     last = tracked.t_s >= tracked.t_s[-1] - 5.0
     assert np.mean(tracked.centre_m[last]) <= 1.0, tracked.centre_m[last]  # 0.1-0.2 m seen with both laws
     # ranges from SIH's true heights (fleetctl/sitl/readiness.py): an estimate every tick, within a few
