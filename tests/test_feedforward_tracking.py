@@ -2,6 +2,8 @@
 not trust the estimate, the bumpless switch, the noise band, the yaw reference, the fleet file, and flights;
 the IMM velocity filter it feeds forward (estimation/manoeuvre.py)."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -187,11 +189,23 @@ def test_while_the_body_manoeuvres_the_feed_forward_law_holds_its_integral():
     # (about 0.2 m/s at the broken line's breaks) and overshoot after; the feed-forward covers the
     # new velocity, so the integral holds while the IMM's manoeuvre model has most of the weight
     p, integral = np.array([0.6, 0.0]), TrackingState(0.05, 0.0)
-    v, held, state = step(p, integral, FeedforwardState(), estimate(vn=1.0, ve=0.0, manoeuvre=0.9))
+    quiet = FeedforwardState(manoeuvre=0.0)  # the body was quiet until this tick (the low-passed weight)
+    v, held, state = step(p, integral, quiet, estimate(vn=1.0, ve=0.0, manoeuvre=0.9))
     assert state.law == "feedforward" and held == integral
     np.testing.assert_allclose(v, [1.0 + 0.6 + 0.05, 0.0])
-    _, summed, _ = step(p, integral, FeedforwardState(), estimate(vn=1.0, ve=0.0, manoeuvre=0.1))
+    _, summed, _ = step(p, integral, quiet, estimate(vn=1.0, ve=0.0, manoeuvre=0.1))
     np.testing.assert_allclose(summed.integral_ne, [0.05 + 0.6 / GAMMA, 0.0])
+
+
+def test_the_manoeuvre_low_pass_starts_at_the_detectors_first_weight_not_at_quiet():
+    # a body that moves at random from the start: its first estimate already says "manoeuvre", and
+    # a low-pass started at 0 ("quiet") let the feed-forward act for 2.3 s (5 s to pass 0.3 from 0)
+    _, _, state = step([0.1, 0.0], TrackingState(), FeedforwardState(), estimate(manoeuvre=0.8))
+    assert state.law == "thesis" and state.distrust == "manoeuvring" and state.manoeuvre == pytest.approx(0.8)
+    _, _, state = step([0.1, 0.0], TrackingState(), FeedforwardState(), estimate(manoeuvre=0.02))
+    assert state.law == "feedforward" and state.manoeuvre == pytest.approx(0.02)
+    _, _, state = step([0.1, 0.0], TrackingState(), FeedforwardState(), None)  # no estimate: nothing to start from
+    assert state.law == "thesis" and math.isnan(state.manoeuvre)
 
 
 def test_control_step_steers_yaw_along_the_smoothed_body_velocity():

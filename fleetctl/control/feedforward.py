@@ -32,6 +32,7 @@ not in the integral yet. Pure: no I/O, no clock.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -110,7 +111,7 @@ class FeedforwardState:
     accel_ne: tuple[float, float] = (0.0, 0.0)
     law: str = ""  # the law of the last tick; "" before the first
     holdoff_s: float = 0.0
-    manoeuvre: float = 0.0  # the low-passed manoeuvre probability
+    manoeuvre: float = math.nan  # the low-passed manoeuvre probability; NaN: no estimate yet
     recent_ne: tuple[tuple[float, float], ...] = ()  # the feed-forward of the last handover_ticks ticks, oldest first
     distrust: str = ""  # why the thesis law acted on the last tick (distrust_reason); "" when the feed-forward did
     moved_ne: tuple[float, float] = (0.0, 0.0)  # the feed-forward moved into the integral at the last handover
@@ -131,7 +132,7 @@ def distrust_reason(
         return "no fix"
     if not estimate.sigma_m <= gains.max_sigma_m:
         return "sigma"
-    if manoeuvre > gains.max_manoeuvre:
+    if not manoeuvre <= gains.max_manoeuvre:  # NaN (no estimate seen yet) included
         return "manoeuvring"
     return ""
 
@@ -210,6 +211,8 @@ def feedforward_tracking_ne(
     holdoff = gains.nlos_holdoff_s if suspect else max(0.0, state.holdoff_s - dt_s)
     velocity, accel, manoeuvre = None, (0.0, 0.0), state.manoeuvre
     if estimate is not None and np.isfinite(estimate.velocity_ne).all():  # smoothed always, used when trusted
+        if not math.isfinite(manoeuvre):  # the low-pass starts at the detector's first word, not at "quiet"
+            manoeuvre = estimate.manoeuvre_prob
         manoeuvre += (1.0 - float(np.exp(-dt_s / gains.manoeuvre_s))) * (estimate.manoeuvre_prob - manoeuvre)
         v, a = smoothed_velocity_ne(state, estimate, gains, dt_s)
         velocity, accel = (float(v[0]), float(v[1])), (float(a[0]), float(a[1]))
