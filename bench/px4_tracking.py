@@ -124,19 +124,33 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     rows = []
     for scenario in args.scenarios.split(","):
-        with (
-            tempfile.TemporaryDirectory() as tmp,
-            sitl_fleet(Path(tmp), px4, "--uwb", "--scenario", scenario, "--seed", "1") as fleet,
-        ):
-            for law in LAWS:
-                e = fly_track(fleet, law, args.duration, Path(tmp))
-                rows.append(
-                    f"| {scenario} | {law} | {e.steady_mean_m:.3f} | {e.rms_after_m:.3f} | {e.max_after_m:.3f} "
-                    f"| {e.estimate_mean_m:.3f} | {e.feedforward_pct:.1f} | {e.tau_s:.2f} |"
-                )
-                print(rows[-1], file=sys.stderr, flush=True)
+        rows += scenario_rows(scenario, px4, args.duration)
     publish(section(rows, args.duration), args.out, started)
     return 0
+
+
+def scenario_rows(scenario: str, px4: Path, duration_s: float) -> list[str]:
+    """Both laws on one boot; a boot whose flight fails (a SIH stall under load) is tried once more
+    from a fresh boot, and a second failure is a row that says why."""
+    for attempt in (1, 2):
+        rows = []
+        try:
+            with (
+                tempfile.TemporaryDirectory() as tmp,
+                sitl_fleet(Path(tmp), px4, "--uwb", "--scenario", scenario, "--seed", "1") as fleet,
+            ):
+                for law in LAWS:
+                    e = fly_track(fleet, law, duration_s, Path(tmp))
+                    rows.append(
+                        f"| {scenario} | {law} | {e.steady_mean_m:.3f} | {e.rms_after_m:.3f} | {e.max_after_m:.3f} "
+                        f"| {e.estimate_mean_m:.3f} | {e.feedforward_pct:.1f} | {e.tau_s:.2f} |"
+                    )
+                    print(rows[-1], file=sys.stderr, flush=True)
+            return rows
+        except RuntimeError as exc:
+            why = str(exc).strip().splitlines()[-1]
+            print(f"bench.px4_tracking: {scenario}, boot {attempt}: {why}", file=sys.stderr, flush=True)
+    return [f"| {scenario} | - | failed twice: {why} | | | | | |"]
 
 
 if __name__ == "__main__":
