@@ -1,7 +1,9 @@
 """The mission loop's exits: interrupts, exceptions, refusals, a lost link, a missing UWB pair."""
 
+import asyncio
 import math
 from dataclasses import replace
+from datetime import UTC, datetime
 
 import numpy as np
 import pytest
@@ -115,6 +117,31 @@ class Wrapped:
     @property
     def id(self):
         return self.inner.id
+
+
+class SlowToConnect(Wrapped):
+    """A vehicle whose link takes ``delay_s`` of wall-clock time to come up (a radio, a busy network)."""
+
+    def __init__(self, inner, world, delay_s):
+        super().__init__(inner, world)
+        self.delay_s = delay_s
+
+    async def connect(self, timeout_s):
+        await asyncio.sleep(self.delay_s)
+        await self.inner.connect(timeout_s)
+
+
+async def test_the_logs_started_is_the_wall_clock_time_of_t_zero_not_of_the_header_after_connecting(tmp_path):
+    # started + t is a tick's wall-clock time (docs/flight-log.md), what outside truth such as
+    # fleetctl sitl's tag path is matched by; the header is written after connecting, 0.5 s later here
+    before = datetime.now(UTC)
+    mission, _, log = make_mission(
+        tmp_path, duration=1.0, vehicles=lambda f: [SlowToConnect(v, f.world, 0.5) for v in f.vehicles]
+    )
+    with log:
+        await mission.run()
+    started = datetime.fromisoformat(read_flight_log(tmp_path / "f.jsonl").header["started"])
+    assert 0.0 <= (started - before).total_seconds() < 0.25
 
 
 class Failing(Wrapped):
