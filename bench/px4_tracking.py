@@ -12,7 +12,7 @@ failsafe profile, then
 flies it with ``[track] law = "thesis"``, lands, and flies it again with ``law = "feedforward"``.
 Each flight meets the same tag amid the fleet (the tag restarts at the landed fleet's centre,
 ``fleetctl/sitl/uwb.py``). The errors come from the tag's true path (``tag.jsonl``, judged by
-``fleetctl/analysis/tag_truth.py``) against PX4's own positions: steady mean (the last 10 s), RMS and
+``fleetctl/analysis/body_path.py``) against PX4's own positions: steady mean (the last 10 s), RMS and
 max after the first 30 s, as in the simulator's table. One seed: each flight takes about 90 s and
 each boot about a minute, so about 12 minutes for three scenarios on 2 cores.
 """
@@ -32,10 +32,11 @@ import numpy as np
 
 from bench.procs import python_module
 from bench.px4_sitl import SitlFleet, sitl_fleet
-from bench.tracking_laws import AFTER_S, LAWS, ROOT, STEADY_S, publish
+from bench.tracking_laws import AFTER_S, LAWS, ROOT, STEADY_S, Errors, errors, publish
+from fleetctl.analysis.arrays import flight_arrays
 from fleetctl.analysis.body_path import read_body_path
 from fleetctl.analysis.response import velocity_response
-from fleetctl.analysis.tag_truth import tag_tracking
+from fleetctl.analysis.target_estimates import localization_error_m, target_track
 from fleetctl.flightlog import read_flight_log
 from fleetctl.sitl.launcher import SitlError, find_px4_build
 
@@ -46,11 +47,8 @@ NOT_ARMABLE = "not armable"  # EKF2's checks flap for a moment after a landing (
 
 @dataclass(frozen=True)
 class Px4Errors:
-    steady_mean_m: float
-    rms_after_m: float
-    max_after_m: float
+    errors: Errors  # as the simulator's table has them, against the tag's path
     estimate_mean_m: float  # the logged target estimate to the tag, after 30 s
-    feedforward_pct: float  # mission ticks on which the feed-forward law acted
     tau_s: float  # the vehicles' velocity response (fleetctl report's first-order fit), median
 
 
@@ -72,21 +70,16 @@ def fly_track(fleet: SitlFleet, law: str, duration_s: float, directory: Path) ->
         if attempt == 2 or NOT_ARMABLE not in done.stderr:
             raise RuntimeError(f"fleetctl track ({law}) exited {done.returncode}: {done.stderr[-2000:]}")
         time.sleep(10.0)
+    tag = read_body_path(fleet.workdir / "tag.jsonl")
     flight = read_flight_log(log)
-    tracked = tag_tracking(flight, read_body_path(fleet.workdir / "tag.jsonl"))
-    after = tracked.t_s >= AFTER_S
-    steady = tracked.t_s >= tracked.t_s[-1] - STEADY_S
-    laws = [t.get("track_law") for t in flight.ticks if t.get("phase") == "mission"]
-    response = velocity_response(flight)
+    arr = flight_arrays(flight, body=tag)
+    after = arr.t_s - arr.t_s[0] >= AFTER_S
+    response, track = velocity_response(flight), target_track(flight)
     return Px4Errors(
-        steady_mean_m=float(np.nanmean(tracked.centre_m[steady])),
-        rms_after_m=float(np.sqrt(np.nanmean(tracked.centre_m[after] ** 2))),
-        max_after_m=float(np.nanmax(tracked.centre_m[after])),
-        estimate_mean_m=float(np.nanmean(tracked.estimate_m[after])),
-        feedforward_pct=100.0 * laws.count("feedforward") / max(len(laws), 1),
+        errors=errors(log, body=tag),
+        estimate_mean_m=float(np.nanmean(localization_error_m(arr, track)[after])) if track is not None else math.nan,
         tau_s=float(np.nanmedian(response.tau_s)) if response is not None else math.nan,
     )
-
 
 def section(rows: list[str], duration_s: float) -> str:
     return f"""{BEGIN}
@@ -140,10 +133,11 @@ def scenario_rows(scenario: str, px4: Path, duration_s: float) -> list[str]:
                 sitl_fleet(Path(tmp), px4, "--uwb", "--scenario", scenario, "--seed", "1") as fleet,
             ):
                 for law in LAWS:
-                    e = fly_track(fleet, law, duration_s, Path(tmp))
+                    f = fly_track(fleet, law, duration_s, Path(tmp))
+                    e = f.errors
                     rows.append(
                         f"| {scenario} | {law} | {e.steady_mean_m:.3f} | {e.rms_after_m:.3f} | {e.max_after_m:.3f} "
-                        f"| {e.estimate_mean_m:.3f} | {e.feedforward_pct:.1f} | {e.tau_s:.2f} |"
+                        f"| {f.estimate_mean_m:.3f} | {e.feedforward_pct:.1f} | {f.tau_s:.2f} |"
                     )
                     print(rows[-1], file=sys.stderr, flush=True)
             return rows

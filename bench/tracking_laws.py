@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 
 from bench.results_blocks import write_block
-from fleetctl.analysis.arrays import flight_arrays
+from fleetctl.analysis.arrays import flight_arrays, tracking_error_m
+from fleetctl.analysis.body_path import BodyPath
 from fleetctl.config import FleetConfig, default_config
 from fleetctl.control.step import Goal
 from fleetctl.drivers.sim import SimFleet, build_sim_fleet
@@ -77,18 +78,19 @@ def fly_fleet(
     return errors(path)
 
 
-def errors(path: Path) -> Errors:
+def errors(path: Path, body: BodyPath | None = None) -> Errors:
+    """The flight's tracking errors against the simulator's truth, or ``body``'s path (PX4 SITL's
+    tag: ticks it does not cover are left out)."""
     log = read_flight_log(path)
-    arr = flight_arrays(log)
-    assert arr.target_ned_m is not None
+    arr = flight_arrays(log, body=body)
     t = arr.t_s - arr.t_s[0]
-    err = np.linalg.norm(arr.pos_ned_m[:, :, :2].mean(axis=1) - arr.target_ned_m[:, :2], axis=1)
+    err = tracking_error_m(arr)
     late, steady = t >= AFTER_S, t >= t[-1] - STEADY_S
     laws = [x.get("track_law") for x in log.ticks if x["phase"] == "mission"]
     return Errors(
-        steady_mean_m=float(err[steady].mean()),
-        rms_after_m=float(np.sqrt(np.mean(err[late] ** 2))),
-        max_after_m=float(err[late].max()),
+        steady_mean_m=float(np.nanmean(err[steady])),
+        rms_after_m=float(np.sqrt(np.nanmean(err[late] ** 2))),
+        max_after_m=float(np.nanmax(err[late])),
         feedforward_pct=100.0 * float(np.mean([law == "feedforward" for law in laws])),
     )
 

@@ -1,7 +1,7 @@
 """Judging a flight by the body's true path from outside its log (``fleetctl sitl --uwb``'s
 ``tag.jsonl``), checked on a simulated flight whose log holds the truth: the path written from that
-truth at ``started + t`` must give the truth's own tracking error, in ``tag_tracking`` and in
-``fleetctl report --body-path`` of the same log with its truth taken out."""
+truth at ``started + t`` must give the truth's own tracking error, in ``flight_arrays(log, body=...)``
+and in ``fleetctl report --body-path`` of the same log with its truth taken out."""
 
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from fleetctl.analysis.arrays import flight_arrays, log_frame
+from fleetctl.analysis.arrays import flight_arrays, log_frame, tracking_error_m
 from fleetctl.analysis.body_path import read_body_path
 from fleetctl.analysis.metrics import summarize
-from fleetctl.analysis.tag_truth import tag_tracking
+from fleetctl.analysis.target_estimates import localization_error_m, target_track
 from fleetctl.cli import app
 from fleetctl.config import ConfigError
 
@@ -28,21 +28,26 @@ def write_tag_path(flight, path, shift_s=0.0):
     with path.open("w") as f:
         for t, la, lo in zip(arr.t_s, lat, lon, strict=True):
             f.write(json.dumps({"wall_s": started + t + shift_s, "t_s": t, "lat": la, "lon": lo}) + "\n")
-    centre = arr.pos_ned_m[..., :2].mean(axis=1)
-    return np.linalg.norm(centre - arr.target_ned_m[:, :2], axis=1)
+    return tracking_error_m(arr)
+
+
+def judged(flight, path):
+    """(mission seconds, centre -> body, estimate -> body) against the path in ``path``."""
+    arr = flight_arrays(flight, body=read_body_path(path))
+    return arr.t_s - arr.t_s[0], tracking_error_m(arr), localization_error_m(arr, target_track(flight))
 
 
 def test_the_tag_path_at_started_plus_t_gives_the_truths_tracking_error(fly, tmp_path):
     flight = fly("track", "--scenario", "line", "--duration", "15")
     truth_error = write_tag_path(flight, tmp_path / "tag.jsonl")
-    tracked = tag_tracking(flight, read_body_path(tmp_path / "tag.jsonl"))
-    assert tracked.t_s[0] == 0.0 and tracked.t_s[-1] == pytest.approx(15.0, abs=0.1)
-    assert tracked.centre_m == pytest.approx(truth_error, abs=1e-3)
-    assert np.nanmean(tracked.estimate_m[tracked.t_s >= 10.0]) < 0.1  # the localizer's estimate is on the body
+    t, centre, estimate = judged(flight, tmp_path / "tag.jsonl")
+    assert t[0] == 0.0 and t[-1] == pytest.approx(15.0, abs=0.1)
+    assert centre == pytest.approx(truth_error, abs=1e-3)
+    assert np.nanmean(estimate[t >= 10.0]) < 0.1  # the localizer's estimate is on the body
     # a path 0.25 s late (the log's clock off by that much) puts the body 0.25 m off at 1 m/s
     write_tag_path(flight, tmp_path / "late.jsonl", shift_s=0.25)
-    late = tag_tracking(flight, read_body_path(tmp_path / "late.jsonl"))
-    assert np.nanmean(late.estimate_m[late.t_s >= 10.0]) == pytest.approx(0.25, abs=0.05)
+    t, _, late = judged(flight, tmp_path / "late.jsonl")
+    assert np.nanmean(late[t >= 10.0]) == pytest.approx(0.25, abs=0.05)
 
 
 def test_ticks_the_path_does_not_cover_have_no_error_and_a_bad_line_is_named(fly, tmp_path):
@@ -50,9 +55,9 @@ def test_ticks_the_path_does_not_cover_have_no_error_and_a_bad_line_is_named(fly
     write_tag_path(flight, tmp_path / "tag.jsonl")
     lines = (tmp_path / "tag.jsonl").read_text().splitlines()
     (tmp_path / "half.jsonl").write_text("\n".join(lines[: len(lines) // 2]) + "\n")
-    tracked = tag_tracking(flight, read_body_path(tmp_path / "half.jsonl"))
-    assert np.isfinite(tracked.centre_m[: len(lines) // 2 - 5]).all()
-    assert np.isnan(tracked.centre_m[len(lines) // 2 + 5 :]).all()
+    _, centre, _ = judged(flight, tmp_path / "half.jsonl")
+    assert np.isfinite(centre[: len(lines) // 2 - 5]).all()
+    assert np.isnan(centre[len(lines) // 2 + 5 :]).all()
     (tmp_path / "bad.jsonl").write_text(lines[0] + "\n" + '{"wall_s": 1.0, "lat": 45.0}\n')
     with pytest.raises(ConfigError, match=r"bad\.jsonl:2: not a body path record \(KeyError: 'lon'\)"):
         read_body_path(tmp_path / "bad.jsonl")

@@ -19,7 +19,7 @@ from fleetctl.analysis.body_path import BodyPath, body_ne_at
 from fleetctl.flightlog import FlightLog
 from fleetctl.geo import LocalFrame
 
-__all__ = ["FlightArrays", "as_float", "flight_arrays", "log_frame", "pair_distances_m"]
+__all__ = ["FlightArrays", "as_float", "flight_arrays", "log_frame", "pair_distances_m", "tracking_error_m"]
 
 
 @dataclass(frozen=True)
@@ -126,6 +126,13 @@ def pair_distances_m(arr: FlightArrays) -> tuple[NDArray[np.intp], NDArray[np.in
     n = arr.pos_ned_m.shape[1]
     i, j = np.triu_indices(n, 1)
     return i, j, np.linalg.norm(arr.pos_ned_m[:, i, :2] - arr.pos_ned_m[:, j, :2], axis=-1)
+
+
+def tracking_error_m(arr: FlightArrays) -> NDArray[np.float64]:
+    """Horizontal distance swarm centre -> true body, per tick (NaN where the truth has none);
+    ``arr`` must have a truth of the body (``target_ned_m``)."""
+    assert arr.target_ned_m is not None
+    return np.linalg.norm(arr.pos_ned_m[:, :, :2].mean(axis=1) - arr.target_ned_m[:, :2], axis=1)
 
 
 def as_float(x: Any) -> float:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fleetctl.analysis.arrays import flight_arrays, pair_distances_m
+from fleetctl.analysis.arrays import flight_arrays, pair_distances_m, tracking_error_m
 from fleetctl.analysis.body_path import BodyPath
 from fleetctl.analysis.goto_result import GotoResult, goto_result
 from fleetctl.analysis.target_estimates import localization_error_m, target_track
@@ -134,8 +134,7 @@ def summarize(
 
     track_mean = track_max = track_final = track_rms = math.nan
     if arr.target_ned_m is not None:
-        centre = arr.pos_ned_m[:, :, :2].mean(axis=1)
-        track_err = np.linalg.norm(centre - arr.target_ned_m[:, :2], axis=1)
+        track_err = tracking_error_m(arr)
         after = t - t[0] >= settle_s
         known = np.isfinite(track_err)  # a body path from outside the log may not cover every tick
         if (steady & known).any():

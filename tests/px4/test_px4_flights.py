@@ -34,9 +34,10 @@ import pytest
 from geographiclib.geodesic import Geodesic
 from px4_support import NAV_LAND, NAV_LOITER, NAV_OFFBOARD, SitlFleet, log_records, mission_started, wait_for
 
+from fleetctl.analysis.arrays import flight_arrays, tracking_error_m
 from fleetctl.analysis.body_path import read_body_path
 from fleetctl.analysis.response import velocity_response
-from fleetctl.analysis.tag_truth import tag_tracking
+from fleetctl.analysis.target_estimates import localization_error_m, target_track
 from fleetctl.flightlog import FlightLog, read_flight_log
 from fleetctl.geo import LocalFrame
 from fleetctl.sitl.launcher import home_e7
@@ -226,14 +227,16 @@ def test_track_follows_the_uwb_tag_with_ranges_from_px4s_positions(px4, tmp_path
     assert all(len(t["uwb"]["pairs"]) == 6 for t in ticks[-20:])
     # judged by the tag's true path (fleetctl sitl's tag.jsonl: line, 1 m/s toward north-east, from
     # the fleet's centre as it armed), at each tick's wall-clock time started + t
-    tracked = tag_tracking(flight, read_body_path(px4.workdir / "tag.jsonl"))
-    last = tracked.t_s >= tracked.t_s[-1] - 5.0
-    assert np.mean(tracked.centre_m[last]) <= 1.0, tracked.centre_m[last]  # 0.1-0.2 m seen with both laws
+    judged = flight_arrays(flight, body=read_body_path(px4.workdir / "tag.jsonl"))
+    t, centre = judged.t_s - judged.t_s[0], tracking_error_m(judged)
+    last = t >= t[-1] - 5.0
+    assert np.mean(centre[last]) <= 1.0, centre[last]  # 0.1-0.2 m seen with both laws
     # ranges from SIH's true heights (fleetctl/sitl/readiness.py): an estimate every tick, within a few
     # centimetres of the tag (with PX4's EKF heights: 12 % of the ticks without one, 0.6-1.1 m off; with
     # the log's started taken after connecting, not at t = 0: 0.26 m behind it)
     assert np.mean([t["target_estimate"] is not None for t in ticks]) >= 0.95
-    assert np.nanmean(tracked.estimate_m[tracked.t_s >= 10.0]) <= 0.15, tracked.estimate_m
+    estimate = localization_error_m(judged, target_track(flight))
+    assert np.nanmean(estimate[t >= 10.0]) <= 0.15, estimate
     laws = [t["track_law"] for t in ticks if t["t"] >= ticks[-1]["t"] - 10.0]
     assert laws.count(law) >= 0.8 * len(laws), laws  # the feed-forward law trusts PX4's estimate
     response = velocity_response(flight)  # PX4 follows setpoints slower than the simulator (0.3 s); docs/sitl.md
