@@ -11,9 +11,11 @@ import pytest
 from rich.console import Console
 
 from fleetctl.config import default_config
+from fleetctl.config.preflight import PreflightConfig
 from fleetctl.monitor import MAVLINK_NOTE, render_table, run_sensors_command, watch_sensors
 from tests.sensors.emulated import EmulatorThread, closed_port, config_of, still_sensors, true_ranges_m
 
+MIN_RATE_HZ = PreflightConfig().laser_min_rate_hz  # 10 Hz, what preflight would pass
 PORT_KEYS = {"url", "connected", "rate_hz", "age_s", "counters", "error"}
 
 
@@ -47,14 +49,16 @@ def test_once_json_prints_the_emulators_values_and_names_the_unreachable_port(em
 
     laser = v0["laser"]
     assert laser["status"] == "ok" and abs(laser["distance_m"] - 5.0) < 0.1
-    assert 15.0 <= laser["rate_hz"] <= 21.0  # the simulator's 20 Hz laser, paced by the wall clock
+    # The simulator's 20 Hz laser, paced by the wall clock on a thread of this process: with the
+    # machine busy that thread falls behind (14.8 Hz seen), so the floor is the preflight's minimum.
+    assert MIN_RATE_HZ <= laser["rate_hz"] <= 21.0
     assert 0.0 <= laser["age_s"] < 0.2
     assert laser["connected"] is True and laser["error"] is None
-    assert laser["counters"]["checksum_errors"] == 0 and laser["counters"]["frames"] >= 15
+    assert laser["counters"]["checksum_errors"] == 0 and laser["counters"]["frames"] >= MIN_RATE_HZ * 1.2
 
     for i, v in enumerate(out["vehicles"]):
         uwb = v["uwb"]
-        assert uwb["node"] == i + 1 and uwb["error"] is None and 15.0 <= uwb["rate_hz"] <= 21.0
+        assert uwb["node"] == i + 1 and uwb["error"] is None and MIN_RATE_HZ <= uwb["rate_hz"] <= 21.0
         nodes = {1: 0, 2: 1, 3: 2, 9: 3}
         expected = {str(node) for node in nodes if node != i + 1}
         assert set(uwb["ranges"]) == expected
