@@ -6,13 +6,15 @@ about 1e-8 m, while a 6371 km sphere is off by up to 0.5 % (SENSORS.md, "Geodesy
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pymap3d
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["LocalFrame"]
+
+_WGS84 = pymap3d.Ellipsoid.from_name("wgs84")  # pymap3d's default, which it would otherwise build on every call
 
 
 @dataclass(frozen=True, slots=True)
@@ -22,15 +24,24 @@ class LocalFrame:
     lat0_deg: float
     lon0_deg: float
     alt0_m: float = 0.0
+    # The origin in ECEF, which pymap3d's ned2geodetic and geodetic2ned compute again on every call:
+    # the same functions in the same order, so the same bits, a third fewer calls a tick.
+    _origin_ecef_m: tuple[float, float, float] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        x, y, z = pymap3d.geodetic2ecef(self.lat0_deg, self.lon0_deg, self.alt0_m, _WGS84)
+        object.__setattr__(self, "_origin_ecef_m", (x, y, z))
 
     def to_geodetic(
         self, north_m: ArrayLike, east_m: ArrayLike, down_m: ArrayLike
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """NED metres -> (latitude deg, longitude deg, ellipsoidal height m)."""
-        lat, lon, h = pymap3d.ned2geodetic(
-            np.asarray(north_m, float), np.asarray(east_m, float), np.asarray(down_m, float),
-            self.lat0_deg, self.lon0_deg, self.alt0_m,
+        u, v, w = pymap3d.enu2uvw(
+            np.asarray(east_m, float), np.asarray(north_m, float), -np.asarray(down_m, float),
+            self.lat0_deg, self.lon0_deg,
         )
+        x0, y0, z0 = self._origin_ecef_m
+        lat, lon, h = pymap3d.ecef2geodetic(x0 + u, y0 + v, z0 + w, _WGS84)
         return np.asarray(lat, float), np.asarray(lon, float), np.asarray(h, float)
 
     def to_ned(
@@ -39,7 +50,7 @@ class LocalFrame:
         """(latitude, longitude[, height]) -> NED metres, shape (..., 3)."""
         lat = np.asarray(lat_deg, float)
         h = np.full_like(lat, self.alt0_m) if alt_m is None else np.asarray(alt_m, float)
-        n, e, d = pymap3d.geodetic2ned(
-            lat, np.asarray(lon_deg, float), h, self.lat0_deg, self.lon0_deg, self.alt0_m
-        )
-        return np.stack([np.asarray(n, float), np.asarray(e, float), np.asarray(d, float)], axis=-1)
+        x, y, z = pymap3d.geodetic2ecef(lat, np.asarray(lon_deg, float), h, _WGS84)
+        x0, y0, z0 = self._origin_ecef_m
+        e, n, u = pymap3d.uvw2enu(x - x0, y - y0, z - z0, self.lat0_deg, self.lon0_deg)
+        return np.stack([np.asarray(n, float), np.asarray(e, float), -np.asarray(u, float)], axis=-1)

@@ -16,6 +16,7 @@ in, the new state out; no I/O, no clock.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -86,9 +87,10 @@ def _per_axis(blocks: NDArray[np.float64]) -> NDArray[np.float64]:
     return blocks[:, _AXIS][:, :, _AXIS] * _SAME_AXIS
 
 
+@functools.lru_cache(maxsize=16)  # fixes come a tick apart: the same dt, and the same two params, nearly always
 def _models(dt: float, params: ManoeuvreParams) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Transition matrices and process noises of the models ([steady,] quiet, manoeuvre; models x 6 x 6
-    each), per axis pair."""
+    each), per axis pair; read-only, as they are shared between calls."""
     dt2, dt3 = dt * dt, dt * dt * dt
     ca = np.array([[1.0, dt, dt2 / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])  # constant acceleration
     cv = np.array([[1.0, dt, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0]])  # constant velocity, the acceleration dropped
@@ -99,7 +101,9 @@ def _models(dt: float, params: ManoeuvreParams) -> tuple[NDArray[np.float64], ND
     f, q = [ca, cv], [ca_q * params.quiet_jerk_m_s3**2, cv_q * params.manoeuvre_accel_m_s2**2]  # keeps the
     if params.steady_jerk_m_s3 is not None:  # covariance positive definite
         f, q = [ca, *f], [ca_q * params.steady_jerk_m_s3**2, *q]
-    return _per_axis(np.array(f)), _per_axis(np.array(q))
+    f_all, q_all = _per_axis(np.array(f)), _per_axis(np.array(q))
+    f_all.flags.writeable = q_all.flags.writeable = False
+    return f_all, q_all
 
 
 def imm_step(state: ManoeuvreState, fix: Fix | None, t_s: float, params: ManoeuvreParams) -> ManoeuvreState:
