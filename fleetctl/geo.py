@@ -30,7 +30,7 @@ class LocalFrame:
 
     def __post_init__(self) -> None:
         x, y, z = pymap3d.geodetic2ecef(self.lat0_deg, self.lon0_deg, self.alt0_m, _WGS84)
-        object.__setattr__(self, "_origin_ecef_m", (x, y, z))
+        object.__setattr__(self, "_origin_ecef_m", (float(x), float(y), float(z)))
 
     def to_geodetic(
         self, north_m: ArrayLike, east_m: ArrayLike, down_m: ArrayLike
