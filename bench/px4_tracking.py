@@ -81,6 +81,7 @@ def fly_track(fleet: SitlFleet, law: str, duration_s: float, directory: Path) ->
         tau_s=float(np.nanmedian(response.tau_s)) if response is not None else math.nan,
     )
 
+
 def section(rows: list[str], duration_s: float) -> str:
     return f"""{BEGIN}
 ## The two tracking laws on real PX4 (issue 14)

@@ -24,8 +24,9 @@ class LocalFrame:
     lat0_deg: float
     lon0_deg: float
     alt0_m: float = 0.0
-    # The origin in ECEF, which pymap3d's ned2geodetic and geodetic2ned compute again on every call:
-    # the same functions in the same order, so the same bits, a third fewer calls a tick.
+    # The origin in ECEF, once. pymap3d's ned2geodetic / geodetic2ned (pymap3d 3.2: ned.py -> enu.py
+    # -> ecef.py) are enu2uvw + geodetic2ecef(origin) + ecef2geodetic and geodetic2ecef - geodetic2ecef
+    # (origin) + uvw2enu; to_geodetic and to_ned call those same steps, less the origin's on every call.
     _origin_ecef_m: tuple[float, float, float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

@@ -66,3 +66,23 @@ def test_gnss_distance_matrix():
     d = gnss_distance_matrix_m(lat, lon)
     assert d[0, 1] == pytest.approx(50.0, abs=1e-3)
     assert d[1, 0] == pytest.approx(50.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("alt0_m", [0.0, 312.5])
+def test_the_local_frame_is_pymap3ds_ned_at_its_origin(alt0_m):
+    # LocalFrame composes pymap3d's steps itself with the origin's ECEF kept (fleetctl/geo.py): it must
+    # stay pymap3d's ned2geodetic / geodetic2ned, north, east and down the right way round
+    import pymap3d
+
+    frame = LocalFrame(45.0628, -7.6621, alt0_m)
+    north, east, down = np.array([0.0, 35.2, -80.0]), np.array([0.0, -12.5, 140.0]), np.array([0.0, -5.0, 2.5])
+    lat, lon, h = frame.to_geodetic(north, east, down)
+    lat_p, lon_p, h_p = pymap3d.ned2geodetic(north, east, down, 45.0628, -7.6621, alt0_m)
+    np.testing.assert_allclose(lat, lat_p, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(lon, lon_p, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(h, h_p, rtol=0, atol=1e-6)
+    assert lat[1] > 45.0628 and lon[1] < -7.6621 and h[1] == pytest.approx(alt0_m + 5.0, abs=1e-3)
+    ned = frame.to_ned(lat, lon, h)
+    np.testing.assert_allclose(ned, np.stack([north, east, down], axis=-1), rtol=0, atol=1e-6)
+    n_p, e_p, d_p = pymap3d.geodetic2ned(lat, lon, np.full(3, alt0_m), 45.0628, -7.6621, alt0_m)
+    np.testing.assert_allclose(frame.to_ned(lat, lon), np.stack([n_p, e_p, d_p], axis=-1), rtol=0, atol=1e-6)

@@ -15,7 +15,8 @@ from fleetctl.config.preflight import PreflightConfig
 from fleetctl.monitor import MAVLINK_NOTE, render_table, run_sensors_command, watch_sensors
 from tests.sensors.emulated import EmulatorThread, closed_port, config_of, still_sensors, true_ranges_m
 
-MIN_RATE_HZ = PreflightConfig().laser_min_rate_hz  # 10 Hz, what preflight would pass
+LASER_MIN_HZ, UWB_MIN_HZ = PreflightConfig().laser_min_rate_hz, PreflightConfig().uwb_min_rate_hz  # preflight's pass
+LISTEN_S = 1.2
 PORT_KEYS = {"url", "connected", "rate_hz", "age_s", "counters", "error"}
 
 
@@ -35,7 +36,7 @@ def fleet_file(emu: Any, dead_url: str) -> str:
 def test_once_json_prints_the_emulators_values_and_names_the_unreachable_port(emulated, capsys) -> None:
     dead = f"socket://127.0.0.1:{closed_port()}"
     config = config_of(fleet_file(emulated, dead))
-    code = run_sensors_command(config, once=True, as_json=True, seconds=1.2)
+    code = run_sensors_command(config, once=True, as_json=True, seconds=LISTEN_S)
     out = json.loads(capsys.readouterr().out)
     truth = true_ranges_m(emulated.world)
 
@@ -51,14 +52,14 @@ def test_once_json_prints_the_emulators_values_and_names_the_unreachable_port(em
     assert laser["status"] == "ok" and abs(laser["distance_m"] - 5.0) < 0.1
     # The simulator's 20 Hz laser, paced by the wall clock on a thread of this process: with the
     # machine busy that thread falls behind (14.8 Hz seen), so the floor is the preflight's minimum.
-    assert MIN_RATE_HZ <= laser["rate_hz"] <= 21.0
+    assert LASER_MIN_HZ <= laser["rate_hz"] <= 21.0
     assert 0.0 <= laser["age_s"] < 0.2
     assert laser["connected"] is True and laser["error"] is None
-    assert laser["counters"]["checksum_errors"] == 0 and laser["counters"]["frames"] >= MIN_RATE_HZ * 1.2
+    assert laser["counters"]["checksum_errors"] == 0 and laser["counters"]["frames"] >= LASER_MIN_HZ * LISTEN_S
 
     for i, v in enumerate(out["vehicles"]):
         uwb = v["uwb"]
-        assert uwb["node"] == i + 1 and uwb["error"] is None and MIN_RATE_HZ <= uwb["rate_hz"] <= 21.0
+        assert uwb["node"] == i + 1 and uwb["error"] is None and UWB_MIN_HZ <= uwb["rate_hz"] <= 21.0
         nodes = {1: 0, 2: 1, 3: 2, 9: 3}
         expected = {str(node) for node in nodes if node != i + 1}
         assert set(uwb["ranges"]) == expected
