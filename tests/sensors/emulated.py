@@ -1,14 +1,17 @@
-"""Helpers for the sensor emulator tests: a World that stands still, its true ranges, an emulator in a thread."""
+"""Helpers for the sensor emulator tests: a World that stands still, its true ranges, an emulator in a process."""
 
 from __future__ import annotations
 
 import asyncio
+import json
 import socket
-import threading
+import subprocess
+import sys
 import time
 import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -20,6 +23,7 @@ from fleetctl.sim.scenarios import BodyMotion, start_positions
 from fleetctl.sim.sensors import SimSensors
 from fleetctl.sim.world import World
 
+REPO_ROOT = Path(__file__).resolve().parents[2]
 BODY_NED_M = np.array([1.0, 2.0, 0.0])  # the tag, standing still on the ground
 
 
@@ -82,30 +86,56 @@ async def step_for(emulator: SensorEmulator, steps: int, dt_s: float = 0.05, pau
         await asyncio.sleep(pause_s)
 
 
-class EmulatorThread:
-    """A :class:`SensorEmulator` stepping its World in real time on an event loop of its own thread,
-    for tests whose code under test calls ``asyncio.run`` itself."""
+class EmulatorProcess:
+    """:func:`still_sensors` served in real time by a :class:`SensorEmulator` in a process of its own.
 
-    def __init__(self, sensors: SimSensors, **kwargs: object) -> None:
-        options = SensorEmulatorOptions(junk_prob=0.0, step_world_realtime=True)
-        self.emulator = SensorEmulator(sensors, laser_base_port=0, options=options, **kwargs)  # type: ignore[arg-type]
-        self._ready = threading.Event()
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._stop: asyncio.Event | None = None
-        self._thread = threading.Thread(target=lambda: asyncio.run(self._main()), daemon=True)
+    A thread of the test process would starve with it on a busy machine and stop sending, so the
+    readings would go stale; from its own process it keeps streaming while the test is stalled, and
+    a stall only delays reading frames that are stamped when read. The World stands still, so this
+    process's copy of it (``world``, same seed) holds the served World's true ranges.
+    """
 
-    async def _main(self) -> None:
-        self._loop, self._stop = asyncio.get_running_loop(), asyncio.Event()
-        async with self.emulator:
-            self._ready.set()
-            await self._stop.wait()
+    def __init__(self, n: int = 3, *, nlos_prob: float = 0.0) -> None:
+        self.world = still_sensors(n, nlos_prob=nlos_prob).world
+        self._args = [str(n), str(nlos_prob)]
+        self._proc: subprocess.Popen[str] | None = None
+        self._served: dict[str, Any] = {}
 
-    def __enter__(self) -> SensorEmulator:
-        self._thread.start()
-        assert self._ready.wait(5.0), "emulator did not start"
-        return self.emulator
+    def __enter__(self) -> EmulatorProcess:
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "tests.sensors.emulated", *self._args],
+            cwd=REPO_ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+        )
+        assert self._proc.stdout is not None
+        line = self._proc.stdout.readline()  # printed once every port is bound
+        assert line, f"sensor emulator exited with {self._proc.wait(5.0)} before serving"
+        self._served = json.loads(line)
+        return self
 
     def __exit__(self, *exc: object) -> None:
-        assert self._loop is not None and self._stop is not None
-        self._loop.call_soon_threadsafe(self._stop.set)
-        self._thread.join(5.0)
+        assert self._proc is not None and self._proc.stdin is not None
+        self._proc.stdin.close()  # the child stops when its stdin ends
+        try:
+            self._proc.wait(5.0)
+        finally:
+            self._proc.kill()
+
+    def laser_url(self, index: int) -> str:
+        return str(self._served["laser_urls"][index])
+
+    def fleet_toml(self) -> str:
+        return str(self._served["fleet_toml"])
+
+
+async def _serve_until_stdin_ends(n: int, nlos_prob: float) -> None:
+    options = SensorEmulatorOptions(junk_prob=0.0, step_world_realtime=True)
+    emulator = SensorEmulator(still_sensors(n, nlos_prob=nlos_prob), laser_base_port=0, options=options)
+    async with emulator:
+        urls = [emulator.laser_url(i) for i in range(n)]
+        print(json.dumps({"fleet_toml": emulator.fleet_toml(), "laser_urls": urls}), flush=True)
+        await asyncio.to_thread(sys.stdin.read)
+        emulator.check()
+
+
+if __name__ == "__main__":
+    asyncio.run(_serve_until_stdin_ends(int(sys.argv[1]), float(sys.argv[2])))

@@ -13,7 +13,7 @@ from rich.console import Console
 from fleetctl.config import default_config
 from fleetctl.config.preflight import PreflightConfig
 from fleetctl.monitor import MAVLINK_NOTE, render_table, run_sensors_command, watch_sensors
-from tests.sensors.emulated import EmulatorThread, closed_port, config_of, still_sensors, true_ranges_m
+from tests.sensors.emulated import EmulatorProcess, closed_port, config_of, true_ranges_m
 
 LASER_MIN_HZ, UWB_MIN_HZ = PreflightConfig().laser_min_rate_hz, PreflightConfig().uwb_min_rate_hz  # preflight's pass
 LISTEN_S = 1.2
@@ -23,7 +23,7 @@ PORT_KEYS = {"url", "connected", "rate_hz", "age_s", "counters", "error"}
 @pytest.fixture(scope="module")
 def emulated() -> Any:
     """Three vehicles at 5 m (nodes 1-3) and the tag (node 9) at rest, served in real time (20 Hz)."""
-    with EmulatorThread(still_sensors(3, nlos_prob=0.0)) as emu:
+    with EmulatorProcess(3, nlos_prob=0.0) as emu:
         yield emu
 
 
@@ -50,8 +50,8 @@ def test_once_json_prints_the_emulators_values_and_names_the_unreachable_port(em
 
     laser = v0["laser"]
     assert laser["status"] == "ok" and abs(laser["distance_m"] - 5.0) < 0.1
-    # The simulator's 20 Hz laser, paced by the wall clock on a thread of this process: with the
-    # machine busy that thread falls behind (14.8 Hz seen), so the floor is the preflight's minimum.
+    # The simulator's 20 Hz laser, paced by the wall clock: on a busy machine it falls behind
+    # (14.8 Hz seen), so the floor is the preflight's minimum.
     assert LASER_MIN_HZ <= laser["rate_hz"] <= 21.0
     assert 0.0 <= laser["age_s"] < 0.2
     assert laser["connected"] is True and laser["error"] is None
