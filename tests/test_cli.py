@@ -6,6 +6,7 @@ import pytest
 from typer.testing import CliRunner
 
 from fleetctl.cli import app
+from tests.shared_flights import SHARED_FLIGHTS, TRACK
 
 
 def run(*args):
@@ -131,9 +132,10 @@ def test_sensors_without_vehicles_is_a_clear_error():
                      "fleet file with --config (`fleetctl emulate --write-config F` writes one to rehearse with)"]
 
 
+@SHARED_FLIGHTS
 def test_report_output_that_is_not_a_terminal_is_not_wrapped(fly, tmp_path):
     """Finding 7: output to a pipe or a file wrapped at 80 (or 120) columns, mid-sentence."""
-    log = fly("track", "--scenario", "circle", "--duration", "60")
+    log = fly(*TRACK["circle"])
     result = run("report", str(log.path), "--out", str(tmp_path))
     assert result.exit_code == 0, result.output
     first = result.output.splitlines()[0]

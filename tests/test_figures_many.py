@@ -9,6 +9,8 @@ from fleetctl.analysis.flight_report import analyze
 from fleetctl.cli import app
 from fleetctl.flightlog import read_flight_log
 
+pytestmark = pytest.mark.xdist_group("figures-many")  # one worker renders the module's fleet once
+
 N = 13  # the first fleet size past MAX_LEGEND_SERIES; 64 renders the same way (docs/report.md)
 
 

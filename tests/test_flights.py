@@ -7,6 +7,9 @@ import pytest
 
 from fleetctl.analysis.arrays import flight_arrays
 from fleetctl.control.yaw import desired_heading_deg, wrap_deg
+from tests.shared_flights import SHARED_FLIGHTS, TRACK
+
+pytestmark = SHARED_FLIGHTS
 
 SIDE, DIAGONAL = 10.314, 14.586
 
@@ -43,12 +46,12 @@ def test_hover_forms_the_equilibrium_square(fly, start):
 
 
 def test_track_line_has_zero_steady_state_error(fly):
-    arr = flight_arrays(fly("track", "--scenario", "line", "--duration", "90"))
+    arr = flight_arrays(fly(*TRACK["line"]))
     assert tracking_error(arr)[last(arr)].mean() < 0.1
 
 
 def test_headings_converge_to_the_tracking_direction_on_the_line(fly):
-    arr = flight_arrays(fly("track", "--scenario", "line", "--duration", "90"))
+    arr = flight_arrays(fly(*TRACK["line"]))
     steady = last(arr)
     desired = np.array([desired_heading_deg(v) for v in arr.track_ne_m_s[steady]])
     err = np.abs(wrap_deg(arr.heading_deg[steady] - desired[:, None]))
@@ -66,12 +69,12 @@ def test_track_broken_line_stays_within_one_metre(fly, start):
 
 
 def test_track_random_stays_within_two_metres(fly):
-    arr = flight_arrays(fly("track", "--scenario", "random", "--duration", "60"))
+    arr = flight_arrays(fly(*TRACK["random"]))
     assert tracking_error(arr)[after(arr, 15.0)].max() < 2.0
 
 
 def test_track_circle_error_is_bounded(fly):
-    arr = flight_arrays(fly("track", "--scenario", "circle", "--duration", "60"))
+    arr = flight_arrays(fly(*TRACK["circle"]))
     err = tracking_error(arr)[after(arr, 15.0)]
     assert err.max() < 1.0  # small against the 14.6 m diagonal (thesis 5.2.5)
     assert err.mean() > 0.02  # and, without a derivative term, not zero
@@ -95,7 +98,7 @@ def test_goto_arrives_then_lands(fly):
 
 
 def test_the_flight_log_has_the_documented_shape(fly):
-    log = fly("track", "--scenario", "line", "--duration", "90")
+    log = fly(*TRACK["line"])
     h = log.header
     assert h["type"] == "header" and h["version"] == 1 and h["mode"] == "track" and h["backend"] == "sim"
     assert set(h["origin"]) == {"lat", "lon"} and h["config"]["swarm"]["a"] == 0.1

@@ -15,6 +15,7 @@ from fleetctl.estimation import multilateration
 from fleetctl.estimation.localization import LocalizerParams, LocalizerState, estimate_record, estimate_target
 from fleetctl.estimation.multilateration import multilaterate
 from fleetctl.geo import LocalFrame
+from tests.shared_flights import SHARED_FLIGHTS, TRACK
 
 # the equilibrium square of table 5.1 (side 10.314 m) at h_des = 5 m, centred on (2, -1)
 HALF = 10.314 / 2
@@ -241,20 +242,12 @@ def test_the_log_record_round_trips_through_the_local_frame():
     assert estimate_record(None, frame) is None
 
 
-FLIGHTS = {  # the same argument lists as test_flights.py, so each is flown once per session
-    "line": ("track", "--scenario", "line", "--duration", "90"),
-    "broken": ("track", "--scenario", "broken", "--start", "square", "--duration", "60"),
-    "circle": ("track", "--scenario", "circle", "--duration", "60"),
-    "random": ("track", "--scenario", "random", "--duration", "60"),
-    "broken-far": ("track", "--scenario", "broken", "--start", "far", "--duration", "60"),
-}
-
-
-@pytest.mark.parametrize("flight", list(FLIGHTS))
+@SHARED_FLIGHTS
+@pytest.mark.parametrize("flight", list(TRACK))
 def test_in_the_simulator_the_estimate_is_within_half_a_metre_95_percent_of_the_time(fly, flight):
     """The estimate the mission logs or, while it logs none, the same estimator run over the
     log's GNSS, lasers and ranges tick by tick."""
-    log = fly(*FLIGHTS[flight])
+    log = fly(*TRACK[flight])
     arr = flight_arrays(log)
     track = target_track(log)
     err = localization_error_m(arr, track)

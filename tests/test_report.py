@@ -15,9 +15,10 @@ from fleetctl.analysis.report import run_report
 from fleetctl.estimation.localization import LocalizerParams, LocalizerState, estimate_target
 from fleetctl.flightlog import FlightLogError, read_flight_log
 from fleetctl.geo import LocalFrame
+from tests.shared_flights import HOVER_FAR, SHARED_FLIGHTS, TRACK
 
-CIRCLE = ("track", "--scenario", "circle", "--duration", "60")  # as in test_flights.py: flown once
-HOVER = ("hover", "--start", "far", "--duration", "60")
+CIRCLE, HOVER = TRACK["circle"], HOVER_FAR
+pytestmark = SHARED_FLIGHTS
 FIGURES = ("trajectories", "pair_distances", "pair_errors", "tracking_error", "heading_error", "localization")
 NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
 

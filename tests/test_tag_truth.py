@@ -19,6 +19,8 @@ from fleetctl.analysis.target_estimates import localization_error_m, target_trac
 from fleetctl.cli import app
 from fleetctl.config import ConfigError
 
+pytestmark = pytest.mark.xdist_group("tag-truth")  # one worker flies the line they share once
+
 
 def write_tag_path(flight, path, shift_s=0.0):
     """The simulator's body as fleetctl sitl writes its tag: wall-clock time, lat, lon."""

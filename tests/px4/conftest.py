@@ -1,15 +1,18 @@
 """The PX4 SITL fleet the tests in this folder share (marker ``px4``; docs/sitl.md).
 
-The PX4 build is ``$FLEETCTL_PX4_SITL``, else ``../shared/px4-sitl`` beside the repository; without
-one every test here is skipped, saying so. One fleet of four is booted per test session (about 40 s)
-and shared: before each test it must be alive, landed, disarmed and armable by PX4's own account. A
-vehicle left on the ground in a mode other than Hold, or still flying, is tidied as a pilot would
-(px4-commander: land, then Hold); a fleet that is still not ready, or has lost a PX4, is replaced by
-a new one. Either is reported as a warning at the end of the session, except a vehicle that only
-came back to Offboard when Land disarmed it, as PX4 does (``SitlFleet.untidy``). A test that fails because PX4
-itself lost its simulated sensors ("No valid data from Baro 0": SIH stalled on a busy machine, seen
-once in CI, the instance broken until restarted) runs once more on a fleet booted anew (pytest-rerunfailures);
-every failure report carries the last warnings and errors of each PX4's own console.
+The PX4 build is ``$FLEETCTL_PX4_SITL``, else ``../shared/px4-sitl`` beside the repository; without one
+every test here is skipped, saying so. One fleet of four is booted for the module's tests (about 40 s)
+and shared; they are one xdist group, run in a row on one worker, and the fleet stops after the last of
+them rather than at the end of the session: idle, each PX4 SIH takes a tenth of a core (measured: 3 CPU-s
+in 30 s), which the rest of the suite needs. Before each test it must be alive, landed, disarmed and
+armable by PX4's own account. A vehicle left on the ground in a mode other than Hold, or still flying, is
+tidied as a pilot would (px4-commander: land, then Hold); a fleet that is still not ready, or has lost a
+PX4, is replaced by a new one. Either is reported as a warning at the end of the session, except a
+vehicle that only came back to Offboard when Land disarmed it, as PX4 does (``SitlFleet.untidy``). A test
+that fails because PX4 itself lost its simulated sensors ("No valid data from Baro 0": SIH stalled on a
+busy machine, seen once in CI, the instance broken until restarted) runs once more on a fleet booted anew
+(pytest-rerunfailures); every failure report carries the last warnings and errors of each PX4's own
+console.
 Right after boot, with stock parameters, the fleet records ``fleetctl preflight --json`` and then
 ``fleetctl params apply --yes`` (the issue's one command), which every flight here relies on.
 """
@@ -66,7 +69,7 @@ class FleetKeeper:
             self.fleet.stop()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def px4_keeper(tmp_path_factory):
     try:
         find_px4_build()

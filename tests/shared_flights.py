@@ -1,0 +1,19 @@
+"""The simulator flights that several test modules judge, and the xdist group that flies each once.
+
+``fly`` (conftest.py) caches a flight per argument list, but per process: under pytest-xdist every
+worker has its own cache, and a flight judged by tests on three workers was flown three times.
+The tests that judge these flights are one ``xdist_group``, so one worker flies each of them once.
+"""
+
+import pytest
+
+SHARED_FLIGHTS = pytest.mark.xdist_group("shared-sim-flights")
+
+TRACK = {  # thesis chapter 5.2's tracking scenarios, from the square start unless named
+    "line": ("track", "--scenario", "line", "--duration", "90"),
+    "broken": ("track", "--scenario", "broken", "--start", "square", "--duration", "60"),
+    "circle": ("track", "--scenario", "circle", "--duration", "60"),
+    "random": ("track", "--scenario", "random", "--duration", "60"),
+    "broken-far": ("track", "--scenario", "broken", "--start", "far", "--duration", "60"),
+}
+HOVER_FAR = ("hover", "--start", "far", "--duration", "60")
