@@ -100,13 +100,16 @@ def finish(process: subprocess.Popen, timeout_s: float) -> int:
 
 
 def not_armable_at_preflight(code: int | None, stderr: str) -> bool:
-    """PX4 said "not armable" when preflight looked: EKF2's own checks ("horizontal velocity
-    unstable") flap for a moment now and then on a busy machine; the operator tries again."""
-    return code == 1 and "preflight failed" in stderr and "not armable" in stderr
+    """PX4 said "not armable" when preflight looked, or denied the arm for its own checks: EKF2's
+    checks ("horizontal velocity unstable") flap for a moment now and then on a busy machine, and
+    a flight with ``--skip-preflight`` meets that at the arm; the operator tries again."""
+    at_preflight = "preflight failed" in stderr and "not armable" in stderr
+    at_arm = "arming failed" in stderr and "COMMAND_DENIED" in stderr and "PX4: Preflight Fail: " in stderr
+    return code == 1 and (at_preflight or at_arm)
 
 
 def retry_note(px4: SitlFleet, stderr: str) -> None:
-    warnings.warn("PX4 was not armable at preflight; flying again: " + stderr[-600:], stacklevel=2)
+    warnings.warn("PX4 was not armable at preflight or at the arm; flying again: " + stderr[-600:], stacklevel=2)
     assert not (why := px4.not_ready(60)), why
 
 
