@@ -159,7 +159,7 @@ def read_flight_log(path: str | Path) -> FlightLog:
     if not complete and not truncated:
         raise FlightLogError(f"{path}: empty file, not a flight log")
     try:
-        header = json.loads(complete[0] if complete else lines[0])
+        header = orjson.loads(complete[0] if complete else lines[0])
     except (json.JSONDecodeError, IndexError):
         raise FlightLogError(f"{path}: line 1 is not JSON; not a fleetctl flight log") from None
     if not isinstance(header, dict) or header.get("type") != "header":
@@ -174,7 +174,7 @@ def read_flight_log(path: str | Path) -> FlightLog:
         if not line.strip():
             continue
         try:
-            record = json.loads(line)
+            record = orjson.loads(line)  # what json.loads returns, twice as fast; its error is json's
         except json.JSONDecodeError:
             log.skipped.append((number, "not JSON"))
             continue
