@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 from emulator_support import free_base_port
 
+from fleetctl.config import SafetyConfig
+
 
 def free_tcp_base(n: int) -> int:
     """Lasers on base + i, UWB modules on base + 100 + i (fleetctl emulate's layout)."""
@@ -62,9 +64,12 @@ def test_track_an_emulated_fleet_through_the_real_drivers(emulated_fleet, tmp_pa
     assert header["backend"] == "mavsdk" and header["vehicles"] == ["v0", "v1", "v2", "v3"]
     ticks = [r for r in records if r["type"] == "tick"]
     mission = [t for t in ticks if t["phase"] == "mission"]
-    # the loop ran the whole mission at its rate; a busy machine may cost it a few ticks (the schedule
-    # skips them rather than falling behind), and the rate itself is measured in bench/, not here
-    assert len(mission) >= 0.9 * 12 * 20
+    # the loop ran the whole mission and setpoints never paused as long as the watchdog allows; a
+    # busy machine may cost it ticks (the schedule skips them rather than falling behind: 141 of 240
+    # seen with the suite and a busy core on a slow machine), and the rate is measured in bench/
+    times = np.array([t["t"] for t in mission])
+    assert times[-1] - times[0] >= 12.0 - 0.5
+    assert np.diff(times).max() < SafetyConfig().watchdog_timeout_s
     last = mission[-1]
     assert len(last["uwb"]["pairs"]) == 6 and all(r is not None for r in last["uwb"]["target"])
     assert last["target_estimate"] is not None and last["target_estimate"]["sigma_m"] < 0.5
