@@ -33,7 +33,7 @@ NAV_LOITER, NAV_OFFBOARD, NAV_LAND = 4, 14, 18  # PX4 vehicle_status.nav_state
 NAV_NAMES = {0: "manual", 1: "altctl", 2: "posctl", 4: "loiter (Hold)", 5: "rtl", 12: "descend", 14: "offboard",
              17: "takeoff", 18: "land"}
 BOOT_TIMEOUT_S = 150.0
-PRIORITY = -5  # nice value of the fleetctl processes under test (root only; else left as it is)
+PRIORITY = -5  # nice value of fleetctl sitl, its PX4s and what talks to them (root only; else as started)
 
 
 def _priority() -> None:  # runs in the child before exec
@@ -211,7 +211,7 @@ class SitlFleet:
 
     def client(self, k: int, module: str, *args: str) -> subprocess.CompletedProcess[str]:
         command = [str(self.workdir / "bin" / f"px4-{module}"), "--instance", str(self.instances[k]), *args]
-        return subprocess.run(command, capture_output=True, text=True, timeout=15, check=False)
+        return subprocess.run(command, capture_output=True, text=True, timeout=15, check=False, preexec_fn=_priority)
 
     def _topic(self, k: int, topic: str, needed: str) -> dict[str, str]:
         for _ in range(3):  # PX4's shell answers one client at a time; a busy moment returns nothing
