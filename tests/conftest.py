@@ -22,17 +22,32 @@ def pytest_configure(config):
         os.setpriority(os.PRIO_PROCESS, 0, max(SUITE_NICE, os.getpriority(os.PRIO_PROCESS, 0)))
 
 
-@pytest.fixture(scope="session")
-def fly(tmp_path_factory):
-    """Fly ``fleetctl <args> --sim`` once per argument list and return its flight log."""
-    cache: dict[tuple[str, ...], FlightLog] = {}
+class Flights:
+    """``fleetctl <args> --sim``, flown once per argument list (per worker: tests/shared_flights.py)."""
 
-    def run(*args: str) -> FlightLog:
-        if args not in cache:
-            path: Path = tmp_path_factory.mktemp("flight") / "flight.jsonl"
+    def __init__(self, tmp_path_factory: pytest.TempPathFactory) -> None:
+        self._factory = tmp_path_factory
+        self._flown: dict[tuple[str, ...], tuple[FlightLog, str]] = {}
+
+    def __call__(self, *args: str) -> FlightLog:
+        """The flight log."""
+        return self._fly(args)[0]
+
+    def output(self, *args: str) -> str:
+        """What the command printed (stdout and stderr)."""
+        return self._fly(args)[1]
+
+    def _fly(self, args: tuple[str, ...]) -> tuple[FlightLog, str]:
+        if args not in self._flown:
+            path: Path = self._factory.mktemp("flight") / "flight.jsonl"
             result = CliRunner().invoke(app, [*args, "--sim", "--log", str(path)])
             assert result.exit_code == 0, result.output
-            cache[args] = read_flight_log(path)
-        return cache[args]
+            self._flown[args] = read_flight_log(path), result.output
+        return self._flown[args]
 
-    return run
+
+@pytest.fixture(scope="session")
+def fly(tmp_path_factory) -> Flights:
+    """Fly ``fleetctl <args> --sim`` once per argument list: ``fly(*args)`` is its flight log,
+    ``fly.output(*args)`` what it printed."""
+    return Flights(tmp_path_factory)

@@ -10,8 +10,8 @@ from fleetctl.flightlog import read_flight_log
 @pytest.mark.parametrize(
     "origin, goal",
     [
-        (("-33.8600", "151.2100"), ("-33.8597", "151.2103")),  # Sydney: a negative latitude
-        (("45.4671160", "-73.7578370"), ("45.467476", "-73.757537")),  # SIH's home: a negative longitude
+        (("-33.8600", "151.2100"), ("-33.8599", "151.2101")),  # Sydney: a negative latitude, 14 m away
+        (("45.4671160", "-73.7578370"), ("45.467206", "-73.757737")),  # SIH's home: a negative longitude, 13 m
     ],
 )
 def test_goto_takes_negative_coordinates_without_a_double_dash(tmp_path, origin, goal):

@@ -465,18 +465,12 @@ def test_goto_reports_its_arrival_final_distance_and_path(fly, tmp_path, capsys)
     assert final <= 1.0 and path_m >= straight - 1.0
 
 
-def test_the_goto_summary_after_the_flight_has_its_result(tmp_path):
-    from typer.testing import CliRunner
-
-    from fleetctl.cli import app
-
-    path = tmp_path / "goto.jsonl"
-    result = CliRunner().invoke(app, [*GOTO, "--sim", "--log", str(path)])
-    assert result.exit_code == 0, result.output
-    arrive, final, path_m, _ = goto_truth(read_flight_log(path))
-    assert numbers(value_cell(result.output, "time to arrive"))[0] == pytest.approx(arrive, abs=0.06)
-    assert numbers(value_cell(result.output, "final distance to the goal"))[0] == pytest.approx(final, abs=6e-4)
-    assert numbers(value_cell(result.output, "path length of the centre"))[0] == pytest.approx(path_m, abs=0.06)
+def test_the_goto_summary_after_the_flight_has_its_result(fly):
+    output = fly.output(*GOTO)  # what the flight printed at its end
+    arrive, final, path_m, _ = goto_truth(fly(*GOTO))
+    assert numbers(value_cell(output, "time to arrive"))[0] == pytest.approx(arrive, abs=0.06)
+    assert numbers(value_cell(output, "final distance to the goal"))[0] == pytest.approx(final, abs=6e-4)
+    assert numbers(value_cell(output, "path length of the centre"))[0] == pytest.approx(path_m, abs=0.06)
 
 
 def test_the_goto_trajectory_figure_marks_the_goal(fly):
