@@ -9,11 +9,20 @@ import pytest
 
 SHARED_FLIGHTS = pytest.mark.xdist_group("shared-sim-flights")
 
+
+def hover_from(start: str) -> tuple[str, ...]:
+    return ("hover", "--start", start, "--duration", "60")
+
+
+def broken_from(start: str) -> tuple[str, ...]:
+    return ("track", "--scenario", "broken", "--start", start, "--duration", "60")
+
+
 TRACK = {  # thesis chapter 5.2's tracking scenarios, from the square start unless named
     "line": ("track", "--scenario", "line", "--duration", "90"),
-    "broken": ("track", "--scenario", "broken", "--start", "square", "--duration", "60"),
+    "broken": broken_from("square"),
     "circle": ("track", "--scenario", "circle", "--duration", "60"),
     "random": ("track", "--scenario", "random", "--duration", "60"),
-    "broken-far": ("track", "--scenario", "broken", "--start", "far", "--duration", "60"),
+    "broken-far": broken_from("far"),
 }
-HOVER_FAR = ("hover", "--start", "far", "--duration", "60")
+HOVER_FAR = hover_from("far")

@@ -7,7 +7,7 @@ import pytest
 
 from fleetctl.analysis.arrays import flight_arrays
 from fleetctl.control.yaw import desired_heading_deg, wrap_deg
-from tests.shared_flights import SHARED_FLIGHTS, TRACK
+from tests.shared_flights import SHARED_FLIGHTS, TRACK, broken_from, hover_from
 
 pytestmark = SHARED_FLIGHTS
 
@@ -33,7 +33,7 @@ def after(arr, seconds):
 
 @pytest.mark.parametrize("start", ["far", "line", "square"])
 def test_hover_forms_the_equilibrium_square(fly, start):
-    log = fly("hover", "--start", start, "--duration", "60")
+    log = fly(*hover_from(start))
     arr = flight_arrays(log)
     assert arr.t_s[-1] - arr.t_s[0] == pytest.approx(60.0, abs=0.06)
     d = pair_distances(arr.pos_ned_m)[last(arr)]
@@ -64,7 +64,7 @@ def test_headings_converge_to_the_tracking_direction_on_the_line(fly):
 
 @pytest.mark.parametrize("start", ["square", "line"])
 def test_track_broken_line_stays_within_one_metre(fly, start):
-    arr = flight_arrays(fly("track", "--scenario", "broken", "--start", start, "--duration", "60"))
+    arr = flight_arrays(fly(*broken_from(start)))
     assert tracking_error(arr)[after(arr, 15.0)].max() < 1.0
 
 

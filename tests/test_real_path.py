@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from emulator_support import free_base_port
 
-from fleetctl.config import SafetyConfig
+from fleetctl.config import load_config
 
 
 def free_tcp_base(n: int) -> int:
@@ -69,7 +69,7 @@ def test_track_an_emulated_fleet_through_the_real_drivers(emulated_fleet, tmp_pa
     # seen with the suite and a busy core on a slow machine), and the rate is measured in bench/
     times = np.array([t["t"] for t in mission])
     assert times[-1] - times[0] >= 12.0 - 0.5
-    assert np.diff(times).max() < SafetyConfig().watchdog_timeout_s
+    assert np.diff(times).max() < load_config(fleet_file).safety.watchdog_timeout_s
     last = mission[-1]
     assert len(last["uwb"]["pairs"]) == 6 and all(r is not None for r in last["uwb"]["target"])
     assert last["target_estimate"] is not None and last["target_estimate"]["sigma_m"] < 0.5

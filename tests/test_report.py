@@ -17,8 +17,9 @@ from fleetctl.flightlog import FlightLogError, read_flight_log
 from fleetctl.geo import LocalFrame
 from tests.shared_flights import HOVER_FAR, SHARED_FLIGHTS, TRACK
 
-CIRCLE, HOVER = TRACK["circle"], HOVER_FAR
 pytestmark = SHARED_FLIGHTS
+
+CIRCLE, HOVER = TRACK["circle"], HOVER_FAR
 FIGURES = ("trajectories", "pair_distances", "pair_errors", "tracking_error", "heading_error", "localization")
 NUMBER = re.compile(r"-?\d+(?:\.\d+)?")
 

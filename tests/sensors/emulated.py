@@ -116,9 +116,11 @@ class EmulatorProcess:
         assert self._proc is not None and self._proc.stdin is not None
         self._proc.stdin.close()  # the child stops when its stdin ends
         try:
-            self._proc.wait(5.0)
+            code = self._proc.wait(5.0)
         finally:
             self._proc.kill()
+            self._proc.wait()
+        assert code == 0, f"sensor emulator exited with {code}: it stopped streaming (its traceback is above)"
 
     def laser_url(self, index: int) -> str:
         return str(self._served["laser_urls"][index])
