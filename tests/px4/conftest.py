@@ -39,7 +39,11 @@ class FleetKeeper:
         fleet = self.fleet
         if fleet is not None:
             untidy, worth_a_note = fleet.untidy() if fleet.process.poll() is None else ("fleetctl sitl is gone", True)
-            if untidy and fleet.tidy() and worth_a_note:
+            try:
+                tidied = bool(untidy) and fleet.tidy()
+            except RuntimeError as exc:  # a PX4 whose shell stopped answering (seen after SIGSTOP, SIGCONT)
+                untidy, tidied = f"{untidy}; tidying failed: {exc}", False
+            if tidied and worth_a_note:
                 self.notes.append(f"the fleet needed tidying before the next test: {untidy}")
             if why := fleet.not_ready():
                 self.notes.append(f"a PX4 fleet was booted again: {why} (before tidying: {untidy or 'tidy'})")
