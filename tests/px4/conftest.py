@@ -41,7 +41,7 @@ class FleetKeeper:
             untidy, worth_a_note = fleet.untidy() if fleet.process.poll() is None else ("fleetctl sitl is gone", True)
             try:
                 tidied = bool(untidy) and fleet.tidy()
-            except RuntimeError as exc:  # a PX4 whose shell stopped answering (seen after SIGSTOP, SIGCONT)
+            except RuntimeError as exc:  # a PX4 whose shell stopped answering (docs/sitl.md)
                 untidy, tidied = f"{untidy}; tidying failed: {exc}", False
             if tidied and worth_a_note:
                 self.notes.append(f"the fleet needed tidying before the next test: {untidy}")

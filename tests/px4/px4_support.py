@@ -17,6 +17,7 @@ core delays neither the autopilots nor the ground station they are tested with.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import json
 import os
 import re
@@ -171,6 +172,24 @@ class SitlFleet:
 
     def stderr(self) -> str:
         return (self.dir / "sitl.err").read_text(errors="replace")
+
+    def freeze(self, k: int) -> None:
+        """Stop PX4 ``k`` whole (SIGSTOP): a frozen autopilot; :meth:`resume` brings it back."""
+        os.kill(self.pids[k], signal.SIGSTOP)
+
+    def resume(self, k: int) -> None:
+        """SIGCONT to PX4 ``k``'s main thread (tgkill), not to the process.
+
+        PX4 catches SIGCONT (``SigCgt`` in /proc/<pid>/status has signal 18), and a signal sent
+        to the process runs its handler on whichever thread the kernel picks. When that is the
+        shell server's thread, its ``poll()`` returns EINTR, on which ``Server::_server_main``
+        (platforms/posix/src/px4/common/px4_daemon/server.cpp) leaves its loop and closes the
+        socket: the shell never answers again, though the autopilot flies on. The main thread
+        sleeps in a loop that an EINTR does not end. A SIGCONT to any one thread continues the
+        whole process. Measured in docs/sitl.md: kill() lost the shell in 2 of 4 runs of 60
+        stop/continue rounds; tgkill() to the main thread kept it through 160 rounds."""
+        if ctypes.CDLL(None, use_errno=True).tgkill(self.pids[k], self.pids[k], signal.SIGCONT) != 0:
+            raise OSError(ctypes.get_errno(), f"tgkill SIGCONT to px4-{k} (pid {self.pids[k]})")
 
     def px4_alive(self, k: int) -> bool:
         try:

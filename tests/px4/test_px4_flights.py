@@ -305,11 +305,11 @@ def test_a_frozen_then_resumed_px4_is_commanded_to_hold_and_does_not_fly_away(px
     process = start_flight(px4, "freeze", config, log, "--duration", "30")
     time.sleep(1.0)
     frozen_at = time.time()
-    os.kill(px4.pids[2], signal.SIGSTOP)
+    px4.freeze(2)
     try:
         time.sleep(4.0)
     finally:
-        os.kill(px4.pids[2], signal.SIGCONT)
+        px4.resume(2)
     resumed_at = time.time()
     modes: list[tuple[float, int]] = []
     while process.poll() is None and time.time() < resumed_at + 90:
