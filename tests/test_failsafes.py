@@ -173,3 +173,19 @@ async def test_too_close_pushes_apart_and_below_the_floor_holds(tmp_path):
         return np.diff(np.sort(east_m))
 
     assert row_gaps(climb[0]).min() < 4.5 and row_gaps(climb[-1]).min() > row_gaps(climb[0]).min() + 0.3
+
+
+def test_the_tracking_error_is_measured_from_the_centre_of_the_vehicles_still_in_the_formation():
+    from fleetctl.analysis.arrays import FlightArrays, tracking_error_m
+
+    # two ticks of three vehicles about a body at the origin; v2 left the formation in the second,
+    # landed 30 m away (low battery, as above): the law steers the centre of v0 and v1 alone
+    pos = np.array([[[1.0, 0.0, -5.0], [-1.0, 0.0, -5.0], [0.0, 0.3, -5.0]],
+                    [[1.0, 0.2, -5.0], [-1.0, 0.2, -5.0], [30.0, 0.0, 0.0]]])
+    active = np.array([[True, True, True], [True, True, False]])
+    arr = FlightArrays(t_s=np.array([0.0, 0.05]), pos_ned_m=pos, target_ned_m=np.zeros((2, 3)),
+                       heading_deg=np.zeros((2, 3)), track_ne_m_s=np.zeros((2, 2)), late_ms=np.zeros(2),
+                       compute_ms=np.zeros(2), from_truth=True, active=active)
+    np.testing.assert_allclose(tracking_error_m(arr), [0.1, 0.2])  # not 10.0 m in the second tick
+    nobody = replace(arr, active=np.zeros((2, 3), bool))
+    assert np.isnan(tracking_error_m(nobody)).all()

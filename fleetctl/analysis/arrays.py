@@ -129,10 +129,19 @@ def pair_distances_m(arr: FlightArrays) -> tuple[NDArray[np.intp], NDArray[np.in
 
 
 def tracking_error_m(arr: FlightArrays) -> NDArray[np.float64]:
-    """Horizontal distance swarm centre -> true body, per tick (NaN where the truth has none);
-    ``arr`` must have a truth of the body (``target_ned_m``)."""
+    """Horizontal distance swarm centre -> true body, per tick (NaN where the truth has none or no
+    vehicle is in the formation); ``arr`` must have a truth of the body (``target_ned_m``).
+
+    The centre is that of the vehicles in the formation (``active``), the one the tracking law
+    steers (control/step.py): a vehicle that left it (landed on low battery, taken over, its link
+    lost) no longer pulls the centre away from the body."""
     assert arr.target_ned_m is not None
-    return np.linalg.norm(arr.pos_ned_m[:, :, :2].mean(axis=1) - arr.target_ned_m[:, :2], axis=1)
+    pos = arr.pos_ned_m[:, :, :2]
+    active = np.ones(pos.shape[:2], bool) if arr.active is None else arr.active
+    count = active.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centre = np.where(active[:, :, None], pos, 0.0).sum(axis=1) / count[:, None]
+    return np.linalg.norm(centre - arr.target_ned_m[:, :2], axis=1)
 
 
 def as_float(x: Any) -> float:
