@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import select
 import socket
 import subprocess
 import sys
@@ -24,6 +25,7 @@ from fleetctl.sim.sensors import SimSensors
 from fleetctl.sim.world import World
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
+START_TIMEOUT_S = 60.0  # the child binds its ports in about a second; a loaded machine, a few
 BODY_NED_M = np.array([1.0, 2.0, 0.0])  # the tag, standing still on the ground
 
 
@@ -107,6 +109,11 @@ class EmulatorProcess:
             cwd=REPO_ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
         )
         assert self._proc.stdout is not None
+        ready, _, _ = select.select([self._proc.stdout], [], [], START_TIMEOUT_S)
+        if not ready:  # a child that hangs before binding its ports fails the test, not the suite
+            self._proc.kill()
+            self._proc.wait()
+            raise AssertionError(f"sensor emulator printed no ports within {START_TIMEOUT_S:.0f} s")
         line = self._proc.stdout.readline()  # printed once every port is bound
         assert line, f"sensor emulator exited with {self._proc.wait(5.0)} before serving"
         self._served = json.loads(line)
