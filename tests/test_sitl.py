@@ -6,9 +6,11 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import re
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -48,6 +50,22 @@ def test_every_client_gets_a_real_link_to_px4(tmp_path):
     build = fake_build(tmp_path / "build")
     bin_dir = launcher.client_links(build, tmp_path / "fleet")
     assert (bin_dir / "px4-param").is_symlink() and (bin_dir / "px4-param").resolve() == build / "bin" / "px4"
+
+
+def test_the_links_sitl_stops_are_the_payload_gimbal_and_display_links_of_px4s_own_script():
+    """PX4's px4-rc.mavlink starts five links; fleetctl sitl keeps the ground station's and the API's
+    and stops the rest by the port each listens on: those must be the ports the script gives them."""
+    try:
+        script = (find_px4_build() / "etc" / "init.d-posix" / "px4-rc.mavlink").read_text()
+    except SitlError as exc:
+        pytest.skip(f"no PX4 SITL build ({exc})")
+    local = dict(re.findall(r"^\s*(udp_\w+_port_local)=\$\(\((\d+)\+px4_instance\)\)", script, re.M))
+    started = re.findall(r"^\s*mavlink start -x -u \$(\w+)", script, re.M)
+    assert sorted(int(local[name]) for name in started) == sorted(
+        [launcher.GCS_PORT_BASE, 14580, *launcher.UNUSED_LINK_PORT_BASES]  # 14580 + i: the API link's own port
+    ), (local, started)
+    vehicle = SitlVehicle(index=0, instance=3, home_lat_e7=0, home_lon_e7=0, workdir=Path("w"), bin_dir=Path("b"))
+    assert vehicle.unused_link_ports == (14283, 13033, 19453)
 
 
 def test_a_locked_instance_is_skipped_or_refused(tmp_path, monkeypatch):

@@ -143,8 +143,10 @@ class _Session:
             code = await self._boot()
             if code is not None:
                 return code
-            if not self.options.px4_logs:
-                for v in self.vehicles:
+            for v in self.vehicles:
+                for port in v.unused_link_ports:
+                    v.client("mavlink", "stop", "-u", str(port))
+                if not self.options.px4_logs:
                     v.client("logger", "stop")
             self._publish()
             if self.uwb is None:

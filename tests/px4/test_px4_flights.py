@@ -18,6 +18,7 @@ moment after the previous landing.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import math
@@ -155,6 +156,17 @@ def test_stock_px4_fails_preflight_only_for_its_offboard_loss_action_and_params_
     applied = px4.records["params apply"]
     assert applied.returncode == 0, applied.stdout + applied.stderr
     assert {px4.param(k, "COM_OBL_RC_ACT") for k in range(4)} <= {4.0, 5.0}  # PX4 says: Land or Hold
+
+
+def test_sitl_leaves_each_px4_its_ground_station_and_api_links_only(px4):
+    """PX4's script starts five MAVLink links; fleetctl sitl stops the payload's, the gimbal's and the
+    SIH display's once the fleet is up (fleetctl/sitl/launcher.py): two sender threads are left."""
+    for k in range(px4.n):
+        names = []
+        for task in Path(f"/proc/{px4.pids[k]}/task").iterdir():
+            with contextlib.suppress(OSError):
+                names.append((task / "comm").read_text().strip())
+        assert sorted(n for n in names if n.startswith("mavlink_if")) == ["mavlink_if0", "mavlink_if1"], names
 
 
 # --- flights ------------------------------------------------------------------------------------------
