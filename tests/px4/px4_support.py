@@ -146,10 +146,10 @@ class SitlFleet:
             command = ["unshare", "--net", "sh", "-c", 'ip link set lo up && exec "$@"', "sh", *command]
         t0 = time.monotonic()
         with (self.dir / "sitl.out").open("wb") as out, (self.dir / "sitl.err").open("wb") as err:
-            self.process = subprocess.Popen(
+            process = self.process = subprocess.Popen(
                 command, stdout=out, stderr=err, stdin=subprocess.DEVNULL, preexec_fn=_priority
             )
-        booted = wait_for(lambda: self.config.exists() or self.process.poll() is not None, BOOT_TIMEOUT_S, 0.5)
+        booted = wait_for(lambda: self.config.exists() or process.poll() is not None, BOOT_TIMEOUT_S, 0.5)
         if not booted or not self.config.exists():
             self.stop()
             raise RuntimeError(f"fleetctl sitl did not bring the fleet up:\n{self.stderr()[-3000:]}")
@@ -202,6 +202,7 @@ class SitlFleet:
     # --- fleetctl inside the namespace --------------------------------------------------------
 
     def command(self, *args: str) -> list[str]:
+        assert self.process is not None, "the fleet is not started"
         prefix = ["nsenter", f"--net=/proc/{self.process.pid}/ns/net", "--"] if self.netns else []
         return [*prefix, sys.executable, "-m", "fleetctl", *args]
 
@@ -244,15 +245,15 @@ class SitlFleet:
         """Vehicle ``k`` now; without ``where``, no position (NaN): one client call fewer."""
         status = self._topic(k, "vehicle_status", "arming_state")
         land = self._topic(k, "vehicle_land_detected", "landed")
-        where = _fields(self.client(k, "listener", "vehicle_global_position", "-n", "1").stdout) if where else {}
+        position = _fields(self.client(k, "listener", "vehicle_global_position", "-n", "1").stdout) if where else {}
         return Px4State(
             armed=status["arming_state"] == "2",  # vehicle_status ARMING_STATE_ARMED
             nav_state=int(status["nav_state"]),
             landed=land["landed"] == "True",
             preflight_ok=status.get("pre_flight_checks_pass") == "True",
-            lat=float(where.get("lat", "nan")),
-            lon=float(where.get("lon", "nan")),
-            alt_m=float(where.get("alt", "nan")),
+            lat=float(position.get("lat", "nan")),
+            lon=float(position.get("lon", "nan")),
+            alt_m=float(position.get("alt", "nan")),
         )
 
     def states(self, ks: Iterable[int] | None = None, where: bool = False) -> dict[int, Px4State]:
@@ -307,7 +308,8 @@ class SitlFleet:
             return "fleetctl sitl is not running"
         if dead := [k for k in range(self.n) if not self.px4_alive(k)]:
             return f"PX4 gone: {dead}"
-        why, since = ["never checked"], [None]
+        why: list[str] = ["never checked"]
+        since: list[float | None] = [None]
 
         def check() -> bool:
             try:
