@@ -19,7 +19,15 @@ from fleetctl.analysis.body_path import BodyPath, body_ne_at
 from fleetctl.flightlog import FlightLog
 from fleetctl.geo import LocalFrame
 
-__all__ = ["FlightArrays", "as_float", "flight_arrays", "log_frame", "pair_distances_m", "tracking_error_m"]
+__all__ = [
+    "FlightArrays",
+    "as_float",
+    "flight_arrays",
+    "formation_centre_ne_m",
+    "log_frame",
+    "pair_distances_m",
+    "tracking_error_m",
+]
 
 
 @dataclass(frozen=True)
@@ -128,20 +136,24 @@ def pair_distances_m(arr: FlightArrays) -> tuple[NDArray[np.intp], NDArray[np.in
     return i, j, np.linalg.norm(arr.pos_ned_m[:, i, :2] - arr.pos_ned_m[:, j, :2], axis=-1)
 
 
-def tracking_error_m(arr: FlightArrays) -> NDArray[np.float64]:
-    """Horizontal distance swarm centre -> true body, per tick (NaN where the truth has none or no
-    vehicle is in the formation); ``arr`` must have a truth of the body (``target_ned_m``).
-
-    The centre is that of the vehicles in the formation (``active``), the one the tracking law
-    steers (control/step.py): a vehicle that left it (landed on low battery, taken over, its link
-    lost) no longer pulls the centre away from the body."""
-    assert arr.target_ned_m is not None
+def formation_centre_ne_m(arr: FlightArrays) -> NDArray[np.float64]:
+    """Per tick, the horizontal centre (north, east) of the vehicles in the formation (``active``)
+    that have a position: the centre the laws steer (eq. 4.11; ``control/step.py``), which a vehicle
+    that left the formation (landed on low battery, taken over, its link lost) no longer pulls away.
+    NaN where no vehicle counts."""
     pos = arr.pos_ned_m[:, :, :2]
-    active = np.ones(pos.shape[:2], bool) if arr.active is None else arr.active
-    count = active.sum(axis=1)
+    counted = np.isfinite(pos[:, :, 0]) & np.isfinite(pos[:, :, 1])
+    if arr.active is not None:
+        counted &= arr.active
     with np.errstate(invalid="ignore", divide="ignore"):
-        centre = np.where(active[:, :, None], pos, 0.0).sum(axis=1) / count[:, None]
-    return np.linalg.norm(centre - arr.target_ned_m[:, :2], axis=1)
+        return np.where(counted[:, :, None], pos, 0.0).sum(axis=1) / counted.sum(axis=1)[:, None]
+
+
+def tracking_error_m(arr: FlightArrays) -> NDArray[np.float64]:
+    """Horizontal distance swarm centre (:func:`formation_centre_ne_m`) -> true body, per tick (NaN
+    where the truth has none or no vehicle counts); ``arr`` must have a truth of the body."""
+    assert arr.target_ned_m is not None
+    return np.linalg.norm(formation_centre_ne_m(arr) - arr.target_ned_m[:, :2], axis=1)
 
 
 def as_float(x: Any) -> float:

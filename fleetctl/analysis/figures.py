@@ -23,6 +23,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
 
+from fleetctl.analysis.arrays import formation_centre_ne_m
 from fleetctl.analysis.figure_style import (
     ESTIMATE,
     FORMATS,
@@ -99,7 +100,7 @@ def _trajectories(report: FlightReport, tl: Timeline) -> Figure:
         ax.plot(arr.target_ned_m[keep, 1], arr.target_ned_m[keep, 0], label="body (truth)", **TRUTH)
     goto = report.summary.goto
     if goto is not None:
-        centre = arr.pos_ned_m[keep, :, :2].mean(axis=1)
+        centre = formation_centre_ne_m(arr)[keep]
         ax.plot(centre[:, 1], centre[:, 0], color="0.25", lw=1.0, ls=(0, (1, 1)), label="centre")
         north, east = goto.goal_ne_m
         ax.plot(east, north, "*", color="black", ms=12, label="goal", zorder=5)

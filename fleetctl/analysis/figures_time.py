@@ -12,7 +12,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from fleetctl.analysis.arrays import pair_distances_m
+from fleetctl.analysis.arrays import formation_centre_ne_m, pair_distances_m
 from fleetctl.analysis.figure_style import (
     Timeline,
     legend_outside,
@@ -101,7 +101,7 @@ def pair_error_figure(report: FlightReport, tl: Timeline) -> Figure:
 
 def tracking_error_figure(report: FlightReport, tl: Timeline) -> Figure | None:
     arr = report.whole
-    centre = arr.pos_ned_m[:, :, :2].mean(axis=1)
+    centre = formation_centre_ne_m(arr)
     if arr.target_ned_m is not None:
         body, what = arr.target_ned_m[:, :2], "true body"
     elif report.target is not None:

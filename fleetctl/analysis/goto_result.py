@@ -1,11 +1,12 @@
 """What a ``goto`` flight achieved: time to arrive, final distance to the goal, the path flown.
 
-Everything is computed on the formation's centre (the mean of the vehicles' positions, eq. 4.11,
-4.12) over the mission phase, from the positions every other metric uses (the simulator's truth
-when the log has it, else the GNSS fixes, :mod:`fleetctl.analysis.arrays`), in the local frame of
-the log's origin, where the goal is placed too. "Arrived" is the mission's own rule: the centre
-within ``[mission] arrival_radius_m`` of the goal for ``arrival_hold_s``; the time to arrive is
-from the mission's start to the moment the centre entered the radius for good.
+Everything is computed on the formation's centre (the mean of the positions of the vehicles in the
+formation, eq. 4.11, 4.12: :func:`~fleetctl.analysis.arrays.formation_centre_ne_m`) over the mission
+phase, from the positions every other metric uses (the simulator's truth when the log has it, else
+the GNSS fixes, :mod:`fleetctl.analysis.arrays`), in the local frame of the log's origin, where the
+goal is placed too. "Arrived" is the mission's own rule: the centre within ``[mission]
+arrival_radius_m`` of the goal for ``arrival_hold_s``; the time to arrive is from the mission's
+start to the moment the centre entered the radius for good.
 
 The path length adds the centre's horizontal steps. On GNSS fixes it uses one sample a second:
 tick by tick, the fixes' noise (centimetres with RTK, 20 times a second) would add up to metres.
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleetctl.analysis.arrays import FlightArrays, log_frame
+from fleetctl.analysis.arrays import FlightArrays, formation_centre_ne_m, log_frame
 from fleetctl.flightlog import FlightLog
 
 __all__ = ["GotoResult", "goto_result"]
@@ -53,7 +54,7 @@ def goto_result(log: FlightLog, mission: FlightArrays) -> GotoResult | None:
     rate = float(mc.get("rate_hz", 20.0))
     north, east, _ = log_frame(log).to_ned(float(goal["lat"]), float(goal["lon"]))
     goal_ne = np.array([float(north), float(east)])
-    centre = np.nanmean(mission.pos_ned_m[:, :, :2], axis=1)
+    centre = formation_centre_ne_m(mission)
     distance = np.linalg.norm(centre - goal_ne, axis=1)
     t = mission.t_s - mission.t_s[0]
     step = 1 if mission.from_truth else max(1, round(rate))
