@@ -1,13 +1,16 @@
 """Failsafes and operator actions against emulated PX4 vehicles: real mavsdk, real MAVLink bytes.
 
-Each test starts its own in-process emulator on free loopback ports and stops it by its handle."""
+Each test starts its own emulator on free loopback ports, in a process of its own
+(``EmulatorProcess``: one in the test's process starved beside the flight on a busy machine), and
+stops it by its handle. The target-lost test shares the emulator's World with a sensor emulator, so
+that one runs in the test's process."""
 
 import math
 import tomllib
 
 import numpy as np
 import pytest
-from emulator_support import free_base_port
+from emulator_support import EmulatorProcess, free_base_port
 
 from fleetctl.clock import WallClock
 from fleetctl.config import config_from_mapping
@@ -26,11 +29,8 @@ from fleetctl.vehicle import FlightMode
 @pytest.fixture
 def emulator(request):
     faults = getattr(request, "param", {})
-    emu = Emulator(4, free_base_port(4), "hover", seed=2, startup=StartupModel(settle_s=0.5, first_arm_denied=False),
-                   faults=faults)
-    emu.start()
-    yield emu
-    emu.stop()
+    with EmulatorProcess(4, "hover", seed=2, faults=faults) as emu:
+        yield emu
 
 
 async def fly(emu, tmp_path, duration_s=8.0, on_tick=None, safety=None, end_action="land", connect_timeout_s=15.0):
@@ -61,8 +61,8 @@ async def fly(emu, tmp_path, duration_s=8.0, on_tick=None, safety=None, end_acti
 
 
 def modes(emu):
-    with emu.lock:
-        return [ap.mode for ap in emu.world.autopilots], [ap.armed for ap in emu.world.autopilots]
+    state = emu.state()
+    return state.modes, state.armed
 
 
 @pytest.mark.parametrize("emulator", [{1: VehicleFaults(silent_at_s=9.0)}], indirect=True)
@@ -128,8 +128,7 @@ async def test_low_battery_lands_that_vehicle_the_rest_fly_on(emulator, tmp_path
 
 def started(start):
     """An emulated fleet that starts ``start`` (sim/scenarios.py), booted fast."""
-    return Emulator(4, free_base_port(4), "hover", seed=2, start=start,
-                    startup=StartupModel(settle_s=0.5, first_arm_denied=False))
+    return EmulatorProcess(4, "hover", seed=2, start=start)
 
 
 async def test_the_geofence_holds_an_emulated_fleet_already_in_the_climb(tmp_path):
@@ -235,16 +234,12 @@ async def test_the_mission_waits_for_px4_to_become_armable_and_survives_a_denied
     first arm: the driver waits for readiness and retries (``ready_timeout_s``). Issue 10: armable
     20 s after start, the first arm denied; before its fix the mission cut arming short at 5 s."""
     startup = StartupModel(settle_s=20.0, first_arm_denied=True, position_s=0.5)
-    emu = Emulator(4, free_base_port(4), "hover", seed=2, startup=startup)
-    emu.start()
-    try:
+    with EmulatorProcess(4, "hover", seed=2, startup=startup) as emu:
         result, log = await fly(emu, tmp_path, duration_s=3.0)
-    finally:
-        emu.stop()
+        waited_s = emu.state().t_s
     assert not isinstance(result, MissionAborted), result
     assert result.reason == "duration"
     texts = [e["text"] for e in log.events]
     assert "armed and in offboard; climbing" in texts
     assert log.events[-1]["text"] == "every vehicle landed and disarmed"
-    with emu.lock:
-        assert emu.world.t_s > 20.0  # it did wait for the estimator
+    assert waited_s > 20.0  # it did wait for the estimator
