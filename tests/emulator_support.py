@@ -1,8 +1,8 @@
 """Helpers for the tests that run the MAVLink emulator: free ports, an emulated fleet with its fleet
 file (in the test's process, or in a process of its own), and a raw pymavlink ground station.
 
-Run as a script, it is that process: ``python tests/emulator_support.py SPEC`` (SPEC: the JSON that
-:class:`EmulatorProcess` writes) serves the fleet, prints one line when it is up and one line of
+Run as ``python -m tests.emulator_support SPEC`` (SPEC: the JSON that :class:`Px4EmulatorProcess`
+writes), it is that process: it serves the fleet, prints one line when it is up and one line of
 state for each ``state`` line it reads, and stops when its stdin ends.
 """
 
@@ -11,14 +11,11 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
-import select
 import socket
-import subprocess
 import sys
 import time
 import tomllib
 from collections.abc import Iterator, Mapping
-from pathlib import Path
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -27,8 +24,9 @@ from fleetctl.config import FleetConfig, config_from_mapping
 from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
 from fleetctl.sim.emulate.ports import free_base_port
 from fleetctl.vehicle import FlightMode
+from tests.child_process import ServedChild
 
-__all__ = ["EmulatorProcess", "EmulatorState", "RawGcs", "emulated_fleet", "free_base_port"]
+__all__ = ["Px4EmulatorProcess", "EmulatorState", "RawGcs", "emulated_fleet", "free_base_port"]
 
 QUICK_BOOT = StartupModel(settle_s=0.5, first_arm_denied=False)
 
@@ -71,16 +69,15 @@ class EmulatorState:
     armed: list[bool]
 
 
-class EmulatorProcess:
-    """An :class:`Emulator` (same arguments) served from a process of its own, stopped by its handle.
+class Px4EmulatorProcess:
+    """An :class:`Emulator` (the same arguments) served from a process of its own
+    (:class:`~tests.child_process.ServedChild`), stopped by its handle.
 
     In the test's process the emulator is a thread that shares the interpreter with the flight it
     serves and with mavsdk's callbacks: with a core busy it once sent nothing for over a second, and
     the flight saw "link lost" (a separation test, 2026-12-17). A PX4 does not wait for its ground
     station; in its own process the emulator does not either.
     """
-
-    START_TIMEOUT_S = 60.0
 
     def __init__(
         self,
@@ -94,61 +91,30 @@ class EmulatorProcess:
     ) -> None:
         self.vehicles = vehicles
         self.base_port = free_base_port(vehicles)
-        self._spec = {
+        spec = {
             "vehicles": vehicles, "base_port": self.base_port, "scenario": scenario, "seed": seed, "start": start,
             "startup": dataclasses.asdict(startup),
             "faults": {str(i): dataclasses.asdict(f) for i, f in (faults or {}).items()},
         }
-        self._proc: subprocess.Popen[str] | None = None
+        self._child = ServedChild("tests.emulator_support", json.dumps(spec), what="the PX4 emulator")
 
     def fleet_toml(self) -> str:
         return emulated_fleet_toml(self.vehicles, self.base_port)
 
-    def start(self) -> EmulatorProcess:
-        self._proc = subprocess.Popen(
-            [sys.executable, str(Path(__file__).resolve()), json.dumps(self._spec)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-        )
-        self._reply()  # once every vehicle's socket is bound
-        return self
-
     def state(self) -> EmulatorState:
-        assert self._proc is not None and self._proc.stdin is not None
-        self._proc.stdin.write("state\n")
-        self._proc.stdin.flush()
-        reply = self._reply()
+        reply = self._child.ask("state")
         return EmulatorState(reply["t_s"], [FlightMode[m] for m in reply["modes"]], reply["armed"])
 
-    def stop(self) -> None:
-        """End its stdin, then its process; a child that crashed fails the test (its traceback is above)."""
-        if self._proc is None or self._proc.stdin is None or self._proc.stdin.closed:
-            return
-        self._proc.stdin.close()
-        try:
-            code = self._proc.wait(10.0)
-        finally:
-            self._proc.kill()
-            self._proc.wait()
-        assert code == 0, f"the emulator's process exited with {code}"
-
-    def __enter__(self) -> EmulatorProcess:
-        return self.start()
+    def __enter__(self) -> Px4EmulatorProcess:
+        self._child.start()  # once every vehicle's socket is bound
+        return self
 
     def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-    def _reply(self) -> dict[str, Any]:
-        assert self._proc is not None and self._proc.stdout is not None
-        ready, _, _ = select.select([self._proc.stdout], [], [], self.START_TIMEOUT_S)
-        line = self._proc.stdout.readline() if ready else ""
-        if not line:
-            self._proc.kill()
-            raise AssertionError(f"the emulator's process did not answer (exit code {self._proc.wait()})")
-        return json.loads(line)
+        self._child.stop()
 
 
 def _serve(spec: dict[str, Any]) -> None:
-    """The child of :class:`EmulatorProcess`: serve until stdin ends, answering ``state`` lines."""
+    """The child of :class:`Px4EmulatorProcess`: serve until stdin ends, answering ``state`` lines."""
     faults = {int(i): VehicleFaults(**f) for i, f in spec["faults"].items()}
     emu = Emulator(spec["vehicles"], spec["base_port"], spec["scenario"], spec["seed"], start=spec["start"],
                    startup=StartupModel(**spec["startup"]), faults=faults)

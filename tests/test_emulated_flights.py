@@ -1,7 +1,7 @@
 """Failsafes and operator actions against emulated PX4 vehicles: real mavsdk, real MAVLink bytes.
 
 Each test starts its own emulator on free loopback ports, in a process of its own
-(``EmulatorProcess``: one in the test's process starved beside the flight on a busy machine), and
+(``Px4EmulatorProcess``: one in the test's process starved beside the flight on a busy machine), and
 stops it by its handle. The target-lost test shares the emulator's World with a sensor emulator, so
 that one runs in the test's process."""
 
@@ -10,7 +10,7 @@ import tomllib
 
 import numpy as np
 import pytest
-from emulator_support import EmulatorProcess, free_base_port
+from emulator_support import Px4EmulatorProcess, free_base_port
 
 from fleetctl.clock import WallClock
 from fleetctl.config import config_from_mapping
@@ -29,7 +29,7 @@ from fleetctl.vehicle import FlightMode
 @pytest.fixture
 def emulator(request):
     faults = getattr(request, "param", {})
-    with EmulatorProcess(4, "hover", seed=2, faults=faults) as emu:
+    with Px4EmulatorProcess(4, "hover", seed=2, faults=faults) as emu:
         yield emu
 
 
@@ -128,7 +128,7 @@ async def test_low_battery_lands_that_vehicle_the_rest_fly_on(emulator, tmp_path
 
 def started(start):
     """An emulated fleet that starts ``start`` (sim/scenarios.py), booted fast."""
-    return EmulatorProcess(4, "hover", seed=2, start=start)
+    return Px4EmulatorProcess(4, "hover", seed=2, start=start)
 
 
 async def test_the_geofence_holds_an_emulated_fleet_already_in_the_climb(tmp_path):
@@ -234,7 +234,7 @@ async def test_the_mission_waits_for_px4_to_become_armable_and_survives_a_denied
     first arm: the driver waits for readiness and retries (``ready_timeout_s``). Issue 10: armable
     20 s after start, the first arm denied; before its fix the mission cut arming short at 5 s."""
     startup = StartupModel(settle_s=20.0, first_arm_denied=True, position_s=0.5)
-    with EmulatorProcess(4, "hover", seed=2, startup=startup) as emu:
+    with Px4EmulatorProcess(4, "hover", seed=2, startup=startup) as emu:
         result, log = await fly(emu, tmp_path, duration_s=3.0)
         waited_s = emu.state().t_s
     assert not isinstance(result, MissionAborted), result

@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import asyncio
 import json
-import select
 import socket
-import subprocess
 import sys
 import time
 import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -23,9 +20,8 @@ from fleetctl.sim.emulate.sensor_emulator import SensorEmulator, SensorEmulatorO
 from fleetctl.sim.scenarios import BodyMotion, start_positions
 from fleetctl.sim.sensors import SimSensors
 from fleetctl.sim.world import World
+from tests.child_process import ServedChild
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-START_TIMEOUT_S = 60.0  # the child binds its ports in about a second; a loaded machine, a few
 BODY_NED_M = np.array([1.0, 2.0, 0.0])  # the tag, standing still on the ground
 
 
@@ -88,8 +84,9 @@ async def step_for(emulator: SensorEmulator, steps: int, dt_s: float = 0.05, pau
         await asyncio.sleep(pause_s)
 
 
-class EmulatorProcess:
-    """:func:`still_sensors` served in real time by a :class:`SensorEmulator` in a process of its own.
+class SensorEmulatorProcess:
+    """:func:`still_sensors` served in real time by a :class:`SensorEmulator` in a process of its own
+    (:class:`~tests.child_process.ServedChild`).
 
     A thread of the test process would starve with it on a busy machine and stop sending, so the
     readings would go stale; from its own process it keeps streaming while the test is stalled, and
@@ -99,35 +96,15 @@ class EmulatorProcess:
 
     def __init__(self, n: int = 3, *, nlos_prob: float = 0.0) -> None:
         self.world = still_sensors(n, nlos_prob=nlos_prob).world
-        self._args = [str(n), str(nlos_prob)]
-        self._proc: subprocess.Popen[str] | None = None
+        self._child = ServedChild("tests.sensors.emulated", str(n), str(nlos_prob), what="the sensor emulator")
         self._served: dict[str, Any] = {}
 
-    def __enter__(self) -> EmulatorProcess:
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "tests.sensors.emulated", *self._args],
-            cwd=REPO_ROOT, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-        )
-        assert self._proc.stdout is not None
-        ready, _, _ = select.select([self._proc.stdout], [], [], START_TIMEOUT_S)
-        if not ready:  # a child that hangs before binding its ports fails the test, not the suite
-            self._proc.kill()
-            self._proc.wait()
-            raise AssertionError(f"sensor emulator printed no ports within {START_TIMEOUT_S:.0f} s")
-        line = self._proc.stdout.readline()  # printed once every port is bound
-        assert line, f"sensor emulator exited with {self._proc.wait(5.0)} before serving"
-        self._served = json.loads(line)
+    def __enter__(self) -> SensorEmulatorProcess:
+        self._served = self._child.start()  # once every port is bound
         return self
 
     def __exit__(self, *exc: object) -> None:
-        assert self._proc is not None and self._proc.stdin is not None
-        self._proc.stdin.close()  # the child stops when its stdin ends
-        try:
-            code = self._proc.wait(5.0)
-        finally:
-            self._proc.kill()
-            self._proc.wait()
-        assert code == 0, f"sensor emulator exited with {code}: it stopped streaming (its traceback is above)"
+        self._child.stop()  # it fails the test if the emulator stopped streaming
 
     def laser_url(self, index: int) -> str:
         return str(self._served["laser_urls"][index])

@@ -13,7 +13,7 @@ from rich.console import Console
 from fleetctl.config import default_config
 from fleetctl.config.preflight import PreflightConfig
 from fleetctl.monitor import MAVLINK_NOTE, render_table, run_sensors_command, watch_sensors
-from tests.sensors.emulated import EmulatorProcess, closed_port, config_of, true_ranges_m
+from tests.sensors.emulated import SensorEmulatorProcess, closed_port, config_of, true_ranges_m
 
 LASER_MIN_HZ, UWB_MIN_HZ = PreflightConfig().laser_min_rate_hz, PreflightConfig().uwb_min_rate_hz  # preflight's pass
 LISTEN_S = 1.2
@@ -23,7 +23,7 @@ PORT_KEYS = {"url", "connected", "rate_hz", "age_s", "counters", "error"}
 @pytest.fixture(scope="module")
 def emulated() -> Any:
     """Three vehicles at 5 m (nodes 1-3) and the tag (node 9) at rest, served in real time (20 Hz)."""
-    with EmulatorProcess(3, nlos_prob=0.0) as emu:
+    with SensorEmulatorProcess(3, nlos_prob=0.0) as emu:
         yield emu
 
 
