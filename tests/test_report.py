@@ -5,10 +5,12 @@ import json
 import math
 import re
 import struct
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from fleetctl.analysis.arrays import FlightArrays, formation_centre_ne_m, tracking_error_m
 from fleetctl.analysis.flight_report import analyze
 from fleetctl.analysis.flightcsv import CSV_COLUMNS
 from fleetctl.analysis.report import run_report
@@ -472,6 +474,23 @@ def test_the_goto_summary_after_the_flight_has_its_result(fly):
     assert numbers(value_cell(output, "time to arrive"))[0] == pytest.approx(arrive, abs=0.06)
     assert numbers(value_cell(output, "final distance to the goal"))[0] == pytest.approx(final, abs=6e-4)
     assert numbers(value_cell(output, "path length of the centre"))[0] == pytest.approx(path_m, abs=0.06)
+
+
+def test_the_tracking_error_is_measured_from_the_centre_of_the_vehicles_still_in_the_formation():
+    # three ticks of three vehicles about a body at the origin; v2 left the formation in the second,
+    # landed 30 m away (low battery, tests/test_failsafes.py): the laws steer the centre of v0 and v1 alone; in
+    # the third v1 has no position (no fix): the centre is v0's
+    pos = np.array([[[1.0, 0.0, -5.0], [-1.0, 0.0, -5.0], [0.0, 0.3, -5.0]],
+                    [[1.0, 0.2, -5.0], [-1.0, 0.2, -5.0], [30.0, 0.0, 0.0]],
+                    [[0.4, 0.0, -5.0], [np.nan, np.nan, np.nan], [30.0, 0.0, 0.0]]])
+    active = np.array([[True, True, True], [True, True, False], [True, True, False]])
+    arr = FlightArrays(t_s=np.array([0.0, 0.05, 0.1]), pos_ned_m=pos, target_ned_m=np.zeros((3, 3)),
+                       heading_deg=np.zeros((3, 3)), track_ne_m_s=np.zeros((3, 2)), late_ms=np.zeros(3),
+                       compute_ms=np.zeros(3), from_truth=True, active=active)
+    np.testing.assert_allclose(formation_centre_ne_m(arr), [[0.0, 0.1], [0.0, 0.2], [0.4, 0.0]])
+    np.testing.assert_allclose(tracking_error_m(arr), [0.1, 0.2, 0.4])  # not 10.0 m in the second tick
+    nobody = replace(arr, active=np.zeros((3, 3), bool))
+    assert np.isnan(tracking_error_m(nobody)).all()
 
 
 def test_the_goto_trajectory_figure_marks_the_goal(fly):
