@@ -59,15 +59,15 @@ def tick_record(
     i_idx, j_idx = pair_indices(len(ids))
     pairs = state.pair_range_m[i_idx, j_idx]
     seen = np.flatnonzero(np.isfinite(pairs))  # N (N - 1) / 2 pairs: not one by one (N = 64: 2016)
+    # np.round, not round() per pair: a quarter of the time at N = 64. The two differ only at exact
+    # decimal ties (x * 1000 landing on .5), which noisy ranges do not hit.
+    pair_m = np.round(pairs[seen], 3).tolist()
     return {
         "t": round(t_s, 3),
         "phase": phase,
         "vehicles": vehicles,
         "uwb": {
-            "pairs": [
-                [i, j, round(d, 3)]
-                for i, j, d in zip(i_idx[seen].tolist(), j_idx[seen].tolist(), pairs[seen].tolist(), strict=True)
-            ],
+            "pairs": list(map(list, zip(i_idx[seen].tolist(), j_idx[seen].tolist(), pair_m, strict=True))),
             "target": [r(x, 3) for x in state.target_range_m],
         },
         "track": None if output is None else {"vn": r(output.track_ne_m_s[0], 3), "ve": r(output.track_ne_m_s[1], 3)},

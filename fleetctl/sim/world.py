@@ -70,12 +70,16 @@ class World:
             self._step(dt)
 
     def _step(self, dt: float) -> None:
+        # Five steps a tick, each a few small-array numpy calls: written for numpy's per-call cost
+        # (np.where over a fancy-indexed assignment, minimum/maximum over np.clip), same arithmetic.
         n = self.n_vehicles
-        targets = np.zeros((n, 3))
-        yaw_targets = np.full(n, math.nan)
+        pos = self.pos_ned_m
+        on_ground_before = (-pos[:, 2] < GROUND_EPS_M).tolist()  # on_ground(i) of every vehicle
+        targets = np.empty((n, 3))
+        yaw_targets = np.empty(n)
         for i, ap in enumerate(self.autopilots):
-            ap.update(self.t_s, self.pos_ned_m[i], self.on_ground(i))
-            targets[i], yaw_targets[i] = ap.velocity_target(self.pos_ned_m[i])
+            ap.update(self.t_s, pos[i], on_ground_before[i])
+            targets[i], yaw_targets[i] = ap.velocity_target(pos[i])
         armed = np.array([ap.armed for ap in self.autopilots])
 
         # first-order velocity response (1 - e^{-dt/tau} is exact for a constant target) with
@@ -84,25 +88,25 @@ class World:
         dv = alpha * (targets - self.vel_ned_m_s)
         max_dv = self.sim.max_accel_m_s2 * dt
         dv[:, :2] = _clip_norm(dv[:, :2], max_dv)
-        dv[:, 2] = np.clip(dv[:, 2], -max_dv, max_dv)
-        self.vel_ned_m_s = np.where(armed[:, None], self.vel_ned_m_s + dv, 0.0)
+        dv[:, 2] = _clip(dv[:, 2], max_dv)
+        vel = np.where(armed[:, None], self.vel_ned_m_s + dv, 0.0)
 
-        new_pos = self.pos_ned_m + self.vel_ned_m_s * dt
-        new_pos[~armed, 2] = 0.0  # a disarmed vehicle rests on the ground (disarm in air is refused)
-        grounded = new_pos[:, 2] >= 0.0
-        new_pos[grounded, 2] = 0.0
-        self.vel_ned_m_s[grounded, 2] = np.minimum(self.vel_ned_m_s[grounded, 2], 0.0)
-        on_ground = grounded[:, None] & (self.vel_ned_m_s[:, 2:3] >= 0)
-        self.vel_ned_m_s[:, :2] = np.where(on_ground & ~armed[:, None], 0.0, self.vel_ned_m_s[:, :2])
+        new_pos = pos + vel * dt
+        down = np.where(armed, new_pos[:, 2], 0.0)  # a disarmed vehicle rests on the ground (disarm in air is refused)
+        grounded = down >= 0.0
+        new_pos[:, 2] = np.where(grounded, 0.0, down)
+        vel[:, 2] = np.where(grounded, np.minimum(vel[:, 2], 0.0), vel[:, 2])
+        at_rest = grounded & (vel[:, 2] >= 0) & ~armed
+        vel[:, :2] = np.where(at_rest[:, None], 0.0, vel[:, :2])
         self.airborne_s += dt * (armed & ~grounded)
-        self.pos_ned_m = new_pos
+        self.pos_ned_m, self.vel_ned_m_s = new_pos, vel
 
         steer = armed & np.isfinite(yaw_targets)
         if steer.any():
             err = (yaw_targets[steer] - self.heading_deg[steer] + 180.0) % 360.0 - 180.0
             beta = 1.0 - math.exp(-dt / self.sim.yaw_tau_s)
             max_step = self.sim.max_yaw_rate_deg_s * dt
-            self.heading_deg[steer] = np.mod(self.heading_deg[steer] + np.clip(beta * err, -max_step, max_step), 360.0)
+            self.heading_deg[steer] = np.mod(self.heading_deg[steer] + _clip(beta * err, max_step), 360.0)
 
         if self.body is not None and self.body_pos_ned_m is not None:
             self.body_pos_ned_m = self.body_pos_ned_m + self.body.velocity_ned_m_s(self.t_s + dt / 2) * dt
@@ -113,6 +117,12 @@ class World:
 
 
 def _clip_norm(v: NDArray[np.float64], max_norm: float) -> NDArray[np.float64]:
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    """Rows of the (n, 2) ``v`` scaled down to at most ``max_norm`` long."""
+    norm = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1])  # np.linalg.norm's sum, without its overhead
     scale = np.minimum(1.0, max_norm / np.maximum(norm, 1e-12))
-    return v * scale
+    return v * scale[:, None]
+
+
+def _clip(x: NDArray[np.float64], limit: float) -> NDArray[np.float64]:
+    """``x`` limited to [-limit, limit] (np.clip's result, at a third of its cost on small arrays)."""
+    return np.minimum(np.maximum(x, -limit), limit)
