@@ -32,7 +32,7 @@ import numpy as np
 
 from bench.procs import python_module
 from bench.px4_sitl import SitlFleet, sitl_fleet
-from bench.tracking_laws import AFTER_S, LAWS, ROOT, STEADY_S, Errors, errors, publish
+from bench.tracking_laws import AFTER_S, LAWS, ROOT, STEADY_S, Errors, errors_of, publish
 from fleetctl.analysis.arrays import flight_arrays
 from fleetctl.analysis.body_path import read_body_path
 from fleetctl.analysis.response import velocity_response
@@ -76,7 +76,7 @@ def fly_track(fleet: SitlFleet, law: str, duration_s: float, directory: Path) ->
     after = arr.t_s - arr.t_s[0] >= AFTER_S
     response, track = velocity_response(flight), target_track(flight)
     return Px4Errors(
-        errors=errors(log, body=tag),
+        errors=errors_of(flight, arr),
         estimate_mean_m=float(np.nanmean(localization_error_m(arr, track)[after])) if track is not None else math.nan,
         tau_s=float(np.nanmedian(response.tau_s)) if response is not None else math.nan,
     )

@@ -23,13 +23,13 @@ from typing import Any
 import numpy as np
 
 from bench.results_blocks import write_block
-from fleetctl.analysis.arrays import flight_arrays, tracking_error_m
+from fleetctl.analysis.arrays import FlightArrays, flight_arrays, tracking_error_m
 from fleetctl.analysis.body_path import BodyPath
 from fleetctl.config import FleetConfig, default_config
 from fleetctl.control.step import Goal
 from fleetctl.drivers.sim import SimFleet, build_sim_fleet
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission
-from fleetctl.flightlog import FlightLogWriter, read_flight_log
+from fleetctl.flightlog import FlightLog, FlightLogWriter, read_flight_log
 
 ROOT = Path(__file__).resolve().parent.parent
 BEGIN, END = "<!-- tracking-laws:begin -->", "<!-- tracking-laws:end -->"
@@ -82,7 +82,11 @@ def errors(path: Path, body: BodyPath | None = None) -> Errors:
     """The flight's tracking errors against the simulator's truth, or ``body``'s path (PX4 SITL's
     tag: ticks it does not cover are left out)."""
     log = read_flight_log(path)
-    arr = flight_arrays(log, body=body)
+    return errors_of(log, flight_arrays(log, body=body))
+
+
+def errors_of(log: FlightLog, arr: FlightArrays) -> Errors:
+    """:func:`errors` of a log already read, and its arrays (with the body's truth)."""
     t = arr.t_s - arr.t_s[0]
     err = tracking_error_m(arr)
     late, steady = t >= AFTER_S, t >= t[-1] - STEADY_S

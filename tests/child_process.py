@@ -52,8 +52,9 @@ class ServedChild:
             raise AssertionError(f"{self.what} did not answer within {self.reply_timeout_s:.0f} s (exit code {code})")
         return json.loads(line)
 
-    def stop(self, timeout_s: float = 10.0) -> None:
-        """End its stdin and reap it; safe to call more than once."""
+    def stop(self, timeout_s: float = 10.0, *, check: bool = True) -> None:
+        """End its stdin and reap it; safe to call more than once. ``check``: fail on an exit code
+        other than 0 (a test that has already failed passes False: its own failure is the news)."""
         if self._proc is None or self._proc.stdin is None or self._proc.stdin.closed:
             return
         self._proc.stdin.close()
@@ -62,4 +63,4 @@ class ServedChild:
         finally:
             self._proc.kill()
             self._proc.wait()
-        assert code == 0, f"{self.what} exited with {code} (its traceback is above)"
+        assert code == 0 or not check, f"{self.what} exited with {code} (its traceback is above)"

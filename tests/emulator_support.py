@@ -109,8 +109,8 @@ class Px4EmulatorProcess:
         self._child.start()  # once every vehicle's socket is bound
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self._child.stop()
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        self._child.stop(check=exc_type is None)
 
 
 def _serve(spec: dict[str, Any]) -> None:

@@ -282,11 +282,11 @@ def ff_config(tmp_path_factory):
 
 
 def tracking_error(log):
-    from fleetctl.analysis.arrays import flight_arrays
+    """(mission time, swarm centre to true body per tick), as ``fleetctl report`` measures it."""
+    from fleetctl.analysis.arrays import flight_arrays, tracking_error_m
 
     arr = flight_arrays(log)
-    t = arr.t_s - arr.t_s[0]
-    return t, np.linalg.norm(arr.pos_ned_m[:, :, :2].mean(axis=1) - arr.target_ned_m[:, :2], axis=1)
+    return arr.t_s - arr.t_s[0], tracking_error_m(arr)
 
 
 def test_on_the_circle_the_feed_forward_removes_most_of_the_thesis_lag(fly, ff_config):

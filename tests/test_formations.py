@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from fleetctl.analysis.arrays import flight_arrays
+from fleetctl.analysis.arrays import flight_arrays, tracking_error_m
 from fleetctl.analysis.metrics import expected_pair_distances_m, summarize
 from fleetctl.cli import app
 from fleetctl.config import ConfigError, config_from_mapping, default_config, load_config
@@ -415,21 +415,17 @@ def test_hover_with_a_short_uwb_reach_ranges_near_pairs_and_falls_back_to_gnss_f
     assert near <= ranged and not (far & ranged) and far
 
 
-def tracking_error(arr):
-    return np.linalg.norm(arr.pos_ned_m[:, :, :2].mean(axis=1) - arr.target_ned_m[:, :2], axis=1)
-
-
 def test_sixteen_track_the_line_with_no_steady_error(tmp_path_factory):
     log = flight(tmp_path_factory, 16, "track", "line", duration_s=90.0)
     arr = flight_arrays(log)
-    assert tracking_error(arr)[arr.t_s >= arr.t_s[-1] - 10.0].mean() < 0.1
+    assert tracking_error_m(arr)[arr.t_s >= arr.t_s[-1] - 10.0].mean() < 0.1
     assert_formation_held(log)
 
 
 def test_sixteen_track_the_circle_with_a_bounded_error(tmp_path_factory):
     log = flight(tmp_path_factory, 16, "track", "circle", duration_s=60.0)
     arr = flight_arrays(log)
-    err = tracking_error(arr)[arr.t_s - arr.t_s[0] >= 30.0]
+    err = tracking_error_m(arr)[arr.t_s - arr.t_s[0] >= 30.0]
     assert err.max() < 0.5 and err.mean() > 0.02  # bounded, and (no derivative term) not zero
     assert_formation_held(log)
 

@@ -103,8 +103,8 @@ class SensorEmulatorProcess:
         self._served = self._child.start()  # once every port is bound
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self._child.stop()  # it fails the test if the emulator stopped streaming
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        self._child.stop(check=exc_type is None)  # it fails the test if the emulator stopped streaming
 
     def laser_url(self, index: int) -> str:
         return str(self._served["laser_urls"][index])
