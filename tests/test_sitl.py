@@ -18,7 +18,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fleetctl.config import config_from_mapping
 from fleetctl.sensors.linktrack import LinkTrackDecoder
-from fleetctl.sitl import launcher
+from fleetctl.sitl import launcher, px4_links
 from fleetctl.sitl.fleet_file import fleet_toml
 from fleetctl.sitl.launcher import SitlError, SitlVehicle, find_px4_build, home_e7, pick_instances
 from fleetctl.sitl.readiness import TRIMMED_STREAMS, UWB_STREAMS, GcsLink, Position
@@ -62,10 +62,13 @@ def test_the_links_sitl_stops_are_the_payload_gimbal_and_display_links_of_px4s_o
     local = dict(re.findall(r"^\s*(udp_\w+_port_local)=\$\(\((\d+)\+px4_instance\)\)", script, re.M))
     started = re.findall(r"^\s*mavlink start -x -u \$(\w+)", script, re.M)
     assert sorted(int(local[name]) for name in started) == sorted(
-        [launcher.GCS_PORT_BASE, 14580, *launcher.UNUSED_LINK_PORT_BASES]  # 14580 + i: the API link's own port
+        [px4_links.GCS_PORT_BASE, px4_links.API_LINK_PORT_BASE, *px4_links.UNUSED_LINK_PORT_BASES]
     ), (local, started)
+    api = re.search(r"^\s*mavlink start -x -u \$(\w+).* -m onboard -o \$(\w+)", script, re.M)
+    assert api and int(local[api[1]]) == px4_links.API_LINK_PORT_BASE, api  # the link fleetctl's MAVSDK talks to
     vehicle = SitlVehicle(index=0, instance=3, home_lat_e7=0, home_lon_e7=0, workdir=Path("w"), bin_dir=Path("b"))
     assert vehicle.unused_link_ports == (14283, 13033, 19453)
+    assert vehicle.api_link_port == 14583
 
 
 def test_a_locked_instance_is_skipped_or_refused(tmp_path, monkeypatch):

@@ -37,6 +37,7 @@ from fleetctl.sitl.launcher import (
     start_vehicles,
     stop_vehicles,
 )
+from fleetctl.sitl.px4_links import UNREAD_API_STREAMS
 from fleetctl.sitl.readiness import TRIMMED_STREAMS, UWB_STREAMS, GcsLink, open_gcs_link
 from fleetctl.sitl.uwb import UwbServer
 
@@ -146,6 +147,8 @@ class _Session:
             for v in self.vehicles:
                 for port in v.unused_link_ports:
                     v.client("mavlink", "stop", "-u", str(port))
+                for stream in UNREAD_API_STREAMS:
+                    v.client("mavlink", "stream", "-u", str(v.api_link_port), "-s", stream, "-r", "0")
                 if not self.options.px4_logs:
                     v.client("logger", "stop")
             self._publish()

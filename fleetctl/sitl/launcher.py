@@ -42,15 +42,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from fleetctl.sitl.px4_links import API_LINK_PORT_BASE, API_PORT_BASE, GCS_PORT_BASE, UNUSED_LINK_PORT_BASES
+
 __all__ = [
-    "API_PORT_BASE",
     "ENV_VAR",
-    "GCS_PORT_BASE",
     "HOME_LAT_E7",
     "HOME_LON_E7",
     "HOME_SPACING_E7",
     "MAX_INSTANCE",
-    "UNUSED_LINK_PORT_BASES",
     "SitlError",
     "SitlVehicle",
     "client_links",
@@ -63,13 +62,7 @@ __all__ = [
 ]
 
 ENV_VAR = "FLEETCTL_PX4_SITL"
-API_PORT_BASE = 14540  # PX4 sends its API link to 127.0.0.1:14540 + i
-GCS_PORT_BASE = 18570  # PX4's second ground station link listens on 18570 + i
 MAX_INSTANCE = 9  # from 10 on, PX4's startup script sends every API link to 14549
-# The other links px4-rc.mavlink starts, by the UDP port each listens on (base + i): the camera
-# payload's, the gimbal's and SIH's display's. Nothing of fleetctl's and no ground station uses
-# them; fleetctl sitl stops them once the fleet is up (about 0.02 core per PX4, docs/sitl.md).
-UNUSED_LINK_PORT_BASES = (14280, 13030, 19450)
 HOME_LAT_E7 = 454671160  # SIH's default home: its magnetic model is this place's
 HOME_LON_E7 = -737578370
 HOME_SPACING_E7 = 2000  # 0.0002 deg of longitude: 15.6 m at 45.47 N
@@ -180,6 +173,11 @@ class SitlVehicle:
     @property
     def api_port(self) -> int:
         return API_PORT_BASE + self.instance
+
+    @property
+    def api_link_port(self) -> int:
+        """The port PX4's API link listens on (and sends from): how PX4's shell names that link."""
+        return API_LINK_PORT_BASE + self.instance
 
     @property
     def gcs_port(self) -> int:

@@ -201,10 +201,14 @@ class SitlFleet:
 
     # --- fleetctl inside the namespace --------------------------------------------------------
 
-    def command(self, *args: str) -> list[str]:
+    def inside(self, *argv: str) -> list[str]:
+        """``argv`` run in the fleet's network namespace (as it is, when the fleet has none)."""
         assert self.process is not None, "the fleet is not started"
         prefix = ["nsenter", f"--net=/proc/{self.process.pid}/ns/net", "--"] if self.netns else []
-        return [*prefix, sys.executable, "-m", "fleetctl", *args]
+        return [*prefix, *argv]
+
+    def command(self, *args: str) -> list[str]:
+        return self.inside(sys.executable, "-m", "fleetctl", *args)
 
     def fleetctl(self, *args: str, timeout_s: float = 180.0) -> subprocess.CompletedProcess[str]:
         return subprocess.run(

@@ -25,6 +25,7 @@ import math
 import os
 import signal
 import subprocess
+import sys
 import time
 import warnings
 from datetime import datetime
@@ -42,6 +43,7 @@ from fleetctl.analysis.target_estimates import localization_error_m, target_trac
 from fleetctl.flightlog import FlightLog, read_flight_log
 from fleetctl.geo import LocalFrame
 from fleetctl.sitl.launcher import home_e7
+from fleetctl.sitl.px4_links import API_PORT_BASE
 
 SIH_STALLED = r"No valid data from"  # PX4's own words when its simulated sensors stop (conftest.py)
 pytestmark = [pytest.mark.px4, pytest.mark.xdist_group("px4"), pytest.mark.flaky(reruns=1, only_rerun=[SIH_STALLED])]
@@ -167,6 +169,37 @@ def test_sitl_leaves_each_px4_its_ground_station_and_api_links_only(px4):
             with contextlib.suppress(OSError):
                 names.append((task / "comm").read_text().strip())
         assert sorted(n for n in names if n.startswith("mavlink_if")) == ["mavlink_if0", "mavlink_if1"], names
+
+
+# Counts what arrives on each API port (fleetctl's, free between flights) for 3 s: {port: {type: n}}.
+API_LINK_COUNTER = """
+import collections, json, sys, time
+from pymavlink import mavutil
+links = {p: mavutil.mavlink_connection(f"udpin:127.0.0.1:{p}", source_system=247) for p in map(int, sys.argv[1:])}
+counts = {p: collections.Counter() for p in links}
+end = time.monotonic() + 3.0
+while time.monotonic() < end:
+    for p, link in links.items():
+        while (msg := link.recv_msg()) is not None:
+            counts[p][msg.get_type()] += 1
+    time.sleep(0.01)
+print(json.dumps(counts))
+"""
+
+
+def test_sitl_turns_off_the_api_link_streams_fleetctl_does_not_read(px4):
+    """PX4's API link runs in onboard mode, about 400 messages a second; fleetctl sitl turns off the
+    ones fleetctl never reads (fleetctl/sitl/px4_links.py, UNREAD_API_STREAMS), and PX4 stops them."""
+    ports = [str(API_PORT_BASE + i) for i in px4.instances]
+    done = subprocess.run(px4.inside(sys.executable, "-c", API_LINK_COUNTER, *ports),
+                          capture_output=True, text=True, timeout=60, check=False)
+    assert done.returncode == 0, done.stderr
+    for port, counts in json.loads(done.stdout).items():
+        assert counts.get("GLOBAL_POSITION_INT", 0) >= 30, (port, counts)  # the link is alive: >= 10 Hz
+        for name in ("ATTITUDE", "ATTITUDE_QUATERNION", "HIGHRES_IMU", "LOCAL_POSITION_NED", "ODOMETRY",
+                     "ALTITUDE", "ATTITUDE_TARGET", "POSITION_TARGET_LOCAL_NED", "SERVO_OUTPUT_RAW", "VFR_HUD"):
+            assert name not in counts, (port, name, counts)
+        assert sum(counts.values()) < 3 * 150, (port, counts)  # from about 400 a second, before
 
 
 # --- flights ------------------------------------------------------------------------------------------
