@@ -70,8 +70,8 @@ class World:
             self._step(dt)
 
     def _step(self, dt: float) -> None:
-        # Five steps a tick, each a few small-array numpy calls: written for numpy's per-call cost
-        # (np.where over a fancy-indexed assignment, minimum/maximum over np.clip), same arithmetic.
+        # Several steps a tick (physics_dt_s), each a few small-array numpy calls, written for their
+        # per-call cost (np.where over fancy-indexed assignment, minimum/maximum over np.clip).
         n = self.n_vehicles
         pos = self.pos_ned_m
         on_ground_before = (-pos[:, 2] < GROUND_EPS_M).tolist()  # on_ground(i) of every vehicle

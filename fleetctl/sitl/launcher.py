@@ -5,16 +5,15 @@ A build folder holds ``bin/px4`` and ``etc/`` (the ROMFS): ``../shared/px4-sitl`
 ``../shared/px4-sitl`` beside the repository (:func:`find_px4_build`).
 
 Instance ``i`` (PX4's ``-i``; facts from ``../shared/px4-sitl/README.md`` and PX4's
-``etc/init.d-posix/px4-rc.mavlink``): MAV_SYS_ID ``i + 1``; its API/offboard link sends from UDP
-``14580 + i`` to ``127.0.0.1:14540 + i`` (MAVSDK ``udpin://127.0.0.1:1454i``); a second ground
-station link listens on UDP ``18570 + i``. From ``i = 10`` on PX4's script sends every API link to
-14549, so instances stay below 10; a fleet's need not be consecutive. Instance numbers are
-machine-wide: PX4 holds a lock on ``/tmp/px4_lock-<i>`` while it runs (:func:`instance_in_use`
-probes it), network namespaces or not.
+``etc/init.d-posix/px4-rc.mavlink``): MAV_SYS_ID ``i + 1``; its MAVLink links' ports are in
+:mod:`fleetctl.sitl.px4_links` (MAVSDK: ``udpin://127.0.0.1:1454i``). From ``i = 10`` on PX4's
+script sends every API link to 14549, so instances stay below 10; a fleet's need not be
+consecutive. Instance numbers are machine-wide: PX4 holds a lock on ``/tmp/px4_lock-<i>`` while it
+runs (:func:`instance_in_use` probes it), network namespaces or not.
 
 Homes: ``PX4_HOME_LAT/LON`` in 1e-7 degree (SIH's ``SIH_LOC_LAT0/LON0``). The default, 45.4671160 N
 73.7578370 W, is where SIH's simulated magnetic field (``SIH_MU_X/Y/Z``) belongs, so it is kept
-and vehicle ``k`` of the fleet starts ``k * 2000`` (0.0002 deg, 15.6 m) east of it.
+and the fleet's homes form a grid 15.6 m apart north-east of it (:func:`home_e7`).
 
 The ``bin/px4-<module>`` clients (``px4-param``, ``px4-commander``, ...) are links to ``px4`` in a
 PX4 build; a copy that lost its symbolic links has small text files there, and PX4's startup
@@ -172,6 +171,7 @@ class SitlVehicle:
 
     @property
     def api_port(self) -> int:
+        """Where PX4 sends its API link: the port fleetctl's MAVSDK listens on (the fleet file's url)."""
         return API_PORT_BASE + self.instance
 
     @property
