@@ -121,7 +121,9 @@ class Telemetry:
     """One vehicle's latest telemetry, as the mission loop reads it once a tick.
 
     ``stamp_s`` is the clock time at which the newest position message arrived (``-inf`` when
-    none ever did): the link's liveness is ``now - stamp_s``. Fields not yet received are NaN;
+    none ever did): the link's liveness is ``now - stamp_s``; ``distance_sensor_stamp_s`` the same
+    for PX4's DISTANCE_SENSOR, which PX4 sends only while its laser gives readings, so that a laser
+    that stops is told by its age, not by its last value. Fields not yet received are NaN;
     :attr:`is_valid` tells whether a control law may use this snapshot.
     """
 
@@ -136,6 +138,7 @@ class Telemetry:
     battery_pct: float
     stamp_s: float
     distance_sensor_m: float = math.nan  # PX4 DISTANCE_SENSOR (laser = "mavlink"), NaN if none
+    distance_sensor_stamp_s: float = -math.inf
 
     @property
     def is_valid(self) -> bool:

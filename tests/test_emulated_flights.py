@@ -175,6 +175,20 @@ async def test_hover_with_px4_lasers_and_no_uwb_forms_the_square_then_lands(emul
     assert log.events[-1]["text"] == "every vehicle landed and disarmed"
 
 
+@pytest.mark.parametrize("emulator", [{2: VehicleFaults(laser_lost_at_s=9.0)}], indirect=True)
+async def test_a_px4_laser_that_stops_reporting_falls_back_to_relative_altitude(emulator, tmp_path):
+    """PX4 sends DISTANCE_SENSOR only while its laser reads: the last height it sent must go stale
+    after ``[safety] sensor_timeout_s`` like a serial laser's, not stay the height for the rest of the flight."""
+    result, log = await fly(emulator, tmp_path, duration_s=20.0)
+    assert result.reason == "duration"
+    stale = [e for e in log.events if e["text"] == "laser stale or invalid: height from PX4's relative altitude"]
+    assert [(e["vehicle"], e["level"]) for e in stale] == [("v2", "warning")]
+    after = [t for t in log.ticks if t["phase"] == "mission" and t["t"] > stale[0]["t"] + 0.5]
+    assert len(after) > 40
+    assert all(t["vehicles"][2]["laser"] == t["vehicles"][2]["alt"] for t in after)  # the height the laws used
+    assert all(abs(t["vehicles"][0]["laser"] - 5.0) < 0.5 for t in after)  # the others' lasers still read
+
+
 class TagGoesQuiet:
     """The emulated UWB modules' ranges to the tag stop arriving from ``after_s`` (flight clock)."""
 

@@ -81,6 +81,7 @@ class SimVehicle:
             battery_pct=w.battery_pct(i),
             stamp_s=w.t_s if self.connected else -math.inf,
             distance_sensor_m=float(-w.pos_ned_m[i, 2]),
+            distance_sensor_stamp_s=w.t_s if self.connected else -math.inf,
         )
 
     async def arm(self) -> None:

@@ -130,10 +130,12 @@ class FleetInputs:
     def _laser_heights(
         self, tel: list[Telemetry], laser_m: np.ndarray, stamp_s: np.ndarray, now: float
     ) -> NDArray[np.float64]:
-        """Each vehicle's laser height; NaN when stale or invalid (the caller falls back)."""
-        serial = np.where(now - stamp_s <= self.safety.sensor_timeout_s, laser_m, np.nan)
-        px4 = np.array([t.distance_sensor_m for t in tel])
-        return np.where(self._laser_from_px4, px4, serial)
+        """Each vehicle's laser height, from its serial reader or PX4's DISTANCE_SENSOR; NaN when
+        stale or invalid (the caller falls back)."""
+        px4 = self._laser_from_px4
+        laser_m = np.where(px4, [t.distance_sensor_m for t in tel], laser_m)
+        stamp_s = np.where(px4, [t.distance_sensor_stamp_s for t in tel], stamp_s)
+        return np.where(now - stamp_s <= self.safety.sensor_timeout_s, laser_m, np.nan)
 
 
 def mean_position_deg(telemetry: Sequence[Telemetry]) -> tuple[float, float]:

@@ -144,4 +144,5 @@ class TelemetryCache:
             battery_pct=pct if pct >= 0 else nan,  # MAVLink: -1 = unknown
             stamp_s=self._stamps.get("position", -math.inf),
             distance_sensor_m=nan if distance is None else float(distance.current_distance_m),
+            distance_sensor_stamp_s=self._stamps.get("distance_sensor", -math.inf),
         )

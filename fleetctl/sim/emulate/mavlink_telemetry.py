@@ -197,7 +197,9 @@ class TelemetryBuilder:
             float(local[0]), float(local[1]), float(local[2]), [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
         )
 
-    def distance_sensor(self, t_s: float) -> mavlink.MAVLink_message:
+    def distance_sensor(self, t_s: float) -> mavlink.MAVLink_message | None:
+        if t_s >= self.px4.faults.laser_lost_at_s:
+            return None
         w, i = self.px4.world, self.px4.index
         height_m = float(-w.pos_ned_m[i, 2])
         return mavlink.MAVLink_distance_sensor_message(

@@ -41,6 +41,7 @@ class VehicleFaults:
     """Fault injection for one vehicle; times are emulator seconds since start."""
 
     silent_at_s: float = math.inf  # from then on the vehicle neither sends nor listens
+    laser_lost_at_s: float = math.inf  # from then on no DISTANCE_SENSOR: PX4 sends it only on a reading
     deny_offboard: bool = False  # every switch to offboard is rejected
     battery_pct: float | None = None  # a fixed battery level (low-battery tests)
     rc_takeover_at_s: float = math.inf  # a pilot switches to Position mode with the sticks
