@@ -120,12 +120,9 @@ class StatusText:
 class Telemetry:
     """One vehicle's latest telemetry, as the mission loop reads it once a tick.
 
-    ``stamp_s`` is the clock time at which the newest position message arrived (``-inf`` when
-    none ever did): the link's liveness is ``now - stamp_s``; ``distance_sensor_stamp_s`` the same
-    for PX4's DISTANCE_SENSOR, which PX4 sends only while its laser gives readings, so that a laser
-    that stops is told by its age, not by its last value. Fields not yet received are NaN;
-    :attr:`is_valid` tells whether a control law may use this snapshot.
-    """
+    ``stamp_s`` is the clock time at which the newest position message arrived (``-inf`` when none
+    ever did): the link's liveness is ``now - stamp_s``; ``distance_sensor_stamp_s`` the same for
+    DISTANCE_SENSOR. Fields not yet received are NaN; :attr:`is_valid` says if a law may use them."""
 
     lat_deg: float
     lon_deg: float
@@ -138,7 +135,7 @@ class Telemetry:
     battery_pct: float
     stamp_s: float
     distance_sensor_m: float = math.nan  # PX4 DISTANCE_SENSOR (laser = "mavlink"), NaN if none
-    distance_sensor_stamp_s: float = -math.inf
+    distance_sensor_stamp_s: float = -math.inf  # PX4 sends DISTANCE_SENSOR only while its laser reads
 
     @property
     def is_valid(self) -> bool:
