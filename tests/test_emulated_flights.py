@@ -69,10 +69,8 @@ def modes(emu):
 async def test_a_vehicle_that_goes_silent_leaves_and_the_others_hold(emulator, tmp_path):
     result, log = await fly(emulator, tmp_path, duration_s=30.0)
     assert result.reason == "failsafe: link_lost"
-    said = [e["text"] for e in log.events if e["vehicle"] == "v1"]
-    # its PX4 laser goes quiet with the rest (sensor_timeout_s = 0.5 s), then the link (1 s)
-    assert said[0] == "laser stale or invalid: height from PX4's relative altitude"
-    assert said[1].startswith("link lost (no telemetry for 1 s): left the formation; fleet: hold")
+    lost = next(e for e in log.events if e["vehicle"] == "v1")  # not its PX4 laser, quiet with the rest
+    assert lost["text"].startswith("link lost (no telemetry for 1 s): left the formation; fleet: hold")
     mode, armed = modes(emulator)
     assert mode[0] == mode[2] == mode[3] == FlightMode.HOLD
     # the silent one gets no setpoints: PX4's own offboard-loss failsafe (COM_OBL_RC_ACT) took it

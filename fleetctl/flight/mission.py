@@ -132,7 +132,7 @@ class Mission:
             tick_t0 = time.perf_counter()
             inputs = self._inputs.gather(now, self._orders.released)
             await self._operator(now, inputs)
-            self._narrator.laser_fallbacks(inputs.laser_fallback, self.phase in (Phase.MISSION, Phase.HELD))
+            self._narrator.laser_fallbacks(inputs.laser_failed, self.phase in (Phase.MISSION, Phase.HELD))
             output = await self._steer(now, inputs)
             flown = inputs.state.active & ~self._orders.released & self.phase.streams_setpoints
             await self._supervisor.watch(now, inputs, flown, fleet_landing=self.phase is Phase.LAND)
