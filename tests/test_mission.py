@@ -337,6 +337,17 @@ async def test_an_invalid_laser_falls_back_to_relative_altitude_and_says_so(tmp_
     assert abs(-late["truth"]["vehicles"][2]["d"] - 5.0) < 0.3  # still holding h_des
 
 
+async def test_a_laser_lost_in_the_climb_is_told_when_the_mission_begins(tmp_path):
+    mission, fleet, _ = make_mission(tmp_path, sensors=lambda fleet: LaserGoesFar(fleet, 2.0))
+    await mission.run()
+    mission.log.close()
+    flight = read_flight_log(tmp_path / "f.jsonl")
+    first = next(t for t in flight.ticks if t["phase"] == "mission")
+    assert first["t"] > 2.5  # the laser was lost in the climb, before the mission
+    said = [(e["t"], e["text"]) for e in flight.events if e["vehicle"] == "v2"]
+    assert said[0] == (first["t"], "laser stale or invalid: height from PX4's relative altitude")
+
+
 async def test_the_autopilots_status_texts_reach_the_log_naming_vehicle_and_severity(tmp_path):
     """PX4's STATUSTEXTs become events (on the commit before this one nothing drained them)."""
     mission, fleet, log = make_mission(tmp_path, duration=5.0)

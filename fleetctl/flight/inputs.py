@@ -39,8 +39,7 @@ class TickInputs:
     state: FleetState
     telemetry: list[Telemetry]
     linked: NDArray[np.bool_]  # telemetry valid and fresher than link_timeout_s
-    laser_fallback: NDArray[np.bool_]  # height from the autopilot's altitude this tick
-    laser_failed: NDArray[np.bool_]  # ... because of the laser, not of a PX4 laser's quiet link
+    laser_failed: NDArray[np.bool_]  # height from the autopilot's altitude this tick, the laser's fault
     target_estimate: TargetEstimate | None = None  # track: the body's estimate, in origin_frame
     origin_frame: LocalFrame | None = None  # the log's origin, once known
 
@@ -76,12 +75,13 @@ class FleetInputs:
         frame = self.sensors.frame()
         laser = self._laser_heights(tel, frame.laser_m, frame.laser_stamp_s, now)
         fallback = ~np.isfinite(laser)
+        position_age_s = now - np.array([t.stamp_s for t in tel])
         # a PX4 laser goes quiet with the whole link: that is the link's loss to tell, not the laser's
-        link_quiet = self._laser_from_px4 & np.array([now - t.stamp_s > sf.sensor_timeout_s for t in tel])
+        link_quiet = self._laser_from_px4 & (position_age_s > sf.sensor_timeout_s)
         height = np.where(fallback, np.array([t.alt_rel_m for t in tel]), laser)
         self.gate.update(frame.uwb_m, frame.uwb_stamp_s)
         fresh = self.gate.fresh(now, sf.sensor_timeout_s)
-        linked = np.array([t.is_valid and now - t.stamp_s <= sf.link_timeout_s for t in tel])
+        linked = np.array([t.is_valid for t in tel]) & (position_age_s <= sf.link_timeout_s)
         lat = np.array([t.lat_deg for t in tel])
         lon = np.array([t.lon_deg for t in tel])
         state = FleetState(
@@ -97,7 +97,7 @@ class FleetInputs:
         estimate = self._estimate_target(now, state)
         if estimate is not None:
             state = replace(state, target_estimate=self._body_estimate(estimate, state.active))
-        return TickInputs(state, tel, linked, fallback, fallback & ~link_quiet, estimate, self.origin_frame)
+        return TickInputs(state, tel, linked, fallback & ~link_quiet, estimate, self.origin_frame)
 
     def _estimate_target(self, now: float, state: FleetState) -> TargetEstimate | None:
         """The body's position and velocity from the UWB ranges of the vehicles taking part."""

@@ -45,14 +45,15 @@ class Narrator:
         """Say when a vehicle's height starts or stops coming from PX4's relative altitude.
 
         Silent until ``airborne`` (the mission): on the ground and in the climb's first metre the
-        laser reads "too close"."""
-        if airborne:
-            for i in np.flatnonzero(fallback != self._laser_fallback):
-                vid = self.vehicles[i].id
-                if fallback[i]:
-                    self.events("warning", "laser stale or invalid: height from PX4's relative altitude", vid)
-                else:
-                    self.events("info", "laser readings back", vid)
+        laser reads "too close". A laser lost later in the climb is told when the mission begins."""
+        if not airborne:
+            return
+        for i in np.flatnonzero(fallback != self._laser_fallback):
+            vid = self.vehicles[i].id
+            if fallback[i]:
+                self.events("warning", "laser stale or invalid: height from PX4's relative altitude", vid)
+            else:
+                self.events("info", "laser readings back", vid)
         self._laser_fallback = fallback
 
     def tracking(self, ok: bool) -> None:
