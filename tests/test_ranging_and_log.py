@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from fleetctl.config import default_config
+from fleetctl.config.schema import VehicleConfig
 from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.estimation.ranging import RangeGate, fused_pair_ranges
 from fleetctl.flight.inputs import FleetInputs
@@ -112,3 +113,24 @@ async def test_a_vehicle_without_a_position_leaves_the_others_gnss_distances_alo
     assert np.isnan(three[3]).all() and np.isnan(three[:, 3]).all()
     np.testing.assert_allclose(three[:3, :3], every[:3, :3], atol=1e-6)
     assert every[0, 1] > 1.0
+
+
+@pytest.mark.parametrize("position_after_laser_s, told", [(0.09, False), (0.52, True)])
+async def test_a_px4_laser_is_blamed_only_when_positions_outlive_it(position_after_laser_s, told):
+    """Both of v1's streams stop, the position's last message 90 ms after the laser's: at 0.55 s the
+    laser is stale but the position is not yet (0.46 s), and the link's loss is what to tell. A
+    position that kept coming more than the timeout after the laser's last reading blames the laser."""
+    config = default_config()
+    config = replace(config, vehicles=tuple(VehicleConfig(id=f"v{i}", url="udpin://0.0.0.0:1") for i in range(4)))
+    fleet = build_sim_fleet(config, "hover", "square", seed=3)
+    for v in fleet.vehicles:
+        await v.connect(1.0)
+    inputs = FleetInputs(fleet.vehicles, fleet.sensors, config)
+    now = fleet.clock.now()
+    laser_s = now - 0.55
+    position_s = laser_s + position_after_laser_s
+    t = replace(fleet.vehicles[1].telemetry(), distance_sensor_stamp_s=laser_s, stamp_s=position_s)
+    fleet.vehicles[1].telemetry = lambda: t
+    gathered = inputs.gather(now, np.zeros(4, bool))
+    assert gathered.laser_failed.tolist() == [False, told, False, False]
+    assert gathered.state.height_m[1] == t.alt_rel_m  # stale either way: the height falls back

@@ -73,11 +73,19 @@ class FleetInputs:
         n = len(tel)
         sf = self.safety
         frame = self.sensors.frame()
-        laser = self._laser_heights(tel, frame.laser_m, frame.laser_stamp_s, now)
+        laser, laser_stamp_s = self._laser_heights(tel, frame.laser_m, frame.laser_stamp_s, now)
         fallback = ~np.isfinite(laser)
-        position_age_s = now - np.array([t.stamp_s for t in tel])
-        # a PX4 laser goes quiet with the whole link: that is the link's loss to tell, not the laser's
-        link_quiet = self._laser_from_px4 & (position_age_s > sf.sensor_timeout_s)
+        position_stamp_s = np.array([t.stamp_s for t in tel])
+        position_age_s = now - position_stamp_s
+        # A PX4 laser goes quiet with the whole link, and that is the link's loss to tell, not the
+        # laser's: its reading is stale yet no position came later than the timeout after it either.
+        # (Comparing the two stamps, not each one's age with the timeout: the two streams' last
+        # messages arrive a period apart, so ages would race.)
+        link_quiet = (
+            self._laser_from_px4
+            & (now - laser_stamp_s > sf.sensor_timeout_s)
+            & (position_stamp_s - laser_stamp_s <= sf.sensor_timeout_s)
+        )
         height = np.where(fallback, np.array([t.alt_rel_m for t in tel]), laser)
         self.gate.update(frame.uwb_m, frame.uwb_stamp_s)
         fresh = self.gate.fresh(now, sf.sensor_timeout_s)
@@ -132,13 +140,13 @@ class FleetInputs:
 
     def _laser_heights(
         self, tel: list[Telemetry], laser_m: np.ndarray, stamp_s: np.ndarray, now: float
-    ) -> NDArray[np.float64]:
-        """Each vehicle's laser height, from its serial reader or PX4's DISTANCE_SENSOR; NaN when
-        stale or invalid (the caller falls back)."""
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Each vehicle's laser height, from its serial reader or PX4's DISTANCE_SENSOR (NaN when
+        stale or invalid: the caller falls back), and the time of that reading."""
         px4 = self._laser_from_px4
         laser_m = np.where(px4, [t.distance_sensor_m for t in tel], laser_m)
         stamp_s = np.where(px4, [t.distance_sensor_stamp_s for t in tel], stamp_s)
-        return np.where(now - stamp_s <= self.safety.sensor_timeout_s, laser_m, np.nan)
+        return np.where(now - stamp_s <= self.safety.sensor_timeout_s, laser_m, np.nan), stamp_s
 
 
 def mean_position_deg(telemetry: Sequence[Telemetry]) -> tuple[float, float]:
