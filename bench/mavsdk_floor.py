@@ -37,7 +37,7 @@ from bench.procs import emulator, python_module, started, wait_for_line
 from bench.realpath import fleet_file
 from fleetctl.clock import WallClock
 from fleetctl.config import FleetConfig, load_config
-from fleetctl.drivers.mavsdk.connect import connect_fleet
+from fleetctl.drivers.mavsdk.connect import connect_fleet, distance_sensor_hz
 from fleetctl.drivers.mavsdk.link import MavsdkLink, open_link, raise_rates
 from fleetctl.drivers.mavsdk.network import MavsdkNetwork
 
@@ -54,9 +54,9 @@ async def _links(config: FleetConfig) -> tuple[list[MavsdkLink], MavsdkNetwork]:
     links = []
     for v in config.vehicles:
         links.append(await open_link(v.id, v.url, CONNECT_TIMEOUT_S, network))
-    rate = config.mission.rate_hz
+    rate, laser_rate = config.mission.rate_hz, distance_sensor_hz(config)
     for v, link in zip(config.vehicles, links, strict=True):
-        await raise_rates(v.id, v.url, link.telemetry, rate, rate if v.laser == "mavlink" else 0.0)
+        await raise_rates(v.id, v.url, link.telemetry, rate, laser_rate if v.laser == "mavlink" else 0.0)
     return links, network
 
 

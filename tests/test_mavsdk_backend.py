@@ -84,8 +84,9 @@ async def test_connect_telemetry_matches_world_truth_and_params(emulator):
             assert not tel.armed and not tel.in_air and tel.mode is FlightMode.HOLD
             assert tel.battery_pct == pytest.approx(100.0, abs=1.0)
             assert tel.distance_sensor_m == pytest.approx(0.0, abs=0.05)
-            # stream rates raised: GLOBAL_POSITION_INT (position + velocity) at >= 20 Hz
+            # stream rates raised: GLOBAL_POSITION_INT (position + velocity) at >= 20 Hz, the laser at 5 Hz
             assert emu.vehicles[i].interval_s[mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT] <= 0.05
+            assert emu.vehicles[i].interval_s[mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR] == pytest.approx(0.2)
         await until(lambda: not vehicles[1].status().waiting_for, 5, "readiness (global position, home, armable)")
         status = vehicles[1].status()  # preflight's view, in fleetctl's words (mavsdk's Health translated)
         assert (status.link, status.system_id, status.autopilot) == (config.vehicles[1].url, 2, "PX4")

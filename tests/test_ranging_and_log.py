@@ -134,3 +134,17 @@ async def test_a_px4_laser_is_blamed_only_when_positions_outlive_it(position_aft
     gathered = inputs.gather(now, np.zeros(4, bool))
     assert gathered.laser_failed.tolist() == [False, told, False, False]
     assert gathered.state.height_m[1] == t.alt_rel_m  # stale either way: the height falls back
+
+
+async def test_a_px4_laser_height_follows_the_climb_since_its_reading():
+    """PX4's DISTANCE_SENSOR comes at 5 Hz, the position and velocity at 20: the laser's 5.0 m that
+    arrived 0.1 s ago is 5.2 m now, climbing at 2 m/s; 4.9 m descending at 1 m/s."""
+    config = replace(default_config(), vehicles=(VehicleConfig(id="v0", url="udpin://0.0.0.0:1"),))
+    fleet = build_sim_fleet(config, "hover", "line", seed=3)
+    await fleet.vehicles[0].connect(1.0)
+    inputs = FleetInputs(fleet.vehicles, fleet.sensors, config)
+    now = fleet.clock.now()
+    read = replace(fleet.vehicles[0].telemetry(), distance_sensor_m=5.0, distance_sensor_stamp_s=now - 0.1)
+    for down_m_s, height_m in ((-2.0, 5.2), (1.0, 4.9)):
+        fleet.vehicles[0].telemetry = lambda d=down_m_s: replace(read, vel_ned_m_s=(0.0, 0.0, d))
+        assert inputs.gather(now, np.zeros(1, bool)).state.height_m[0] == pytest.approx(height_m)

@@ -142,12 +142,18 @@ class FleetInputs:
         self, tel: list[Telemetry], laser_m: np.ndarray, stamp_s: np.ndarray, now: float
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Each vehicle's laser height, from its serial reader or PX4's DISTANCE_SENSOR (NaN when
-        stale or invalid: the caller falls back), and the time of that reading."""
-        px4 = self._laser_from_px4
+        stale or invalid: the caller falls back), and the time of that reading.
+
+        PX4's comes at 5 Hz (``connect.DISTANCE_SENSOR_HZ``): its height is carried to this tick by
+        the climb since it arrived at the vertical velocity (GLOBAL_POSITION_INT's, 20 Hz). Not by
+        the relative altitude's change, whose noise from one message to the next would be added."""
+        px4, timeout_s = self._laser_from_px4, self.safety.sensor_timeout_s
         laser_m = np.where(px4, [t.distance_sensor_m for t in tel], laser_m)
         stamp_s = np.where(px4, [t.distance_sensor_stamp_s for t in tel], stamp_s)
-        return np.where(now - stamp_s <= self.safety.sensor_timeout_s, laser_m, np.nan), stamp_s
-
+        age_s = now - stamp_s
+        climb_m = -np.array([t.vel_ned_m_s[2] for t in tel]) * np.clip(age_s, 0.0, timeout_s)
+        height_m = np.where(px4, laser_m + climb_m, laser_m)
+        return np.where(age_s <= timeout_s, height_m, np.nan), stamp_s
 
 def mean_position_deg(telemetry: Sequence[Telemetry]) -> tuple[float, float]:
     """Mean latitude and longitude of the vehicles whose telemetry is valid; NaN if none is."""

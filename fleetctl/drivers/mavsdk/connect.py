@@ -23,7 +23,18 @@ from fleetctl.drivers.mavsdk.vehicle import MavsdkVehicle
 from fleetctl.drivers.system_ids import system_id_clashes
 from fleetctl.vehicle import ConnectError, VehicleError
 
-__all__ = ["FleetConnectError", "MavsdkVehicle", "connect_fleet"]
+__all__ = ["DISTANCE_SENSOR_HZ", "FleetConnectError", "MavsdkVehicle", "connect_fleet", "distance_sensor_hz"]
+
+# PX4's laser (laser = "mavlink") below the loop's rate: between readings the mission carries its
+# height by the position's climb (flight/inputs.py), and 15 fewer callbacks a second per vehicle
+# are about 1 ms/s of CPU (docs/mavsdk-fleet.md). Faster if [safety] sensor_timeout_s would not
+# hold 2.5 readings, never above the loop's rate.
+DISTANCE_SENSOR_HZ = 5.0
+
+
+def distance_sensor_hz(config: FleetConfig) -> float:
+    """The rate fleetctl asks PX4 for DISTANCE_SENSOR at."""
+    return min(config.mission.rate_hz, max(DISTANCE_SENSOR_HZ, 2.5 / config.safety.sensor_timeout_s))
 
 
 class FleetConnectError(ConnectError):
@@ -66,8 +77,8 @@ async def connect_fleet(
             raise ConnectError(v.id, f"url {v.url} is also the url of {by_url[v.url]}")
         by_url[v.url] = v.id
     system_ids = await _heard_system_ids(config, timeout)
-    telemetry_hz = config.mission.rate_hz  # the streams the laws read each tick at the loop's rate, no faster:
-    # every message is a callback into Python (about 40 us of CPU each; docs/mavsdk-fleet.md)
+    telemetry_hz = config.mission.rate_hz  # the position the laws read each tick at the loop's rate, no faster:
+    # every message is a callback into Python (about 100 us of CPU each; docs/mavsdk-fleet.md)
     network = MavsdkNetwork()
     network.acquire()  # until every vehicle has its link (or failed): one that fails must not destroy it
     vehicles = [
@@ -76,7 +87,7 @@ async def connect_fleet(
             v.url,
             now,
             position_rate_hz=telemetry_hz,
-            distance_sensor_rate_hz=telemetry_hz if v.laser == "mavlink" else 0.0,
+            distance_sensor_rate_hz=distance_sensor_hz(config) if v.laser == "mavlink" else 0.0,
             ready_timeout_s=ready_timeout_s,
             network=network,
             system_id=system_ids[v.id],
