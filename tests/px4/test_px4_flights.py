@@ -213,6 +213,9 @@ def test_hover_with_preflight_forms_the_square_from_gnss_and_px4_lands_every_veh
     flight = read_flight_log(log)
     assert flight.header["preflight"].startswith("passed"), flight.header["preflight"]  # not skipped
     ticks = mission_ticks(flight)
+    # PX4's laser, asked for at 5 Hz, stays fresh, and the laws use it, not PX4's altitude above home
+    assert not [e for e in flight.events if e["text"].startswith("laser stale")], flight.events
+    assert all(np.mean([t["vehicles"][i]["laser"] != t["vehicles"][i]["alt"] for t in ticks]) > 0.9 for i in range(4))
     frame = LocalFrame(flight.header["origin"]["lat"], flight.header["origin"]["lon"])
     last = [ned(frame, t["vehicles"]) for t in ticks if t["t"] >= ticks[-1]["t"] - 10.0]
     mean = {
