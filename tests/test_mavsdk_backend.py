@@ -18,7 +18,7 @@ from mavsdk.asyncio.plugins.offboard import OffboardError, OffboardResult, Veloc
 from pymavlink.dialects.v20 import common as mavlink
 
 from fleetctl.config import config_from_mapping
-from fleetctl.drivers.mavsdk.connect import FleetConnectError, MavsdkVehicle, connect_fleet
+from fleetctl.drivers.mavsdk.connect import FleetConnectError, MavsdkVehicle, connect_fleet, distance_sensor_hz
 from fleetctl.drivers.mavsdk.link import open_link
 from fleetctl.drivers.mavsdk.probe import pymavlink_device
 from fleetctl.geo import LocalFrame
@@ -60,6 +60,13 @@ async def until(predicate, timeout_s: float, what: str) -> None:  # noqa: ANN001
     while not predicate():
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
         await asyncio.sleep(0.05)
+
+
+@pytest.mark.parametrize("timeout_s, hz", [(0.5, 5.0), (0.2, 12.5), (0.05, 20.0)])
+def test_px4_laser_rate_keeps_two_and_a_half_readings_in_the_sensor_timeout(timeout_s, hz):
+    """5 Hz unless ``[safety] sensor_timeout_s`` is shorter than 2.5 periods; never above the loop's 20 Hz."""
+    config = config_from_mapping({"safety": {"sensor_timeout_s": timeout_s}}, "test")
+    assert distance_sensor_hz(config) == pytest.approx(hz)
 
 
 async def test_connect_telemetry_matches_world_truth_and_params(emulator):
