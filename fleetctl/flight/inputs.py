@@ -155,6 +155,7 @@ class FleetInputs:
         height_m = np.where(px4, laser_m + climb_m, laser_m)
         return np.where(age_s <= timeout_s, height_m, np.nan), stamp_s
 
+
 def mean_position_deg(telemetry: Sequence[Telemetry]) -> tuple[float, float]:
     """Mean latitude and longitude of the vehicles whose telemetry is valid; NaN if none is."""
     valid = [t for t in telemetry if t.is_valid]
