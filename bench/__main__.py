@@ -7,6 +7,7 @@ writes ``bench/RESULTS.md``.
     python -m bench floor       a minimal pymavlink ground station against the same emulator
     python -m bench mavsdk-floor  fleetctl's MAVSDK links without the laws, against the same emulator
     python -m bench px4         fleetctl hover against four real PX4 SITL autopilots (its section of RESULTS.md)
+    python -m bench sensor-readers  what reading the lasers and UWB modules costs (not part of ``all``)
     python -m bench repeat      the N = 32 flight ten times in a row: no crash, 20 Hz held
     python -m bench all         all of the above -> bench/RESULTS.md (about 20 minutes on 2 cores)
     python -m bench scenarios   the thesis scenarios -> docs/results.md (not part of ``all``)
@@ -21,7 +22,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from bench import control, floor, mavsdk_floor, px4_sitl, realpath, repeat, sim_speed
+from bench import control, floor, mavsdk_floor, px4_sitl, realpath, repeat, sensor_readers, sim_speed
 from bench.common import Section, machine, markdown_table
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
@@ -37,6 +38,7 @@ def _parser() -> argparse.ArgumentParser:
     mavsdk_floor.add_arguments(sub.add_parser("mavsdk-floor", help="fleetctl's MAVSDK links without the laws"))
     px4_sitl.add_arguments(sub.add_parser("px4", help="fleetctl hover against real PX4 SITL, N = 4"))
     repeat.add_arguments(sub.add_parser("repeat", help="one flight again and again (crashes)"))
+    sensor_readers.add_arguments(sub.add_parser("sensor-readers", help="what reading the sensors costs"))
     every = sub.add_parser("all", help="every benchmark, writes bench/RESULTS.md")
     every.add_argument("--out", type=Path, default=RESULTS)
     every.add_argument("--duration", type=float, default=30.0, help="realpath: mission seconds per N")
@@ -100,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         print(section.markdown())
         return 0
     module = {"control": control, "sim": sim_speed, "realpath": realpath, "floor": floor, "repeat": repeat,
-              "mavsdk-floor": mavsdk_floor}[args.name]
+              "mavsdk-floor": mavsdk_floor, "sensor-readers": sensor_readers}[args.name]
     print(module.run(args).markdown())
     return 0
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import select
 import threading
 import time
 from collections import deque
@@ -200,7 +201,7 @@ class SerialReader(Generic[R]):
                 port = serial.serial_for_url(
                     self.url,
                     baudrate=self.baudrate,
-                    timeout=self.options.read_timeout_s,
+                    timeout=0 if self.url.startswith("socket://") else self.options.read_timeout_s,
                     write_timeout=None if self.url.startswith("rfc2217://") else _WRITE_TIMEOUT_S,
                 )
             except Exception as exc:  # a vanished device, a refused socket, a malformed URL
@@ -251,20 +252,21 @@ def _read_burst(port: serial.SerialBase, wait_s: float) -> bytes:
     """Wait up to ``wait_s`` for a first byte, then take what else has arrived without waiting.
 
     ``in_waiting`` is exact on a POSIX port (TIOCINQ), ``rfc2217://`` and ``loop://`` (their
-    buffers). On ``socket://`` it is a ``select``, 0 or 1, which would read a burst a byte at a
-    time; there a non-blocking read (timeout 0) takes what the socket holds, and the timeout
-    setter is free. Elsewhere it is not: ``rfc2217://`` renegotiates the port with the server
-    (0.2 s measured) on every change (``Serial._reconfigure_port``, serial/rfc2217.py).
+    buffers): there a read of one byte (with the port's timeout, ``wait_s``) waits, then
+    ``in_waiting`` bytes are taken. On ``socket://`` it is a ``select``, 0 or 1, which would read a
+    burst a byte at a time; there the port is opened non-blocking (timeout 0: one ``select`` and
+    one ``recv`` a read, pyserial 3.5 urlhandler/protocol_socket.py) and the wait is a ``select``
+    on its ``fileno()``, which pyserial provides for that use. That is half the calls per chunk of
+    changing the timeout around each read (``python -m bench sensor-readers``), and the timeout
+    setter is not free everywhere: ``rfc2217://`` renegotiates the port with the server (0.2 s
+    measured) on every change (``Serial._reconfigure_port``, serial/rfc2217.py).
     """
+    if isinstance(port, protocol_socket.Serial):
+        ready, _, _ = select.select([port], [], [], wait_s)
+        return port.read(_READ_CHUNK_BYTES) if ready else b""
     first = port.read(1)
     if not first:
         return first
-    if isinstance(port, protocol_socket.Serial):
-        port.timeout = 0
-        try:
-            return first + port.read(_READ_CHUNK_BYTES)
-        finally:
-            port.timeout = wait_s
     waiting = port.in_waiting
     return first + port.read(waiting) if waiting else first
 

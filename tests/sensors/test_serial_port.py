@@ -106,6 +106,19 @@ async def test_evo_reader_reads_a_tcp_server_and_sends_init() -> None:
     await server.stop()
 
 
+async def test_a_socket_burst_is_read_as_one_chunk_with_one_stamp() -> None:
+    # socket:// has no exact in_waiting; the reader must not take a burst a byte (and a stamp) at a time.
+    calls = iter(range(1_000_000))
+    payload = b"".join(encode_binary(1.0 + 0.01 * k) for k in range(40))
+    server = await Server(payload).start()
+    async with evo_reader(server.url, now=lambda: float(next(calls)), send_init=False, options=FAST) as reader:
+        await wait_until(lambda: reader.counters.frames == 40)
+        readings = reader.drain()
+        assert [r.distance_m for r in readings] == pytest.approx([1.0 + 0.01 * k for k in range(40)])
+        assert len({r.stamp_s for r in readings}) == 1
+    await server.stop()
+
+
 async def test_reader_reconnects_after_the_server_goes_away_and_returns() -> None:
     # The first server dies in the middle of a frame: the reader must not glue that partial
     # frame to the next connection's bytes (which would cost a checksum error and a resync).
