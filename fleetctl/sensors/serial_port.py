@@ -251,15 +251,12 @@ class SerialReader(Generic[R]):
 def _read_burst(port: serial.SerialBase, wait_s: float) -> bytes:
     """Wait up to ``wait_s`` for a first byte, then take what else has arrived without waiting.
 
-    ``in_waiting`` is exact on a POSIX port (TIOCINQ), ``rfc2217://`` and ``loop://`` (their
-    buffers): there a read of one byte (with the port's timeout, ``wait_s``) waits, then
-    ``in_waiting`` bytes are taken. On ``socket://`` it is a ``select``, 0 or 1, which would read a
-    burst a byte at a time; there the port is opened non-blocking (timeout 0: one ``select`` and
-    one ``recv`` a read, pyserial 3.5 urlhandler/protocol_socket.py) and the wait is a ``select``
-    on its ``fileno()``, which pyserial provides for that use. That is half the calls per chunk of
-    changing the timeout around each read (``python -m bench sensor-readers``), and the timeout
-    setter is not free everywhere: ``rfc2217://`` renegotiates the port with the server (0.2 s
-    measured) on every change (``Serial._reconfigure_port``, serial/rfc2217.py).
+    ``in_waiting`` is exact on a POSIX port (TIOCINQ), ``rfc2217://`` and ``loop://``: there one
+    byte is read with the port's timeout (``wait_s``), then ``in_waiting`` more. On ``socket://``
+    it is a ``select``, 0 or 1; there the port is opened non-blocking (a read is one ``select`` and
+    one ``recv``, pyserial 3.5 urlhandler/protocol_socket.py) and waited on with a ``select`` on
+    its ``fileno()``. The timeout is never changed: ``rfc2217://`` renegotiates the port with the
+    server (0.2 s measured) on every change (``Serial._reconfigure_port``, serial/rfc2217.py).
     """
     if isinstance(port, protocol_socket.Serial):
         ready, _, _ = select.select([port], [], [], wait_s)
