@@ -2,14 +2,16 @@
 process of their own, recording when every velocity setpoint arrived and what it said.
 
     python -m bench.emulator_proc --vehicles N --base-port P --out arrivals.npz [--seed 1]
-                                  [--sensors FLEET_TOML]
+                                  [--sensors FLEET_TOML] [--sensor-rate-hz R]
 
 Runs :class:`fleetctl.sim.emulate.emulator.Emulator` (the same World and MAVLink vehicles as ``fleetctl
 emulate``; start ``square``, scenario ``hover``). Without ``--sensors`` as ``fleetctl emulate
 --no-sensors``: lasers come from PX4's DISTANCE_SENSOR (``laser = "mavlink"``), no UWB. With
 ``--sensors`` also the lasers and UWB modules on TCP loopback (``SensorEmulator``, ports the OS
 picks), as ``fleetctl emulate`` does by default, and the fleet file for them is written to
-FLEET_TOML before ``ready``. Each vehicle's ``on_setpoint`` hook records
+FLEET_TOML before ``ready``; ``--sensor-rate-hz`` streams every laser and UWB module at R Hz
+instead of ``[sim] laser_rate_hz`` / ``uwb_rate_hz`` (at most 200: the World and the sensor
+emulator's pump step every 5 ms). Each vehicle's ``on_setpoint`` hook records
 (monotonic arrival time, vn, ve, vd, yaw). Prints ``ready`` once it runs; on SIGTERM / SIGINT it
 stops and writes ``--out``: per vehicle ``t_<i>`` (seconds, ``time.monotonic()``, the clock the
 benchmark driver shares) and ``v_<i>`` (K x 4); ``cpu_s`` (this process, user + system); and the
@@ -25,6 +27,7 @@ import signal
 import sys
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--sensors", type=Path, default=None, help="also serve lasers and UWB; fleet file here")
+    parser.add_argument("--sensor-rate-hz", type=float, default=None, help="every sensor's rate (default: [sim])")
     args = parser.parse_args(argv)
 
     stop = threading.Event()
@@ -59,6 +63,9 @@ def main(argv: list[str] | None = None) -> int:
 
     for i, vehicle in enumerate(emulator.vehicles):
         vehicle.on_setpoint = recorder(i)
+    if args.sensor_rate_hz is not None:
+        sensors = emulator.fleet.sensors
+        sensors.sim = replace(sensors.sim, laser_rate_hz=args.sensor_rate_hz, uwb_rate_hz=args.sensor_rate_hz)
     emulator.start()
     offset["s"] = time.monotonic() - emulator.now_s()  # emulator time -> monotonic
     try:

@@ -91,11 +91,14 @@ def wait_for_line(p: Started, token: str, timeout_s: float) -> None:
     raise RuntimeError(f"{p.name}: no '{token}' within {timeout_s:g} s: {p.stderr()[-2000:]}")
 
 
-def emulator(n: int, base_port: int, out: Path, directory: Path,
-             sensors_toml: Path | None = None) -> contextlib.AbstractContextManager[Started]:
+def emulator(n: int, base_port: int, out: Path, directory: Path, sensors_toml: Path | None = None,
+             sensor_rate_hz: float | None = None) -> contextlib.AbstractContextManager[Started]:
     """The emulator process of ``bench/emulator_proc.py`` (stopped with SIGTERM: it then writes ``out``);
-    with ``sensors_toml`` it serves lasers and UWB too and writes the fleet file there."""
+    with ``sensors_toml`` it serves lasers and UWB too (at ``sensor_rate_hz``, else ``[sim]``'s) and
+    writes the fleet file there."""
     argv = python_module("bench.emulator_proc", "--vehicles", str(n), "--base-port", str(base_port), "--out", str(out))
     if sensors_toml is not None:
         argv += ["--sensors", str(sensors_toml)]
+    if sensor_rate_hz is not None:
+        argv += ["--sensor-rate-hz", f"{sensor_rate_hz:g}"]
     return started(f"emulator-{out.stem}", argv, directory)

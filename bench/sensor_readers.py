@@ -1,12 +1,12 @@
 """What reading the lasers and UWB modules costs, and where: fleetctl's readers against bare ones.
 
-    python -m bench sensor-readers [--vehicles 4] [--duration 10]
+    python -m bench sensor-readers [--vehicles 4] [--duration 10] [--rate-hz 20]
 
 Issue 12 allows fleetctl 0.5x the pymavlink floor more with lasers and UWB over TCP than without.
 Against the sensor emulator of ``python -m bench realpath`` (``bench/emulator_proc.py
---sensors``: every vehicle's TeraRanger Evo and LinkTrack on TCP loopback, 20 Hz each, in a
-process of its own), this process reads every port for ``--duration`` seconds while a 20 Hz
-asyncio loop takes what came, in five steps one after the other:
+--sensors``: every vehicle's TeraRanger Evo and LinkTrack on TCP loopback, at ``--rate-hz``
+each, in a process of its own), this process reads every port for ``--duration`` seconds while a
+20 Hz asyncio loop takes what came, in five steps one after the other:
 
 - ``fleetctl``: ``SerialSensors`` as a flight opens it (a pyserial reader thread per port,
   decoding in the thread), ``frame()`` every tick;
@@ -131,7 +131,8 @@ def run(args: argparse.Namespace) -> Section:
     with tempfile.TemporaryDirectory(prefix="bench-sensors-") as tmp:
         directory = Path(tmp)
         fleet_toml = directory / "fleet.toml"
-        with emulator(n, free_udp_base_port(n), directory / "arrivals.npz", directory, fleet_toml) as emu:
+        with emulator(n, free_udp_base_port(n), directory / "arrivals.npz", directory, fleet_toml,
+                      args.rate_hz) as emu:
             wait_for_line(emu, "ready", 30.0)
             config = load_config(fleet_toml)
             results = {step: asyncio.run(_step(step, config, duration_s)) for step in STEPS}
@@ -148,8 +149,8 @@ def run(args: argparse.Namespace) -> Section:
     body = markdown_table(
         ["step", "CPU ms/s", "above idle, per vehicle ms/s", "frames/s", "us per frame above idle"], rows)
     return Section(
-        f"Sensor readers: {n} lasers and {n} UWB modules over TCP, 20 Hz each",
-        f"python -m bench sensor-readers --vehicles {n} --duration {duration_s:g}",
+        f"Sensor readers: {n} lasers and {n} UWB modules over TCP, {args.rate_hz:g} Hz each",
+        f"python -m bench sensor-readers --vehicles {n} --duration {duration_s:g} --rate-hz {args.rate_hz:g}",
         body,
         data={step: results[step] for step in STEPS},
     )
@@ -158,3 +159,4 @@ def run(args: argparse.Namespace) -> Section:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicles", type=int, default=4, help="how many vehicles' sensors (2 ports each)")
     parser.add_argument("--duration", type=float, default=10.0, help="seconds of each step's window")
+    parser.add_argument("--rate-hz", type=float, default=20.0, help="every sensor's rate, at most 200 (the emulator's)")
