@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fleetctl.config import FleetConfig
 from fleetctl.sim.emulate.emulator import Emulator
 from fleetctl.sim.emulate.sensor_emulator import SensorEmulator
 
@@ -49,7 +50,11 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
-    emulator = Emulator(args.vehicles, args.base_port, "hover", args.seed, start="square")
+    config = FleetConfig()
+    if args.sensor_rate_hz is not None:
+        config = replace(config, sim=replace(config.sim, laser_rate_hz=args.sensor_rate_hz,
+                                             uwb_rate_hz=args.sensor_rate_hz))
+    emulator = Emulator(args.vehicles, args.base_port, "hover", args.seed, start="square", config=config)
     arrivals: list[list[tuple[float, float, float, float, float]]] = [[] for _ in emulator.vehicles]
     offset = {"s": 0.0}
 
@@ -63,9 +68,6 @@ def main(argv: list[str] | None = None) -> int:
 
     for i, vehicle in enumerate(emulator.vehicles):
         vehicle.on_setpoint = recorder(i)
-    if args.sensor_rate_hz is not None:
-        sensors = emulator.fleet.sensors
-        sensors.sim = replace(sensors.sim, laser_rate_hz=args.sensor_rate_hz, uwb_rate_hz=args.sensor_rate_hz)
     emulator.start()
     offset["s"] = time.monotonic() - emulator.now_s()  # emulator time -> monotonic
     try:

@@ -18,7 +18,7 @@ each, in a process of its own), this process reads every port for ``--duration``
 - ``idle``: the 20 Hz loop alone, no port open.
 
 CPU = ``time.process_time()`` (every thread) over the window; "per frame" is the CPU above
-``idle`` over the frames decoded (``recv only``: over those of the step before).
+``idle`` over the frames decoded (``recv only``: over those ``recv, decode at the tick`` decoded).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
+from urllib.parse import urlsplit
 
 from bench.common import Section, fmt, free_udp_base_port, markdown_table
 from bench.procs import emulator, wait_for_line
@@ -51,8 +52,8 @@ def _ports(config: FleetConfig) -> list[tuple[int, Callable[[], Decoder]]]:
     """Every sensor port of the fleet file, with a fresh decoder for its wire format."""
     ports: list[tuple[int, Callable[[], Decoder]]] = []
     for v in config.vehicles:
-        ports.append((int(v.laser.rsplit(":", 1)[1]), EvoDecoder))
-        ports.append((int(v.uwb.rsplit(":", 1)[1]), LinkTrackDecoder))
+        ports.append((urlsplit(v.laser).port, EvoDecoder))
+        ports.append((urlsplit(v.uwb).port, LinkTrackDecoder))
     return ports
 
 
@@ -137,15 +138,15 @@ def run(args: argparse.Namespace) -> Section:
             config = load_config(fleet_toml)
             results = {step: asyncio.run(_step(step, config, duration_s)) for step in STEPS}
     idle_cpu_s_per_s = results["idle"][0] / results["idle"][2]
-    rows, previous_frames_per_s = [], float("nan")
+    decoded_per_s = results[STEPS[2]][1] / results[STEPS[2]][2]  # what "recv only" received, undecoded
+    rows = []
     for step in STEPS:
         cpu_s, frames, wall_s = results[step]
-        frames_per_s = frames / wall_s if step != "recv only" else previous_frames_per_s
+        frames_per_s = decoded_per_s if step == "recv only" else frames / wall_s
         above_s_per_s = cpu_s / wall_s - idle_cpu_s_per_s
         per_frame = "-" if step == "idle" else fmt(1e6 * above_s_per_s / frames_per_s, 0)
         rows.append([step, fmt(1e3 * cpu_s / wall_s), fmt(1e3 * above_s_per_s / n),
                      "-" if step == "idle" else fmt(frames_per_s, 0), per_frame])
-        previous_frames_per_s = frames_per_s if step != "recv only" else previous_frames_per_s
     body = markdown_table(
         ["step", "CPU ms/s", "above idle, per vehicle ms/s", "frames/s", "us per frame above idle"], rows)
     return Section(

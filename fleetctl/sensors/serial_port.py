@@ -201,7 +201,7 @@ class SerialReader(Generic[R]):
                 port = serial.serial_for_url(
                     self.url,
                     baudrate=self.baudrate,
-                    timeout=0 if self.url.startswith("socket://") else self.options.read_timeout_s,
+                    timeout=self.options.read_timeout_s,
                     write_timeout=None if self.url.startswith("rfc2217://") else _WRITE_TIMEOUT_S,
                 )
             except Exception as exc:  # a vanished device, a refused socket, a malformed URL
@@ -253,12 +253,13 @@ def _read_burst(port: serial.SerialBase, wait_s: float) -> bytes:
 
     ``in_waiting`` is exact on a POSIX port (TIOCINQ), ``rfc2217://`` and ``loop://``: there one
     byte is read with the port's timeout (``wait_s``), then ``in_waiting`` more. On ``socket://``
-    it is a ``select``, 0 or 1; there the port is opened non-blocking (a read is one ``select`` and
-    one ``recv``, pyserial 3.5 urlhandler/protocol_socket.py) and waited on with a ``select`` on
-    its ``fileno()``. The timeout is never changed: ``rfc2217://`` renegotiates the port with the
-    server (0.2 s measured) on every change (``Serial._reconfigure_port``, serial/rfc2217.py).
-    """
+    it is a ``select``, 0 or 1; there the port is made non-blocking once (a free setter there; a read
+    is one ``select`` and one ``recv``, pyserial 3.5 protocol_socket.py) and waited on with ``select``
+    on its ``fileno()``. Elsewhere the timeout is never changed: ``rfc2217://`` renegotiates the port
+    (0.2 s measured) on every change (serial/rfc2217.py)."""
     if isinstance(port, protocol_socket.Serial):
+        if port.timeout != 0:
+            port.timeout = 0
         ready, _, _ = select.select([port], [], [], wait_s)
         return port.read(_READ_CHUNK_BYTES) if ready else b""
     first = port.read(1)
