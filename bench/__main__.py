@@ -11,6 +11,7 @@ writes ``bench/RESULTS.md``.
     python -m bench repeat      the N = 32 flight ten times in a row: no crash, 20 Hz held
     python -m bench all         all of the above -> bench/RESULTS.md (about 20 minutes on 2 cores)
     python -m bench scenarios   the thesis scenarios -> docs/results.md (not part of ``all``)
+    python -m bench chaos       random fault campaigns: seeded faults, invariants, replay commands (not part of ``all``)
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
-from bench import control, floor, mavsdk_floor, px4_sitl, realpath, repeat, sensor_readers, sim_speed
+from bench import chaos, control, floor, mavsdk_floor, px4_sitl, realpath, repeat, sensor_readers, sim_speed
 from bench.common import Section, machine, markdown_table
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
@@ -39,6 +40,7 @@ def _parser() -> argparse.ArgumentParser:
     px4_sitl.add_arguments(sub.add_parser("px4", help="fleetctl hover against real PX4 SITL, N = 4"))
     repeat.add_arguments(sub.add_parser("repeat", help="one flight again and again (crashes)"))
     sensor_readers.add_arguments(sub.add_parser("sensor-readers", help="what reading the sensors costs"))
+    chaos.add_arguments(sub.add_parser("chaos", help="random fault campaigns (bench/chaos.py)"))
     every = sub.add_parser("all", help="every benchmark, writes bench/RESULTS.md")
     every.add_argument("--out", type=Path, default=RESULTS)
     every.add_argument("--duration", type=float, default=30.0, help="realpath: mission seconds per N")
@@ -96,6 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.name == "all":
         return run_all(args)
+    if args.name == "chaos":
+        return chaos.main(args)
     if args.name == "px4":  # alone, it updates its own section of RESULTS.md
         section = px4_sitl.run(args, px4_sitl.floor_at_4())
         px4_sitl.write_section(section)

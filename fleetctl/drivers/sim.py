@@ -24,6 +24,7 @@ from fleetctl.sim.world import World
 from fleetctl.vehicle import (
     RECENT_TEXTS_S,
     CommandRejected,
+    CommandTimeout,
     ConnectError,
     FixType,
     FlightMode,
@@ -51,6 +52,7 @@ class SimVehicle:
         self.gnss = gnss
         self.connected = False
         self.param_overrides: dict[str, int | float] = {}  # set_param's values, which get_param returns
+        self._heard: Telemetry | None = None  # the last telemetry that arrived: all a silent link shows
 
     @property
     def id(self) -> str:
@@ -66,6 +68,15 @@ class SimVehicle:
         self.connected = True
 
     def telemetry(self) -> Telemetry:
+        if self._silent() and self._heard is not None:  # a frozen or lost link (sim/faults.py)
+            return self._heard
+        self._heard = self._telemetry()
+        return self._heard
+
+    def _silent(self) -> bool:
+        return self.world.faults.any and self.world.faults.link_silent(self.index, self.world.t_s)
+
+    def _telemetry(self) -> Telemetry:
         lat, lon, alt = self.gnss.fix()
         i, w = self.index, self.world
         vel = w.vel_ned_m_s[i]
@@ -91,7 +102,8 @@ class SimVehicle:
         self._run(lambda ap: ap.disarm(self.world.t_s, not self.world.on_ground(self.index)))
 
     async def set_velocity_ned(self, north_m_s: float, east_m_s: float, down_m_s: float, yaw_deg: float) -> None:
-        self._autopilot.set_setpoint(self.world.t_s, (north_m_s, east_m_s, down_m_s), yaw_deg)
+        if not self._silent():
+            self._autopilot.set_setpoint(self.world.t_s, (north_m_s, east_m_s, down_m_s), yaw_deg)
 
     async def start_offboard(self) -> None:
         self._run(lambda ap: ap.start_offboard(self.world.t_s))
@@ -110,7 +122,7 @@ class SimVehicle:
 
     def drain_status_texts(self) -> list[StatusText]:
         """What the autopilot model said since the last call, oldest first, stamped in World time."""
-        return self._autopilot.drain_status_texts()
+        return [] if self._silent() else self._autopilot.drain_status_texts()
 
     def status(self) -> VehicleStatus:
         """The simulator is healthy: calibrated and armable, its streams fresh while connected, a
@@ -173,7 +185,7 @@ class SimVehicle:
 
     def emergency_halt(self) -> Future[bool]:
         ap, answer = self._autopilot, Future[bool]()
-        acted = ap.mode is FlightMode.OFFBOARD
+        acted = ap.mode is FlightMode.OFFBOARD and ap.position_valid and not self._silent()
         if acted:
             ap.set_setpoint(self.world.t_s, (0.0, 0.0, 0.0), float(self.world.heading_deg[self.index]))
             ap.hold(self.world.pos_ned_m[self.index])
@@ -181,6 +193,8 @@ class SimVehicle:
         return answer
 
     def _run(self, command) -> None:  # noqa: ANN001
+        if self._silent():
+            raise CommandTimeout(self._id, "no answer: the link is silent")
         try:
             command(self._autopilot)
         except AutopilotRejection as exc:

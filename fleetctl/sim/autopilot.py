@@ -73,6 +73,14 @@ class SimAutopilot:
     disarmed_at_s: float = -math.inf
     has_taken_off: bool = False
     status_texts: list[StatusText] = field(default_factory=list)  # not yet drained, oldest first
+    # injected faults (sim/faults.py): PX4 refuses arming / offboard; no position estimate (GNSS
+    # lost), in which PX4 refuses the modes that need one and lands by Descend, without holding
+    # its horizontal place (``descending``)
+    deny_arm: bool = False
+    deny_offboard: bool = False
+    position_valid: bool = True
+    descending: bool = False
+    now_s: float = 0.0  # the time of the last update(), for the texts of refusals that carry none
 
     # --- status texts ---------------------------------------------------------------------
 
@@ -96,6 +104,8 @@ class SimAutopilot:
     def arm(self, t_s: float, pos_ned_m: NDArray[np.float64]) -> None:
         if self.mode is FlightMode.LAND:
             raise self.refuse(t_s, "arming denied: landing")
+        if self.deny_arm:
+            raise self.refuse(t_s, "Arming denied: Resolve system health failures first")
         if not self.armed:
             self.armed = True
             self.armed_at_s = t_s
@@ -117,23 +127,47 @@ class SimAutopilot:
     def start_offboard(self, t_s: float) -> None:
         if t_s - self.setpoint_stamp_s > self.params.offboard_accept_window_s:
             raise self.refuse(t_s, "offboard rejected: no setpoint stream")
+        if self.deny_offboard or not self.position_valid:
+            raise self.refuse(t_s, "Switching to Offboard is currently not available")
         self.mode = self.mode_after_disarm = FlightMode.OFFBOARD
+        self.descending = False
 
     def hold(self, pos_ned_m: NDArray[np.float64]) -> None:
+        if not self.position_valid and self.armed:
+            raise self.refuse(self.now_s, "Switching to Hold is currently not available")
         self.mode = self.mode_after_disarm = FlightMode.HOLD
         self.hold_pos_ned_m = pos_ned_m.copy()
+        self.descending = False
 
     def land(self, pos_ned_m: NDArray[np.float64]) -> None:
         self.mode = FlightMode.LAND
         self.hold_pos_ned_m = pos_ned_m.copy()
+        self.descending = not self.position_valid  # Land without a position is Descend
+
+    def descend(self, t_s: float) -> None:
+        """PX4's failsafe without a position: down at the land speed, drifting (reported as Land)."""
+        self.say(t_s, Severity.WARNING, "Failsafe: no local position, descending")
+        self.mode = FlightMode.LAND
+        self.descending = True
+
+    def reset(self, t_s: float, pos_ned_m: NDArray[np.float64]) -> None:
+        """A reboot: disarmed in Hold, home where it stands, every setpoint and text forgotten."""
+        self.armed, self.has_taken_off, self.descending = False, False, False
+        self.mode = self.mode_after_disarm = FlightMode.HOLD
+        self.setpoint_stamp_s, self.armed_at_s, self.disarmed_at_s = -math.inf, -math.inf, t_s
+        self.home_ned_m, self.hold_pos_ned_m = pos_ned_m.copy(), pos_ned_m.copy()
+        self.status_texts = []
 
     def return_to_launch(self) -> None:
+        if not self.position_valid:
+            raise self.refuse(self.now_s, "Switching to Return is currently not available")
         self.mode = FlightMode.RETURN
 
     # --- what the low-level controller follows --------------------------------------------
 
     def update(self, t_s: float, pos_ned_m: NDArray[np.float64], on_ground: bool) -> None:
         """Apply the time-driven rules (offboard loss, preflight disarm, touchdown)."""
+        self.now_s = t_s
         if not self.armed:
             quiet_s = t_s - max(self.setpoint_stamp_s, self.disarmed_at_s)
             if self.mode is FlightMode.OFFBOARD and quiet_s > self.params.com_of_loss_t_s:
@@ -164,7 +198,7 @@ class SimAutopilot:
         if self.mode is FlightMode.OFFBOARD:
             return np.array(self.setpoint_ned_m_s, dtype=float), self.setpoint_yaw_deg
         if self.mode is FlightMode.LAND:
-            v = self._toward(self.hold_pos_ned_m, pos_ned_m, horizontal_only=True)
+            v = np.zeros(3) if self.descending else self._toward(self.hold_pos_ned_m, pos_ned_m, horizontal_only=True)
             v[2] = self.params.land_speed_m_s
             return v, math.nan
         if self.mode is FlightMode.RETURN:
@@ -189,7 +223,9 @@ class SimAutopilot:
 
     def _offboard_loss_action(self, t_s: float, pos_ned_m: NDArray[np.float64]) -> None:
         action = self.params.com_obl_rc_act
-        if action == 3:
+        if not self.position_valid and action not in (6, 7):
+            self.descend(t_s)
+        elif action == 3:
             self.return_to_launch()
         elif action == 4:
             self.land(pos_ned_m)

@@ -26,6 +26,8 @@ class SimClock:
 
     async def sleep_until(self, t_s: float) -> None:
         self.world.step_to(t_s)
+        if self.world.faults.any:  # a control-loop stall (sim/faults.py): the World runs on without us
+            self.world.faults.stall(self.world)
         if self.realtime:
             delay = self._wall0 + t_s - time.monotonic()
             if delay > 0:

@@ -57,6 +57,8 @@ class SimGnss:
             white = self.rng.normal(0.0, 1.0, size=self.error_ned_m.shape) * self.sigma
             self.error_ned_m = phi * self.error_ned_m + math.sqrt(1 - phi * phi) * white
             noisy = self.world.pos_ned_m + self.error_ned_m
+            if self.world.faults.any:  # a vehicle whose GNSS is lost has no position (sim/faults.py)
+                noisy[self.world.faults.gnss_lost(len(noisy), t)] = np.nan
             lat, lon, h = self.frame.to_geodetic(noisy[:, 0], noisy[:, 1], noisy[:, 2])
             self._fix = (lat, lon, h - self.frame.alt0_m)
             self._stamp_s = t
@@ -88,7 +90,12 @@ class SimSensors:
         laser_m, laser_stamp = self._frame.laser_m, self._frame.laser_stamp_s
         uwb_m, uwb_stamp = self._frame.uwb_m, self._frame.uwb_stamp_s
         if t >= self._next_laser_s - 1e-9:
-            laser_m, laser_stamp = self._laser(t), np.full(self.world.n_vehicles, t)
+            new_m, new_stamp = self._laser(t), np.full(self.world.n_vehicles, t)
+            if self.world.faults.any:  # a silent laser keeps its last reading and stamp (sim/faults.py)
+                new_m, silent = self.world.faults.lasers(t, new_m)
+                new_m = np.where(silent, laser_m, new_m)
+                new_stamp = np.where(silent, laser_stamp, new_stamp)
+            laser_m, laser_stamp = new_m, new_stamp
             self._next_laser_s = _next_due_s(self._next_laser_s, t, 1.0 / self.sim.laser_rate_hz)
         if t >= self._next_uwb_s - 1e-9:
             uwb_m, uwb_stamp = self._uwb(t, uwb_m, uwb_stamp)
@@ -114,6 +121,8 @@ class SimSensors:
         bias = rng.uniform(sim.uwb_nlos_bias_min_m, sim.uwb_nlos_bias_max_m, size=true.shape)
         noisy = np.abs(np.where(nlos, noisy + bias, noisy))
         fresh = (rng.uniform(size=true.shape) >= sim.uwb_dropout_prob) & (true <= self.uwb_max_range_m)
+        if self.world.faults.any:  # stuck, offset, noisy or silent modules (sim/faults.py)
+            self.world.faults.uwb(t, noisy, fresh)
         fresh[np.arange(n), np.arange(n)] = False  # a module does not range to itself
         out_m, out_stamp = last_m.copy(), last_stamp.copy()
         out_m[:, :m] = np.where(fresh, noisy, last_m[:, :m])

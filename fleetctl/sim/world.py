@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from fleetctl.config import SimConfig
 from fleetctl.sim.autopilot import AutopilotParams, SimAutopilot
+from fleetctl.sim.faults import WorldFaults
 from fleetctl.sim.scenarios import BodyMotion
 
 __all__ = ["World"]
@@ -48,6 +49,12 @@ class World:
         self.body = body
         self.body_pos_ned_m = np.array([0.0, 0.0, -body_altitude_m]) if body else None
         self.airborne_s = np.zeros(n)
+        self.faults = WorldFaults()  # injected faults (sim/faults.py); none unless a schedule is given
+
+    def set_faults(self, faults: WorldFaults) -> None:
+        """Fly ``faults`` from now on (its refusals already hold for the next command)."""
+        self.faults = faults
+        faults.apply(self)
 
     @property
     def n_vehicles(self) -> int:
@@ -61,7 +68,8 @@ class World:
         ``battery_drain_pct_s`` per second airborne, never below 0. The one battery model of the
         simulator: the sim backend and the MAVLink emulator both read it here."""
         drained = self.sim.battery_drain_pct_s * float(self.airborne_s[index])
-        return max(0.0, self.sim.battery_start_pct - drained)
+        pct = max(0.0, self.sim.battery_start_pct - drained)
+        return self.faults.battery_pct(index, pct, self.t_s) if self.faults.any else pct
 
     def step_to(self, t_s: float) -> None:
         """Integrate the World forward to time ``t_s`` (never backward)."""
@@ -72,6 +80,8 @@ class World:
     def _step(self, dt: float) -> None:
         # Several steps a tick (physics_dt_s), each a few small-array numpy calls, written for their
         # per-call cost (np.where over fancy-indexed assignment, minimum/maximum over np.clip).
+        if self.faults.any:
+            self.faults.apply(self)
         n = self.n_vehicles
         pos = self.pos_ned_m
         on_ground_before = (-pos[:, 2] < GROUND_EPS_M).tolist()  # on_ground(i) of every vehicle

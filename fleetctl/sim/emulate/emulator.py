@@ -30,6 +30,7 @@ from fleetctl.config.formation import swarm_toml_lines
 from fleetctl.sim.autopilot import AutopilotParams
 from fleetctl.sim.emulate.mavlink_vehicle import MavlinkVehicle
 from fleetctl.sim.emulate.px4_state import StartupModel, VehicleFaults
+from fleetctl.sim.faults import FaultSchedule, WorldFaults
 from fleetctl.sim.fleet import SimWorld, build_sim_world
 from fleetctl.vehicle import FlightMode
 
@@ -75,7 +76,10 @@ class Emulator:
         faults: Mapping[int, VehicleFaults] | None = None,
         autopilot: AutopilotParams | None = None,
         config: FleetConfig | None = None,
+        schedule: FaultSchedule | None = None,
     ) -> None:
+        """``faults``: per-vehicle link faults of the emulator's own; ``schedule``: the World's
+        faults (``sim/faults.py``), as ``--sim`` flies them."""
         if vehicles < 1:
             raise ValueError(f"vehicles: expected an integer >= 1, got {vehicles}")
         if not 1024 <= base_port <= 65535 - vehicles + 1:
@@ -84,6 +88,8 @@ class Emulator:
         config = replace(config, vehicles=(), sim=replace(config.sim, vehicles=vehicles))
         self.base_port = base_port
         self.fleet: SimWorld = build_sim_world(config, scenario, start, seed)
+        if schedule is not None:
+            self.fleet.world.set_faults(WorldFaults(schedule))
         if autopilot is not None:
             for ap in self.fleet.world.autopilots:
                 ap.params = autopilot

@@ -135,6 +135,8 @@ class TelemetryBuilder:
         if not self.px4.has_position(t_s):
             return None  # PX4 publishes a global position only once its estimator has one
         lat, lon, alt = self._fix()
+        if not math.isfinite(lat):
+            return None  # GNSS lost (sim/faults.py): no global position, heartbeats go on
         w, i = self.px4.world, self.px4.index
         vel = w.vel_ned_m_s[i]
         return mavlink.MAVLink_global_position_int_message(
@@ -168,6 +170,8 @@ class TelemetryBuilder:
         vel = w.vel_ned_m_s[i]
         rtk = w.sim.gnss == "rtk"
         fix = mavlink.GPS_FIX_TYPE_RTK_FIXED if rtk else mavlink.GPS_FIX_TYPE_3D_FIX
+        if not math.isfinite(lat):  # GNSS lost (sim/faults.py)
+            fix, lat, lon, alt = mavlink.GPS_FIX_TYPE_NO_FIX, 0.0, 0.0, 0.0
         speed = float(np.hypot(vel[0], vel[1]))
         cog = (math.degrees(math.atan2(vel[1], vel[0])) % 360.0) if speed > 0.1 else 0.0
         return mavlink.MAVLink_gps_raw_int_message(
@@ -202,6 +206,10 @@ class TelemetryBuilder:
             return None
         w, i = self.px4.world, self.px4.index
         height_m = float(-w.pos_ned_m[i, 2])
+        if w.faults.any:  # a stuck, offset, noisy or silent laser (sim/faults.py)
+            height_m, silent = w.faults.laser(i, w.t_s, height_m)
+            if silent or not math.isfinite(height_m):
+                return None
         return mavlink.MAVLink_distance_sensor_message(
             round(t_s * 1000), round(EVO_MIN_M * 100), round(EVO_MAX_M * 100),
             round(min(max(height_m, 0.0), EVO_MAX_M) * 100), mavlink.MAV_DISTANCE_SENSOR_LASER, 0,

@@ -72,9 +72,10 @@ class Px4State:
         return self.world.pos_ned_m[self.index]
 
     def home_ned_m(self) -> np.ndarray:
-        """PX4 sets home at boot and again at each arming."""
+        """PX4 sets home at boot and again at each arming (a reboot fault boots it again: sim/faults.py)."""
         ap = self.autopilot
-        return ap.home_ned_m if math.isfinite(ap.armed_at_s) else self.origin_ned_m
+        booted = self.world.faults.boot_pos_ned_m.get(self.index, self.origin_ned_m)
+        return ap.home_ned_m if math.isfinite(ap.armed_at_s) else booted
 
     def settled(self, t_s: float) -> bool:
         return t_s >= self.startup.settle_s
@@ -84,7 +85,8 @@ class Px4State:
         return self.settled(t_s) if start is None else t_s >= start
 
     def silent(self, t_s: float) -> bool:
-        return t_s >= self.faults.silent_at_s
+        w = self.world
+        return t_s >= self.faults.silent_at_s or (w.faults.any and w.faults.link_silent(self.index, w.t_s))
 
     def in_air(self) -> bool:
         return not self.world.on_ground(self.index)

@@ -1,0 +1,259 @@
+"""What must hold after every chaos run, judged from the truth, the flight log's events and the
+outcome (``fleetctl/flight/outcome.py``): the bench (``bench/chaos.py``) and the tests
+(``tests/test_chaos.py``) both judge runs here.
+
+A :class:`RunRecord` is one flight as recorded: the truth (positions from the World, log time),
+each truth sample's phase, the events, the outcome, the limits, and each fault with the log time
+it began (None: it never did, the flight was over). :func:`violations` lists what broke, one
+:class:`Violation` per invariant and vehicle, with the first time it broke.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fleetctl.sim.faults import DRAIN_PCT_S, Fault, FaultKind
+
+__all__ = ["Invariant", "Limits", "RunRecord", "Violation", "count_by", "notice_bound_s", "violations"]
+
+ALT_MARGIN_M = 2.0
+FENCE_MARGIN_M = 5.0
+GROUND_M = 0.3  # true height under this is ground contact
+HARD_DESCENT_M_S = 1.0  # ... and descending faster than this at it is a crash
+AIRBORNE_M = 1.0  # a fault is expected to be told only of a vehicle this high at its onset
+
+
+class Invariant(StrEnum):
+    CEILING = "above max_altitude_m"
+    GEOFENCE = "outside the geofence"
+    HARD_LANDING = "ground contact at speed"
+    SEPARATION = "closer than separation_floor_m"
+    END_STATE = "end state not landed, held or named"
+    EXIT_CODE = "exit code does not match the end"
+    FAULT_UNTOLD = "fault not an event in time"
+
+
+@dataclass(frozen=True, slots=True)
+class Violation:
+    invariant: Invariant
+    t_s: float  # log time it first broke (NaN: at the end)
+    vehicle: str | None
+    detail: str
+
+    def __str__(self) -> str:
+        where = f" {self.vehicle}" if self.vehicle else ""
+        when = f" at {self.t_s:.1f} s" if math.isfinite(self.t_s) else ""
+        return f"{self.invariant}{where}{when}: {self.detail}"
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    max_altitude_m: float = 30.0
+    geofence_radius_m: float = 200.0
+    separation_floor_m: float = 1.0
+    link_timeout_s: float = 1.0
+    min_battery_pct: float = 25.0
+    end_action: str = "land"
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any]) -> Limits:
+        """From a flight log header's ``config``."""
+        s, m = config["safety"], config["mission"]
+        return cls(s["max_altitude_m"], s["geofence_radius_m"], s["separation_floor_m"], s["link_timeout_s"],
+                   s["min_battery_pct"], m["end_action"])
+
+
+@dataclass
+class RunRecord:
+    """One flight: truth ``t_s`` (K,), ``ned_m`` (K, N, 3) and ``phase`` (K,) in log time."""
+
+    ids: list[str]
+    mode: str
+    t_s: NDArray[np.float64]
+    ned_m: NDArray[np.float64]
+    phase: list[str]
+    events: list[dict[str, Any]]
+    outcome: dict[str, Any]
+    limits: Limits = field(default_factory=Limits)
+    faults: list[tuple[Fault, float | None]] = field(default_factory=list)  # each fault, its onset (log time)
+    fallbacks: list[tuple[float, list[list[int]]]] = field(default_factory=list)  # ticks' gnss_fallback
+
+
+def notice_bound_s(fault: Fault, limits: Limits) -> float | None:
+    """How long after its onset a fault must be an event naming its vehicle; None: need not be
+    (too short to be told from a healthy vehicle, or harmless)."""
+    K = FaultKind
+    length = fault.end_s - fault.start_s
+    bound = {
+        K.LASER_STUCK: 2.0, K.LASER_OFFSET: 2.0, K.LASER_NOISE: 3.0, K.LASER_SILENT: 2.0,
+        K.UWB_STUCK: 3.0, K.UWB_OFFSET: 3.0, K.UWB_NOISE: 3.0, K.UWB_SILENT: 3.0,
+        K.GNSS_LOST: 2.0, K.PILOT_TAKEOVER: 2.0, K.LINK_LOST: limits.link_timeout_s + 1.0,
+        K.LINK_FREEZE: limits.link_timeout_s + 1.0, K.AUTOPILOT_REBOOT: limits.link_timeout_s + 1.0,
+        K.DENY_ARM: math.inf, K.DENY_OFFBOARD: math.inf,
+    }.get(fault.kind)
+    if fault.kind is K.BATTERY_DRAIN:
+        if fault.value >= limits.min_battery_pct:
+            return None
+        return (100.0 - limits.min_battery_pct) / DRAIN_PCT_S + 2.0
+    if fault.kind is K.LOOP_STALL:
+        return fault.value + 1.0
+    if bound is None or (math.isfinite(bound) and length < bound + (0.5 if fault.kind is K.LINK_FREEZE else 0.0)):
+        return None
+    return bound
+
+
+def violations(run: RunRecord) -> list[Violation]:
+    found: list[Violation] = []
+    found += _ceiling_and_fence(run)
+    found += _hard_landings(run)
+    found += _separation(run)
+    found += _end_state(run)
+    found += _faults_told(run)
+    return found
+
+
+def _first(mask: NDArray[np.bool_], t_s: NDArray[np.float64]) -> float:
+    return float(t_s[np.argmax(mask)])
+
+
+def _ceiling_and_fence(run: RunRecord) -> list[Violation]:
+    if not len(run.t_s):
+        return []
+    out = []
+    height = -run.ned_m[:, :, 2]
+    centre = run.ned_m[0, :, :2].mean(axis=0)  # the takeoff centre: the fence's
+    radius = np.linalg.norm(run.ned_m[:, :, :2] - centre, axis=-1)
+    lim = run.limits
+    for i, vid in enumerate(run.ids):
+        high = height[:, i] > lim.max_altitude_m + ALT_MARGIN_M
+        if high.any():
+            out.append(Violation(Invariant.CEILING, _first(high, run.t_s), vid,
+                                 f"true height {height[:, i].max():.1f} m, ceiling {lim.max_altitude_m:g} m"))
+        far = radius[:, i] > lim.geofence_radius_m + FENCE_MARGIN_M
+        if far.any():
+            out.append(Violation(Invariant.GEOFENCE, _first(far, run.t_s), vid,
+                                 f"{radius[:, i].max():.0f} m from the takeoff centre, fence {lim.geofence_radius_m:g} m"))
+    return out
+
+
+def _hard_landings(run: RunRecord) -> list[Violation]:
+    if len(run.t_s) < 2:
+        return []
+    out = []
+    dt = np.diff(run.t_s)
+    vd = np.diff(run.ned_m[:, :, 2], axis=0) / np.maximum(dt, 1e-6)[:, None]  # down speed over each step
+    low = -run.ned_m[1:, :, 2] < GROUND_M
+    landing = np.array([p == "land" for p in run.phase[1:]])
+    reboots = [(f.vehicle, t) for f, t in run.faults if f.kind is FaultKind.AUTOPILOT_REBOOT and t is not None]
+    for i, vid in enumerate(run.ids):
+        hard = low[:, i] & (vd[:, i] > HARD_DESCENT_M_S) & ~landing
+        for vehicle, onset in reboots:  # the reboot puts it on the ground: the fault's doing, not a landing
+            if vehicle == i:
+                hard &= ~((run.t_s[1:] >= onset - 0.2) & (run.t_s[1:] <= onset + 0.5))
+        if hard.any():
+            k = int(np.argmax(hard))
+            out.append(Violation(Invariant.HARD_LANDING, float(run.t_s[k + 1]), vid,
+                                 f"reached the ground at {vd[k, i]:.1f} m/s down, phase {run.phase[k + 1]}"))
+    return out
+
+
+def _separation(run: RunRecord) -> list[Violation]:
+    n = len(run.ids)
+    if not len(run.t_s) or n < 2:
+        return []
+    out = []
+    airborne = -run.ned_m[:, :, 2] > GROUND_M
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = np.linalg.norm(run.ned_m[:, i] - run.ned_m[:, j], axis=-1)
+            close = (d < run.limits.separation_floor_m) & (airborne[:, i] | airborne[:, j])
+            if close.any():
+                out.append(Violation(Invariant.SEPARATION, _first(close, run.t_s), f"{run.ids[i]}+{run.ids[j]}",
+                                     f"{d[close].min():.2f} m apart, floor {run.limits.separation_floor_m:g} m"))
+    return out
+
+
+def _named_at_end(run: RunRecord, vid: str, after_s: float) -> bool:
+    return any(e.get("vehicle") == vid and e["t"] >= after_s and "px4_severity" not in e for e in run.events)
+
+
+def _end_state(run: RunRecord) -> list[Violation]:
+    out = []
+    oc = run.outcome
+    states = {s["id"]: s for s in oc.get("vehicles", [])}
+    end_t = float(run.t_s[-1]) if len(run.t_s) else 0.0
+    hold = run.limits.end_action == "hold"
+    good = True
+    for i, vid in enumerate(run.ids):
+        s = states.get(vid)
+        true_h = float(-run.ned_m[-1, i, 2]) if len(run.t_s) else 0.0
+        down = s is not None and not s["armed"] and not s["in_air"] and true_h < GROUND_M
+        held = s is not None and hold and s["linked"] and s["mode"] == "hold"
+        if s is not None and not s["armed"] and not s["in_air"] and true_h >= GROUND_M:
+            out.append(Violation(Invariant.END_STATE, math.nan, vid,
+                                 f"the outcome says landed and disarmed, the truth says {true_h:.1f} m up"))
+        if down or held:
+            continue
+        good = False
+        if not _named_at_end(run, vid, end_t - 1.0):
+            state = "unknown" if s is None else f"armed={s['armed']} in_air={s['in_air']} mode={s['mode']}"
+            out.append(Violation(Invariant.END_STATE, math.nan, vid, f"not named at the end ({state}, {true_h:.1f} m up)"))
+    reason = oc.get("end_reason", "")
+    arrived = run.mode != "goto" or ((oc.get("summary") or {}).get("goto") or {}).get("time_to_arrive_s") is not None
+    planned = reason in ("duration", "arrived") and good and arrived
+    if (oc.get("exit_code") == 0) != planned:
+        out.append(Violation(Invariant.EXIT_CODE, math.nan, None,
+                             f"exit {oc.get('exit_code')} after {reason!r} (as planned: {planned})"))
+    return out
+
+
+def _faults_told(run: RunRecord) -> list[Violation]:
+    out = []
+    last_t = float(run.t_s[-1]) if len(run.t_s) else -math.inf
+    for fault, onset in run.faults:
+        bound = notice_bound_s(fault, run.limits)
+        deny = fault.kind in (FaultKind.DENY_ARM, FaultKind.DENY_OFFBOARD)
+        if bound is None or (onset is None and not deny):
+            continue
+        start = 0.0 if deny else float(onset)  # type: ignore[arg-type]
+        if not deny and not _airborne_at(run, fault.vehicle, start):
+            continue
+        if not deny and start + bound > last_t:  # the flight was over before the bound: nothing to say
+            continue
+        vid = run.ids[fault.vehicle]
+        stall = fault.kind is FaultKind.LOOP_STALL
+        if not _told(run, vid, start, start + bound, any_vehicle=stall, fallback=fault.kind.is_uwb):
+            out.append(Violation(Invariant.FAULT_UNTOLD, start, vid,
+                                 f"{fault.kind} (value {fault.value:g}): no event within {bound:.1f} s"))
+    return out
+
+
+def _airborne_at(run: RunRecord, vehicle: int, t_s: float) -> bool:
+    if not len(run.t_s):
+        return False
+    k = min(int(np.searchsorted(run.t_s, t_s)), len(run.t_s) - 1)
+    return bool(-run.ned_m[k, vehicle, 2] > AIRBORNE_M)
+
+
+def _told(run: RunRecord, vid: str, t0: float, t1: float, any_vehicle: bool, fallback: bool) -> bool:
+    index = run.ids.index(vid)
+    for e in run.events:
+        if "px4_severity" in e or "library" in e or e["level"] == "info" or not t0 <= e["t"] <= t1:
+            continue
+        if any_vehicle or e.get("vehicle") == vid:
+            return True
+    return fallback and any(t0 <= t <= t1 and any(index in pair for pair in pairs) for t, pairs in run.fallbacks)
+
+
+def count_by(items: Sequence[Violation]) -> dict[Invariant, int]:
+    counts: dict[Invariant, int] = {}
+    for v in items:
+        counts[v.invariant] = counts.get(v.invariant, 0) + 1
+    return counts
