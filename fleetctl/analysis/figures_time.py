@@ -39,6 +39,11 @@ def _time_axes(fig: Figure, report: FlightReport, tl: Timeline) -> None:
 MAX_PANELS = 4  # pair-distance panels, one per equilibrium length; the shortest when there are more
 
 
+def _report_pair_distances_m(report: FlightReport) -> NDArray[np.float64]:
+    """Every tick's distance of each of the report's pairs (those of the formation it judged), T x P."""
+    return pair_distances_m(report.whole)[2][:, [p.k for p in report.pairs]]
+
+
 def _pair_label(report: FlightReport, k: int) -> str:
     p = report.pairs[k]
     return series_label(f"{p.a}-{p.b}", len(report.pairs))
@@ -54,7 +59,7 @@ def pair_distance_figure(report: FlightReport, tl: Timeline) -> Figure:
     """One panel per equilibrium length (sides, diagonals), each on its own scale; with more than
     :data:`MAX_PANELS` lengths (a large formation), the shortest ones: the neighbours, whose
     spacing is what keeps the fleet apart (every pair's error is in the pair-error figure)."""
-    _, _, dist = pair_distances_m(report.whole)
+    dist = _report_pair_distances_m(report)
     lengths = {p.role: p.expected_m for p in report.pairs}
     roles = sorted(lengths, key=lengths.__getitem__)
     shown = roles[:MAX_PANELS]
@@ -77,7 +82,7 @@ def pair_distance_figure(report: FlightReport, tl: Timeline) -> Figure:
 def pair_error_figure(report: FlightReport, tl: Timeline) -> Figure:
     """d - d_eq for every pair: over the drawn ticks, and below, zoomed, over the steady-state window
     (the last ``WINDOW_S`` of the mission), where centimetres show."""
-    _, _, dist = pair_distances_m(report.whole)
+    dist = _report_pair_distances_m(report)
     err = dist - np.array([p.expected_m for p in report.pairs])
     t_end = float(report.mission.t_s[-1])
     window = report.summary.steady_s

@@ -17,6 +17,8 @@ from numpy.typing import NDArray
 
 from fleetctl.analysis.arrays import FlightArrays, flight_arrays, pair_distances_m
 from fleetctl.analysis.body_path import BodyPath
+from fleetctl.analysis.departures import vehicle_ids
+from fleetctl.analysis.formation_error import expected_pair_distances_m
 from fleetctl.analysis.metrics import FlightSummary, summarize
 from fleetctl.analysis.target_estimates import TargetTrack, target_track
 from fleetctl.flightlog import FlightLog
@@ -39,6 +41,7 @@ class PairRow:
     expected_m: float  # eq. 4.10 (N = 4) or the regular N-gon
     mean_m: float  # steady
     worst_error_m: float  # steady, max |distance - expected|
+    k: int  # its column in ``pair_distances_m``'s pairs (``triu_indices`` order of every vehicle)
 
 
 @dataclass(frozen=True)
@@ -61,13 +64,6 @@ class FlightReport:
         return self.summary.expected_distances_m
 
 
-def vehicle_ids(log: FlightLog) -> list[str]:
-    ids = log.header.get("vehicles")
-    if isinstance(ids, list) and ids:
-        return [str(i) for i in ids]
-    return [str(v.get("id", k)) for k, v in enumerate(log.ticks[0]["vehicles"])] if log.ticks else []
-
-
 def describe_flight(log: FlightLog) -> str:
     """One line: the mission (a goto's goal), the backend, the simulator's case, when, how many ticks."""
     h = log.header
@@ -86,6 +82,21 @@ def _roles(expected: NDArray[np.float64]) -> list[str]:
     return [names[int(np.argmin(np.abs(lengths - e)))] for e in expected]
 
 
+def _judged_formation(
+    summary: FlightSummary, mission: FlightArrays, ids: list[str], window_s: float
+) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
+    """The vehicles of the per-pair table and its ticks: the last stretch the summary judged (for a
+    fleet that never changed, every vehicle over the steady window); with none judged (re-forming
+    to the end), the vehicles in the formation at the mission's last tick over the steady window."""
+    mission_t = mission.t_s - mission.t_s[0]
+    if summary.formation_stretches:
+        last = summary.formation_stretches[-1]
+        members = np.array([ids.index(v) for v in last.vehicles], dtype=np.intp)
+        return members, (mission_t >= last.start_s - 1e-9) & (mission_t <= last.end_s + 1e-9)
+    active = mission.active if mission.active is not None else np.ones(mission.pos_ned_m.shape[:2], bool)
+    return np.flatnonzero(active[-1]), mission.t_s >= mission.t_s[-1] - window_s
+
+
 def analyze(log: FlightLog, window_s: float = WINDOW_S, body: BodyPath | None = None) -> FlightReport:
     """Everything the report shows, from a flight log (and ``body``'s true path from outside it, if
     given). ``ValueError``: no mission phase."""
@@ -95,21 +106,22 @@ def analyze(log: FlightLog, window_s: float = WINDOW_S, body: BodyPath | None = 
     whole = flight_arrays(log, phase=None, body=body)
     in_mission = np.array([t.get("phase", "mission") == "mission" for t in log.ticks])
     ids = vehicle_ids(log)
-    expected = summary.expected_distances_m
+    members, ticks = _judged_formation(summary, mission, ids, window_s)
+    expected = expected_pair_distances_m(len(members), log.header["config"]["swarm"])
     i, j, dist = pair_distances_m(mission)
-    steady = mission.t_s >= mission.t_s[-1] - window_s
+    ours = np.flatnonzero(np.isin(i, members) & np.isin(j, members))
     pairs: list[PairRow] = []
-    if len(i):
-        mean = dist[steady].mean(axis=0)
+    if len(ours) and ticks.any():
+        mean = dist[ticks][:, ours].mean(axis=0)
         order = np.argsort(mean, kind="stable")  # the k-th shortest pair is matched to the k-th expected
-        matched = np.empty(len(i))
+        matched = np.empty(len(ours))
         matched[order] = expected
-        roles = np.empty(len(i), dtype=object)
+        roles = np.empty(len(ours), dtype=object)
         roles[order] = _roles(expected)
-        for k in range(len(i)):
+        for q, k in enumerate(ours):
             pairs.append(PairRow(
-                ids[i[k]], ids[j[k]], str(roles[k]), float(matched[k]), float(mean[k]),
-                float(np.abs(dist[steady, k] - matched[k]).max()),
+                ids[i[k]], ids[j[k]], str(roles[q]), float(matched[q]), float(mean[q]),
+                float(np.abs(dist[ticks, k] - matched[q]).max()), int(k),
             ))
     sep_pair = None
     wi, wj, wdist = pair_distances_m(whole)

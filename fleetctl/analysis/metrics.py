@@ -21,11 +21,19 @@ from numpy.typing import NDArray
 
 from fleetctl.analysis.arrays import flight_arrays, pair_distances_m, tracking_error_m
 from fleetctl.analysis.body_path import BodyPath
+from fleetctl.analysis.departures import Departure, departures, vehicle_ids
+from fleetctl.analysis.formation_error import (
+    REFORM_S,
+    FormationStretch,
+    change_times_s,
+    expected_pair_distances_m,
+    formation_errors,
+    judged_ticks,
+)
 from fleetctl.analysis.goto_result import GotoResult, goto_result
 from fleetctl.analysis.target_estimates import localization_error_m, target_track
 from fleetctl.control.yaw import desired_heading_deg, wrap_deg
 from fleetctl.flightlog import FlightLog
-from fleetctl.formation_geometry import rest_pair_distances_m
 
 __all__ = [
     "MIN_AFTER_SETTLING_S",
@@ -80,19 +88,23 @@ class FlightSummary:
     localization_settled: bool = True  # False: the mission was shorter, its error is over all of it
     has_body_truth: bool = False  # the simulator's truth of the reference body is in the log
     goto: GotoResult | None = None  # goto flights: time to arrive, final distance, path length
+    # a formation that changed (analysis/formation_error.py, analysis/departures.py): the pair
+    # distance, side and altitude errors above are over the vehicles in the formation at each tick,
+    # against the equilibrium of that many, and not for reform_s after each change
+    departures: tuple[Departure, ...] = ()  # each vehicle's exit from the formation: when, why
+    formation_stretches: tuple[FormationStretch, ...] = ()  # the steady window's judged runs, one set of vehicles each
+    reform_s: float = REFORM_S  # the re-forming transient not judged after each change
+
+    @property
+    def formation_changed(self) -> bool:
+        """A vehicle left the formation, or the steady state was judged on fewer than all of them."""
+        n = len(self.expected_distances_m)
+        return bool(self.departures) or any(len(st.expected_distances_m) != n for st in self.formation_stretches)
 
     @property
     def settled(self) -> bool:
         """The mission lasted ``MIN_AFTER_SETTLING_S`` longer than ``settle_s``: there is a "max after settling"."""
         return lasts_past(self.mission_s, self.settle_s)
-
-
-def expected_pair_distances_m(n: int, swarm: dict[str, Any]) -> NDArray[np.float64]:
-    """The sorted pair distances of ``n`` vehicles at rest under the logged ``[swarm]`` section's law:
-    the potential's N-gon at equilibrium (eq. 4.9-4.10), or the lattice law's template (a log
-    written before ``law`` existed flew the potential)."""
-    law = str(swarm.get("law", "potential"))
-    return rest_pair_distances_m(n, law, swarm["a"], swarm["b"], swarm["c"], float(swarm.get("spacing_m", 0.0)))
 
 
 def missed_ticks(log: FlightLog) -> int:
@@ -112,10 +124,13 @@ def summarize(
     localization_settle_s: float = 20.0,
     offline_localization: bool = False,
     body: BodyPath | None = None,
+    reform_s: float = REFORM_S,
 ) -> FlightSummary:
-    """The flight's numbers. Localization error: from the logged ``target_estimate``, or with
-    ``offline_localization`` replayed from the log's ranges when it has none (needs the truth: the
-    simulator's, or ``body``'s path from outside the log, NaN where it has none)."""
+    """The flight's numbers; the formation's over its vehicles at each tick, ``reform_s`` after
+    each change of them (``analysis/formation_error.py``). Localization error: from the logged
+    ``target_estimate``, or with ``offline_localization`` replayed from the log's ranges when it
+    has none (needs the truth: the simulator's, or ``body``'s path from outside the log, NaN where
+    it has none)."""
     arr = flight_arrays(log, body=body)
     cfg = log.header["config"]
     sw, yaw = cfg["swarm"], cfg["yaw"]
@@ -123,14 +138,14 @@ def summarize(
     expected = expected_pair_distances_m(n, sw)
     t = arr.t_s
     steady = t >= t[-1] - window_s
-    _, _, pair = pair_distances_m(arr)
-    err = np.abs(np.sort(pair, axis=1) - expected) if n > 1 else np.zeros((len(t), 0))
-    sides = np.sort(pair, axis=1)[:, :n] if n > 1 else np.zeros((len(t), 0))
     whole = flight_arrays(log, phase=None, body=body)
+    ids = vehicle_ids(log)
+    assert whole.active is not None
+    judged = steady & judged_ticks(t, change_times_s(whole.t_s, whole.active), reform_s)
+    formation = formation_errors(arr, judged, sw, ids, float(t[0]))
     _, _, whole_pair = pair_distances_m(whole)
     sep = whole_pair.min(axis=1) if n > 1 else np.full(len(whole.t_s), math.inf)
     k = int(np.argmin(sep))
-    height = -arr.pos_ned_m[:, :, 2]
 
     track_mean = track_max = track_final = track_rms = math.nan
     if arr.target_ned_m is not None:
@@ -173,12 +188,12 @@ def summarize(
     return FlightSummary(
         mission_s=float(t[-1] - t[0]),
         expected_distances_m=expected,
-        distance_error_mean_m=float(err[steady].mean()) if err.size else 0.0,
-        distance_error_max_m=float(err[steady].max()) if err.size else 0.0,
-        side_range_m=(float(sides[steady].min()), float(sides[steady].max())) if sides.size else (0.0, 0.0),
+        distance_error_mean_m=formation.distance_error_mean_m,
+        distance_error_max_m=formation.distance_error_max_m,
+        side_range_m=formation.side_range_m,
         min_separation_m=float(sep[k]),
         min_separation_t_s=float(whole.t_s[k]),
-        altitude_error_max_m=float(np.abs(height[steady] - sw["h_des"]).max()),
+        altitude_error_max_m=formation.altitude_error_max_m,
         tracking_error_mean_m=track_mean,
         tracking_error_max_after_m=track_max,
         tracking_error_final_m=track_final,
@@ -188,7 +203,7 @@ def summarize(
         late_ms_max=float(arr.late_ms.max()),
         compute_ms_p99=float(np.percentile(arr.compute_ms, 99)),
         tracking_error_rms_m=track_rms,
-        altitude_error_mean_m=float(np.abs(height[steady] - sw["h_des"]).mean()),
+        altitude_error_mean_m=formation.altitude_error_mean_m,
         heading_error_max_deg=heading_max,
         missed_ticks=missed_ticks(log),
         window_s=window_s,
@@ -197,5 +212,8 @@ def summarize(
         localization_settle_s=localization_settle_s,
         has_body_truth=arr.target_ned_m is not None,
         goto=goto_result(log, arr),
+        departures=tuple(departures(log, ids, float(t[0]))),
+        formation_stretches=formation.stretches,
+        reform_s=reform_s,
         **loc,
     )

@@ -35,7 +35,15 @@ from fleetctl.analysis.flight_report import (
 )
 from fleetctl.analysis.metrics import MIN_AFTER_SETTLING_S
 from fleetctl.analysis.response import velocity_response
-from fleetctl.analysis.summary import events_table, goto_rows, metric_table, steady_window
+from fleetctl.analysis.summary import (
+    equilibrium_rows,
+    events_table,
+    formation_rows,
+    goto_rows,
+    metric_table,
+    pair_error_text,
+    steady_window,
+)
 from fleetctl.analysis.ulogs import linked_ulogs, ulog_dir
 from fleetctl.control.feedforward import FEEDFORWARD, THESIS
 from fleetctl.flightlog import FlightLog, FlightLogError, read_flight_log
@@ -71,15 +79,15 @@ def metric_rows(report: FlightReport) -> list[tuple[str, str]]:
         pair = report.min_separation_pair
         where = f" ({pair[0]}-{pair[1]})" if pair else ""
         rows += [
-            (f"equilibrium side / diagonal ({rule})", f"{exp[0]:.3f} m / {exp[-1]:.3f} m"),
-            (f"pair distance error, {w}",
-             f"mean {s.distance_error_mean_m:.3f} m, worst {s.distance_error_max_m:.3f} m"),
+            *formation_rows(s),
+            *equilibrium_rows(s, "equilibrium side / diagonal" + ("" if s.formation_changed else f" ({rule})")),
+            (f"pair distance error, {w}", pair_error_text(s)),
             ("min separation, whole flight",
              f"{s.min_separation_m:.3f} m at t = {s.min_separation_t_s:.2f} s{where}"),
         ]
     h_des = float(log.header["config"]["swarm"]["h_des"])
     rows.append((f"altitude error vs {h_des:g} m, {w}",
-                 f"mean {s.altitude_error_mean_m:.3f} m, max {s.altitude_error_max_m:.3f} m"))
+                 f"mean {_m(s.altitude_error_mean_m)}, max {_m(s.altitude_error_max_m)}"))
     if math.isfinite(s.tracking_error_mean_m):
         rows += [
             (f"tracking error, {w}", f"mean {s.tracking_error_mean_m:.3f} m, RMS {s.tracking_error_rms_m:.3f} m"),
@@ -168,12 +176,22 @@ def _log_notes(log: FlightLog) -> list[Table | Text]:
     return notes
 
 
+def _pairs_window(report: FlightReport) -> str:
+    """The per-pair table's ticks: the steady window, or for a formation that changed, the
+    vehicles and the mission times of the stretch it judged last."""
+    s = report.summary
+    if s.formation_changed and s.formation_stretches:
+        last = s.formation_stretches[-1]
+        return f"{', '.join(last.vehicles)}, {last.start_s:.1f} .. {last.end_s:.1f} s of the mission"
+    return steady_window(s, f"last {WINDOW_S:g} s of the mission")
+
+
 def _tables(report: FlightReport) -> list[Table | Text]:
     log = report.log
     out: list[Table | Text] = [Text(f"{log.path}: {describe_flight(log)}"), Text(_phases(log)), *_log_notes(log)]
     out.append(metric_table(metric_rows(report), "flight metrics"))
     if report.pairs:
-        pairs = Table(title=f"formation, {steady_window(report.summary, f'last {WINDOW_S:g} s of the mission')}")
+        pairs = Table(title=f"formation, {_pairs_window(report)}")
         for col in ("pair", "role", "expected m", "mean m", "worst |error| m"):
             pairs.add_column(col, justify="right" if col.endswith("m") else "left")
         for p in report.pairs:

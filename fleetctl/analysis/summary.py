@@ -13,10 +13,25 @@ import math
 from rich.table import Table
 from rich.text import Text
 
+from fleetctl.analysis.departures import Departure, DepartureReason
 from fleetctl.analysis.metrics import MIN_AFTER_SETTLING_S, FlightSummary
 from fleetctl.flightlog import FlightLog
 
-__all__ = ["LEVEL_STYLE", "events_table", "goto_rows", "metric_table", "steady_window", "summary_rows", "summary_table"]
+__all__ = [
+    "LEVEL_STYLE",
+    "departure_rows",
+    "departure_text",
+    "equilibrium_rows",
+    "events_table",
+    "formation_rows",
+    "goto_rows",
+    "metric_table",
+    "pair_error_text",
+    "side_range_text",
+    "steady_window",
+    "summary_rows",
+    "summary_table",
+]
 
 LEVEL_STYLE = {"info": "cyan", "warning": "yellow", "error": "bold red"}
 
@@ -61,18 +76,70 @@ def goto_rows(s: FlightSummary) -> list[tuple[str, str]]:
     ]
 
 
+def departure_text(d: Departure) -> str:
+    """When (mission time) and why a vehicle left the formation."""
+    if d.mission_t_s < 0:
+        when = f"in the {d.phase}, {d.t_s:.1f} s into the flight"
+    else:
+        when = f"at {d.mission_t_s:.1f} s" + ("" if d.phase == "mission" else f", in the {d.phase} phase")
+    why = d.event_text if d.reason is DepartureReason.OTHER else d.reason.value
+    return f"{when}: {why}"
+
+
+def departure_rows(s: FlightSummary) -> list[tuple[str, str]]:
+    """One row per vehicle that left the formation: when and why."""
+    return [(f"{d.vehicle} left the formation", departure_text(d)) for d in s.departures]
+
+
+def _equilibrium(expected: tuple[float, ...] | list[float]) -> str:
+    return f"{expected[0]:.3f} m / {expected[-1]:.3f} m" if len(expected) else "-"
+
+
+def equilibrium_rows(s: FlightSummary, label: str = "equilibrium side / diagonal") -> list[tuple[str, str]]:
+    """The equilibrium judged against: the fleet's, or, for a formation that changed, that of each
+    number of vehicles the steady state was judged on."""
+    if not s.formation_changed:
+        return [(label, _equilibrium(list(s.expected_distances_m)))]
+    counts = {len(st.vehicles): st.expected_distances_m for st in s.formation_stretches}
+    return [(f"{label} ({n} vehicles)", _equilibrium(exp)) for n, exp in counts.items()]
+
+
+def formation_rows(s: FlightSummary) -> list[tuple[str, str]]:
+    """A formation that changed: who left, when and why, and which vehicles the steady state was
+    judged on (none for a fleet that never changed)."""
+    if not s.formation_changed:
+        return []
+    judged = "; ".join(f"{', '.join(st.vehicles)} ({len(st.vehicles)} vehicles) {st.start_s:.1f} .. {st.end_s:.1f} s"
+                       for st in s.formation_stretches)
+    skipped = f"{s.reform_s:g} s after each change not judged (re-forming)"
+    return [*departure_rows(s), (f"formation judged ({steady_window(s)})", f"{judged or 'none'}; {skipped}")]
+
+
+def pair_error_text(s: FlightSummary, digits: int = 3) -> str:
+    """Mean and worst pair distance error, or why there is none."""
+    if not math.isfinite(s.distance_error_mean_m):
+        return "- (no tick of the steady state with two vehicles in formation, re-forming excluded)"
+    return f"mean {s.distance_error_mean_m:.{digits}f} m, worst {s.distance_error_max_m:.{digits}f} m"
+
+
+def side_range_text(s: FlightSummary) -> str:
+    """The shortest and longest of the formation's sides (its n' shortest pairs) in the steady state."""
+    low, high = s.side_range_m
+    return f"{low:.3f} .. {high:.3f} m" if math.isfinite(low) else "-"
+
+
 def summary_rows(s: FlightSummary) -> list[tuple[str, str]]:
     """(metric, value) rows for the end-of-flight table."""
-    exp = s.expected_distances_m
     w = steady_window(s)
     rows = [
         ("mission time", f"{s.mission_s:.1f} s"),
         *goto_rows(s),
-        ("equilibrium side / diagonal", f"{exp[0]:.3f} m / {exp[-1]:.3f} m" if len(exp) else "-"),
-        (f"pair distance error ({w})", f"mean {s.distance_error_mean_m:.3f} m, worst {s.distance_error_max_m:.3f} m"),
-        (f"sides ({w})", f"{s.side_range_m[0]:.3f} .. {s.side_range_m[1]:.3f} m"),
+        *formation_rows(s),
+        *equilibrium_rows(s),
+        (f"pair distance error ({w})", pair_error_text(s)),
+        (f"sides ({w})", side_range_text(s)),
         ("min separation", f"{s.min_separation_m:.2f} m at t={s.min_separation_t_s:.1f} s"),
-        (f"altitude error ({w}, max)", f"{s.altitude_error_max_m:.3f} m"),
+        (f"altitude error ({w}, max)", _m(s.altitude_error_max_m)),
     ]
     if math.isfinite(s.tracking_error_mean_m):
         shortest = s.settle_s + MIN_AFTER_SETTLING_S
