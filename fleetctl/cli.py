@@ -1,6 +1,7 @@
 """The ``fleetctl`` command line.
 
-Exit codes: 0 the flight ended as planned; 1 it was aborted (a vehicle refused, a failsafe); 2 bad
+Exit codes: 0 the flight ended as planned; 1 it was aborted (a vehicle refused, a failsafe, another
+fleetctl holds a vehicle's link: ``drivers/mavsdk/link_claims.py``); 2 bad
 arguments or a bad fleet file (one line naming what is wrong, never a traceback); 130 the
 operator interrupted it.
 """
@@ -22,8 +23,18 @@ except ImportError:  # pragma: no cover
 
 from fleetctl import __version__
 from fleetctl.config import ConfigError
+from fleetctl.drivers.mavsdk.link_claims import ClaimError
 from fleetctl.flight import logs_command
-from fleetctl.flight.options import ConfigOpt, Scenario, SeedOpt, Start, StartOpt, flight_command, scenario_opt
+from fleetctl.flight.options import (
+    ConfigOpt,
+    Scenario,
+    SeedOpt,
+    Start,
+    StartOpt,
+    TakeOverOpt,
+    flight_command,
+    scenario_opt,
+)
 from fleetctl.flightlog import FlightLogError
 from fleetctl.sitl import options as sitl_options
 
@@ -64,6 +75,8 @@ class OneLineErrors(QuietFlags):
             _fail("aborted", code=130)
         except (ConfigError, FlightLogError) as exc:
             _fail(str(exc), code=2)
+        except ClaimError as exc:  # another fleetctl holds a vehicle's link: a refusal of the moment
+            _fail(str(exc), code=1)
         sys.exit(result if isinstance(result, int) else 0)
 
 
@@ -117,12 +130,15 @@ def preflight(
     ] = None,
     start: StartOpt = Start.square,
     seed: SeedOpt = 1,
+    take_over: TakeOverOpt = False,
 ) -> int:
     """Is every vehicle and sensor ready? A table (or JSON); exit 0 when nothing failed, 1 otherwise."""
     from fleetctl.preflight.command import preflight_command
 
     body = scenario.value if scenario else None
-    return preflight_command(config, mode, as_json, sim=sim, scenario=body, start=start.value, seed=seed)
+    return preflight_command(
+        config, mode, as_json, sim=sim, scenario=body, start=start.value, seed=seed, take_over=take_over
+    )
 
 
 @app.command()

@@ -18,6 +18,7 @@ from typer.testing import CliRunner
 from fleetctl.cli import app
 from fleetctl.config import FleetConfig, SafetyConfig, VehicleConfig, config_from_mapping
 from fleetctl.drivers.mavsdk.connect import MavsdkVehicle
+from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.preflight.airframe_checks import heading_check, remote_id_check, vibration_check
 from fleetctl.preflight.command import run_preflight_command
 from fleetctl.preflight.fleet_checks import formation_check, link_budget_checks, vehicles_check
@@ -32,7 +33,7 @@ from fleetctl.preflight.runner import (
     run_preflight,
 )
 from fleetctl.preflight.simulated import preflight_sim, sim_vehicle_configs
-from fleetctl.preflight.vehicle_checks import VehicleSnapshot, gnss_check, health_check, param_checks
+from fleetctl.preflight.vehicle_checks import VehicleSnapshot, at_rest_check, gnss_check, health_check, param_checks
 from fleetctl.sensors.serial_port import ReaderOptions
 from fleetctl.sim.autopilot import AutopilotParams
 from fleetctl.sim.emulate.emulator import Emulator, StartupModel, VehicleFaults, emulated_fleet_toml
@@ -103,6 +104,7 @@ def problems(checks: list[Check]) -> str:
 
 VEHICLE_CHECKS = (
     "link",
+    "at rest",
     "gnss",
     "position",
     "health",
@@ -313,7 +315,7 @@ def test_preflight_command_prints_json_and_exits_0_for_a_healthy_emulated_fleet(
 def test_fleetctl_preflight_sim_passes_every_check_on_the_simulated_fleet_and_exits_0():
     table = CliRunner().invoke(app, ["preflight", "--sim"], prog_name="fleetctl", terminal_width=200)
     assert table.exit_code == 0, table.output
-    assert "fleetctl preflight: 61 pass, 0 warn, 0 fail" in table.output
+    assert "fleetctl preflight: 65 pass, 0 warn, 0 fail" in table.output  # "at rest" of v0-v3 among them
     result = CliRunner().invoke(app, ["preflight", "--sim", "--mode", "track", "--json"], prog_name="fleetctl")
     assert result.exit_code == 0, result.output
     report = json.loads(result.output)
@@ -628,3 +630,82 @@ async def test_a_vehicle_not_armable_for_a_moment_is_waited_out_up_to_settle_s(e
     assert len(notes) == 1 and notes[0].startswith("waiting up to 15 s for v0 (") and "armable" in notes[0], notes
     assert [by(hasty, f"v{i}", "health").status for i in range(2)] == ["fail", "fail"]
     assert by(hasty, "v0", "health").detail.startswith("not armable"), problems(hasty)
+
+
+# --- a vehicle already flying: someone else's (one controller per fleet) -------------------------
+
+
+def test_a_vehicle_armed_in_the_air_or_in_offboard_fails_unless_taken_over():
+    def flying(armed: bool, in_air: bool, mode: FlightMode) -> VehicleSnapshot:
+        tel = Telemetry(45.0, 7.0, 5.0, 10.0, (0.0, 0.0, 0.0), armed, in_air, mode, 90.0, 100.0)
+        return replace(snapshot(), id="px4-2", status=replace(snapshot().status, telemetry=tel))
+
+    busy = flying(True, True, FlightMode.OFFBOARD)
+    assert at_rest_check(busy) == Check(
+        "px4-2", "at rest", "fail",
+        "px4-2 is armed and in the air in Offboard: another ground station may be flying it "
+        "(--take-over to fly it all the same)",
+    )
+    assert at_rest_check(busy, take_over=True) == Check(
+        "px4-2", "at rest", "warn", "px4-2 is armed and in the air in Offboard: taking it over (--take-over)"
+    )
+    assert at_rest_check(flying(True, False, FlightMode.HOLD)).detail.startswith("px4-2 is armed in Hold: another")
+    assert at_rest_check(flying(False, False, FlightMode.OFFBOARD)).detail.startswith("px4-2 is in Offboard: another")
+    assert at_rest_check(flying(False, True, FlightMode.OTHER)).detail.startswith(
+        "px4-2 is in the air in a mode fleetctl does not fly: another"
+    )
+    assert at_rest_check(snapshot()) == Check("a1", "at rest", "pass", "disarmed, on the ground, in Hold")
+
+
+async def test_an_emulated_vehicle_found_armed_in_the_air_fails_preflight_or_warns_with_take_over(emulator):
+    """Over real MAVLink: the emulated PX4 v1 boots armed and hovering 5 m up in Hold, as if another
+    ground station had flown it there; v0 is on the ground."""
+    emu = emulator(2, autopilot=HOLD, faults={1: VehicleFaults(start_in_air_m=5.0)})
+    config = config_of(emulated_fleet_toml(2, emu.base_port))
+    refused, links = await preflight(config, "hover", keep=True)
+    taken, _ = await preflight(config, "hover", take_over=True)
+    assert links is None, "a fleet with a vehicle in the air was handed over to fly"
+    assert by(refused, "v1", "at rest").detail == (
+        "v1 is armed and in the air in Hold: another ground station may be flying it "
+        "(--take-over to fly it all the same)"
+    )
+    assert by(refused, "v1", "at rest").status == "fail"
+    assert by(refused, "v0", "at rest").status == "pass"
+    taken_over = "v1 is armed and in the air in Hold: taking it over (--take-over)"
+    assert by(taken, "v1", "at rest") == Check("v1", "at rest", "warn", taken_over)
+
+    def failed(vid: str) -> list[str]:
+        return [name for v, name in statuses(taken, "fail") if v == vid]
+
+    assert failed("v1") == failed("v0"), problems(taken)  # in the air, it fails nothing the grounded one passes
+
+
+async def test_a_simulated_vehicle_found_flying_fails_preflight_on_the_simulator_backend():
+    config = FleetConfig()
+    fleet = build_sim_fleet(config, "hover", "square", 1)
+    world, ap = fleet.world, fleet.world.autopilots[2]
+    world.pos_ned_m[2, 2] = -4.0  # someone flew v2 up and left it in Offboard
+    ap.arm(world.t_s, world.pos_ned_m[2].copy())
+    ap.mode = FlightMode.OFFBOARD
+    ap.set_setpoint(world.t_s, (0.0, 0.0, 0.0), 0.0)
+    checked = replace(config, vehicles=sim_vehicle_configs(config))
+    await asyncio.gather(*(v.connect(1.0) for v in fleet.vehicles))
+    try:
+        checks = await run_preflight(
+            checked, fleet.vehicles, fleet.sensors, "hover", clock=fleet.clock, preflight=LISTEN
+        )
+    finally:
+        await asyncio.gather(*(v.close() for v in fleet.vehicles))
+    assert [c.vehicle for c in checks if c.name == "at rest" and c.status == "fail"] == ["v2"], problems(checks)
+    assert by(checks, "v2", "at rest").detail.startswith("v2 is armed and in the air in "), problems(checks)
+
+
+def test_take_over_is_for_real_vehicles_and_preflight_takes_it(tmp_path):
+    runner = CliRunner()
+    flown = runner.invoke(app, ["hover", "--sim", "--take-over", "--log", str(tmp_path / "f.jsonl")])
+    assert flown.exit_code == 2
+    assert "--take-over is for real vehicles: the simulator has none" in flown.output
+    checked = runner.invoke(app, ["preflight", "--sim", "--take-over", "--json"])
+    assert checked.exit_code == 0, checked.output
+    rest = [c for c in json.loads(checked.output)["checks"] if c["name"] == "at rest"]
+    assert [c["status"] for c in rest] == ["pass"] * 4

@@ -15,6 +15,7 @@ import typer
 from rich.console import Console
 
 from fleetctl.config import ConfigError, load_config
+from fleetctl.drivers.mavsdk.link_claims import claim_links
 
 __all__ = ["pull", "pull_command"]
 
@@ -69,7 +70,8 @@ def pull_command(
     err.print(f"pulling the PX4 logs that began {window.describe()} from {n} vehicle{'s' * (n != 1)} "
               f"into {directory}/ (connecting: up to {config.mission.connect_timeout_s:g} s, "
               "[mission] connect_timeout_s) ...", markup=False)
-    results = asyncio.run(pull_fleet_logs(config, window, directory, lambda line: err.print(line, markup=False)))
+    with claim_links(config, "fleetctl logs pull"):  # one fleetctl per fleet: LinkHeld before connecting
+        results = asyncio.run(pull_fleet_logs(config, window, directory, lambda line: err.print(line, markup=False)))
     code = 0
     for r in results:
         if r.undated:

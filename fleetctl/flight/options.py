@@ -23,6 +23,7 @@ __all__ = [
     "SeedOpt",
     "Start",
     "StartOpt",
+    "TakeOverOpt",
     "flight_command",
     "scenario_opt",
 ]
@@ -88,6 +89,14 @@ ForwardOpt = Annotated[
         show_default="the fleet file's [mission] forward_url, none",
     ),
 ]
+TakeOverOpt = Annotated[
+    bool,
+    typer.Option(
+        "--take-over",
+        help="Real vehicles: a vehicle preflight finds armed, in the air or in Offboard (another ground station may "
+        "be flying it) is a warning, not a failure; arming still needs the typed confirmation, or --yes.",
+    ),
+]
 
 
 def scenario_opt() -> Any:
@@ -110,6 +119,7 @@ def _flight_options(
     no_status: NoStatusOpt = False,
     pull_logs: PullLogsOpt = False,
     forward: ForwardOpt = None,
+    take_over: TakeOverOpt = False,
 ) -> None:
     """The options of every flying command: only its signature is used (see flight_command)."""
 

@@ -62,6 +62,7 @@ def fly_command(
     no_status: bool = False,
     pull_logs: bool = False,
     forward: str | None = None,
+    take_over: bool = False,
 ) -> int:
     """``fleetctl hover | goto | track``: check the request against the fleet file, then fly it."""
     fleet = load_config(config) if config else default_config()
@@ -77,11 +78,11 @@ def fly_command(
     if not sim:
         if not fleet.vehicles:
             raise ConfigError(f"{fleet.source}: no [[vehicles]] to fly; give a fleet file with --config, or use --sim")
-        return asyncio.run(fly_real(fleet, goal, duration_s, log, yes, skip_preflight, screen))
+        return asyncio.run(fly_real(fleet, goal, duration_s, log, yes, skip_preflight, screen, take_over=take_over))
     if pull_logs:
         raise ConfigError("--pull-logs is for real vehicles: the simulator keeps no PX4 logs")
-    if forward is not None:
-        raise ConfigError("--forward is for real vehicles: the simulator speaks no MAVLink")
+    if forward is not None or take_over:
+        raise ConfigError(f"{'--forward' if forward else '--take-over'} is for real vehicles: the simulator has none")
     return asyncio.run(fly_sim(fleet, goal, duration_s, log, scenario, start, seed, realtime, screen))
 
 
@@ -139,6 +140,7 @@ async def fly_real(
     yes: bool,
     skip_preflight: bool,
     screen: Screen = Screen(),
+    *, take_over: bool = False,
 ) -> int:
     """Preflight (a failure refuses to arm, a warning asks unless --yes), confirm, fly, close; MAVSDK's
     warnings go to the flight log, rate-limited (library_logs.py); a refusal is an outcome too (--json)."""
@@ -146,7 +148,9 @@ async def fly_real(
     if path.exists():  # said before connecting and preflight, not after (the writer checks again)
         raise ConfigError(_EXISTING_LOG.format(path=path))
     with captured_library_logs() as library_logs:
-        code, outcome = await _fly_real(config, goal, duration_s, path, yes, skip_preflight, library_logs, screen)
+        code, outcome = await _fly_real(
+            config, goal, duration_s, path, yes, skip_preflight, library_logs, screen, take_over=take_over
+        )
     if screen.pull_logs and outcome["flight_log"] is not None:
         from fleetctl.flight.ulog_pull import pull_after_flight
 
@@ -164,55 +168,51 @@ async def _fly_real(
     skip_preflight: bool,
     library_logs: LibraryLogs,
     screen: Screen,
+    *, take_over: bool = False,
 ) -> tuple[int, dict[str, Any]]:
-    """The exit code and the outcome, also of a flight refused before it began."""
+    """The exit code and the outcome, also of a flight refused before it began; its links claimed first."""
     from fleetctl.clock import WallClock
     from fleetctl.drivers.mavsdk.connect import connect_fleet
+    from fleetctl.drivers.mavsdk.link_claims import claim_links
     from fleetctl.flight.watchdog import Watchdog
-    from fleetctl.preflight.runner import FleetLinks, preflight_fleet, render_checks
+    from fleetctl.preflight.runner import FleetLinks, preflight_fleet, preflight_verdict, preflight_view
     from fleetctl.sensors.fleet_sensors import SerialSensors
     from fleetctl.vehicle import ConnectError
 
     err = Console(stderr=True, highlight=False, soft_wrap=True)
-    clock = WallClock()
-    n = len(config.vehicles)
-    err.print(f"connecting to {n} vehicle{'' if n == 1 else 's'} ...", markup=False)
-    extra: dict[str, Any] = {"preflight": "skipped" if skip_preflight else "passed"}
-    if skip_preflight:
-        try:
-            links = FleetLinks(await connect_fleet(config, clock.now), SerialSensors(config, now=clock.now))
-        except ConnectError as exc:
-            err.print(f"fleetctl: {exc}", markup=False)
-            return 1, flight_outcome(goal.mode, "mavsdk", "connect failed", 1, message=str(exc))
-        await links.sensors.start()
-        err.print("preflight skipped (--skip-preflight); this is recorded in the flight log", markup=False)
-    else:
-        checks, kept = await preflight_fleet(
-            config, goal.mode, clock.now, keep=True, on_settle=lambda text: err.print(text, markup=False)
-        )
-        shown = [c for c in checks if c.status != "pass"]
-        title = "preflight (`fleetctl preflight` lists every check)"
-        if shown:
-            err.print(render_checks(checks, title, rows=shown))
+    clock, n = WallClock(), len(config.vehicles)
+    with claim_links(config, f"fleetctl {goal.mode}"):  # LinkHeld before anything connects (cli.py: exit 1)
+        err.print(f"connecting to {n} vehicle{'' if n == 1 else 's'} ...", markup=False)
+        extra: dict[str, Any] = {"preflight": "skipped" if skip_preflight else "passed"}
+        if skip_preflight:
+            try:
+                links = FleetLinks(await connect_fleet(config, clock.now), SerialSensors(config, now=clock.now))
+            except ConnectError as exc:
+                err.print(f"fleetctl: {exc}", markup=False)
+                return 1, flight_outcome(goal.mode, "mavsdk", "connect failed", 1, message=str(exc))
+            await links.sensors.start()
+            err.print("preflight skipped (--skip-preflight); this is recorded in the flight log", markup=False)
         else:
-            err.print(f"preflight: all {len(checks)} checks pass", markup=False)
-        if kept is None:
-            err.print("fleetctl: preflight failed: not arming", markup=False)
-            return 1, flight_outcome(goal.mode, "mavsdk", "preflight failed", 1)
-        links = kept
-        warnings = [c for c in checks if c.status == "warn"]
-        if warnings:
-            extra["preflight"] = f"passed with {len(warnings)} warnings"
-    async with links:
-        if not yes and not await _confirm_arming(err, [v.id for v in links.vehicles], goal, extra["preflight"]):
-            err.print("not armed.", markup=False)
-            return 1, flight_outcome(goal.mode, "mavsdk", "not armed", 1)
-        watchdog = Watchdog(links.vehicles, timeout_s=config.safety.watchdog_timeout_s)
-        handle = FleetHandle(
-            links.vehicles, links.sensors, clock, "mavsdk", watchdog=watchdog, connected=True, library_logs=library_logs
-        )
-        plan = FlightPlan(goal, duration_s, header=extra)
-        return await run_mission(config, handle, plan, log_path, screen, lockstep=False)
+            checks, kept = await preflight_fleet(
+                config, goal.mode, clock.now, keep=True, on_settle=lambda text: err.print(text, markup=False),
+                take_over=take_over,
+            )
+            err.print(preflight_view(checks))
+            if kept is None:
+                err.print("fleetctl: preflight failed: not arming", markup=False)
+                return 1, flight_outcome(goal.mode, "mavsdk", "preflight failed", 1)
+            links, extra["preflight"] = kept, preflight_verdict(checks)
+        async with links:
+            if not yes and not await _confirm_arming(err, [v.id for v in links.vehicles], goal, extra["preflight"]):
+                err.print("not armed.", markup=False)
+                return 1, flight_outcome(goal.mode, "mavsdk", "not armed", 1)
+            watchdog = Watchdog(links.vehicles, timeout_s=config.safety.watchdog_timeout_s)
+            handle = FleetHandle(
+                links.vehicles, links.sensors, clock, "mavsdk", watchdog=watchdog, connected=True,
+                library_logs=library_logs,
+            )
+            plan = FlightPlan(goal, duration_s, header=extra)
+            return await run_mission(config, handle, plan, log_path, screen, lockstep=False)
 
 
 async def _confirm_arming(err: Console, ids: list[str], goal: Goal, preflight: str) -> bool:

@@ -4,7 +4,10 @@
 (:func:`~fleetctl.preflight.runner.preflight_fleet`); ``fleetctl preflight --sim [-c FLEET.toml]``
 checks the built-in simulator's fleet (:func:`~fleetctl.preflight.simulated.preflight_sim`). Both
 print the table (or ``--json``) and return 0 when nothing failed, 1 otherwise; each runs its own
-event loop. A bad fleet file or argument is a :class:`~fleetctl.config.ConfigError` (exit 2).
+event loop. A bad fleet file or argument is a :class:`~fleetctl.config.ConfigError` (exit 2). A real
+fleet's links are claimed first (``drivers/mavsdk/link_claims.py``): a link another fleetctl holds
+is a :class:`~fleetctl.drivers.mavsdk.link_claims.LinkHeld` before anything connects (exit 1).
+``take_over`` (``--take-over``): a vehicle found armed, in the air or in Offboard is a warning.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from pathlib import Path
 from rich.console import Console
 
 from fleetctl.config import ConfigError, FleetConfig, PreflightConfig, default_config, load_config
+from fleetctl.drivers.mavsdk.link_claims import claim_links
 from fleetctl.preflight.report import checks_json, preflight_exit_code, render_checks
 from fleetctl.preflight.runner import MODES, preflight_fleet
 from fleetctl.preflight.simulated import preflight_sim
@@ -35,6 +39,7 @@ def preflight_command(
     scenario: str | None = None,
     start: str = "square",
     seed: int = 1,
+    take_over: bool = False,
 ) -> int:
     """``fleetctl preflight``: the fleet file's vehicles, or (``sim``) the simulator's fleet of it.
 
@@ -45,13 +50,15 @@ def preflight_command(
     if sim:
         config = load_config(config_path) if config_path else default_config()
         body = scenario or ("line" if mode == "track" else "hover")
-        return run_sim_preflight_command(config, mode, as_json, scenario=body, start=start, seed=seed)
+        return run_sim_preflight_command(
+            config, mode, as_json, scenario=body, start=start, seed=seed, take_over=take_over
+        )
     if config_path is None:
         raise ConfigError("preflight needs a fleet file (--config FILE), or --sim for the simulator")
     config = load_config(config_path)
     if not config.vehicles:
         raise ConfigError(f"{config_path}: no [[vehicles]] to check")
-    return run_preflight_command(config, mode, as_json)
+    return run_preflight_command(config, mode, as_json, take_over=take_over)
 
 
 def run_preflight_command(
@@ -61,14 +68,17 @@ def run_preflight_command(
     *,
     console: Console | None = None,
     preflight: PreflightConfig | None = None,
+    take_over: bool = False,
 ) -> int:
-    """``fleetctl preflight -c F [--mode M] [--json]``: connect, check, print the table or the JSON, close."""
+    """``fleetctl preflight -c F [--mode M] [--json]``: claim, connect, check, print the table or the JSON, close."""
     note = Console(stderr=True, highlight=False)
-    checks, _ = asyncio.run(
-        preflight_fleet(
-            config, mode, time.monotonic, preflight=preflight, on_settle=lambda s: note.print(s, markup=False)
+    with claim_links(config, "fleetctl preflight"):
+        checks, _ = asyncio.run(
+            preflight_fleet(
+                config, mode, time.monotonic, preflight=preflight, on_settle=lambda s: note.print(s, markup=False),
+                take_over=take_over,
+            )
         )
-    )
     return _report(checks, as_json, console)
 
 
@@ -82,9 +92,13 @@ def run_sim_preflight_command(
     seed: int = 1,
     console: Console | None = None,
     preflight: PreflightConfig | None = None,
+    take_over: bool = False,
 ) -> int:
-    """``fleetctl preflight --sim``: the simulator's fleet, built as ``--sim`` flies it, checked the same way."""
-    checks = asyncio.run(preflight_sim(config, mode, scenario=scenario, start=start, seed=seed, preflight=preflight))
+    """``fleetctl preflight --sim``: the simulator's fleet, built as ``--sim`` flies it, checked the same way
+    (no link to claim)."""
+    checks = asyncio.run(
+        preflight_sim(config, mode, scenario=scenario, start=start, seed=seed, preflight=preflight, take_over=take_over)
+    )
     return _report(checks, as_json, console)
 
 

@@ -27,6 +27,7 @@ from rich.table import Table
 from rich.text import Text
 
 from fleetctl.config import ConfigError, FleetConfig, PreflightConfig, load_config
+from fleetctl.drivers.mavsdk.link_claims import claim_links
 from fleetctl.preflight.listening import read_params
 from fleetctl.preflight.params import VALUE_NAMES, expected, profiled
 from fleetctl.vehicle import ConnectError, Vehicle, VehicleError
@@ -169,7 +170,8 @@ def params_apply_command(config_path: Path | None, yes: bool, *, console: Consol
                   markup=False)
         return input("Type 'apply' to set them: ").strip().lower() == "apply"
 
-    return asyncio.run(params_apply(config, confirm, out))
+    with claim_links(config, "fleetctl params apply"):  # one fleetctl per fleet: LinkHeld before connecting
+        return asyncio.run(params_apply(config, confirm, out))
 
 
 def _value(name: str, value: int | float | str) -> str:

@@ -33,6 +33,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from types import TracebackType
 
+from rich.table import Table
+
 from fleetctl.clock import Clock, WallClock
 from fleetctl.config import FleetConfig, PreflightConfig
 from fleetctl.drivers.system_ids import system_id_clashes
@@ -54,6 +56,8 @@ __all__ = [
     "checks_json",
     "preflight_exit_code",
     "preflight_fleet",
+    "preflight_verdict",
+    "preflight_view",
     "render_checks",
     "run_preflight",
 ]
@@ -91,13 +95,15 @@ async def run_preflight(
     preflight: PreflightConfig | None = None,
     connect_errors: Mapping[str, str] | None = None,
     on_settle: Callable[[str], None] | None = None,
+    take_over: bool = False,
 ) -> list[Check]:
     """Every check, for connected ``vehicles`` (a subset of ``config.vehicles``, by id).
 
     Listens on ``clock`` (the wall clock by default; the simulator's for a simulated fleet). A
     configured vehicle that is not in ``vehicles`` fails its link check with its
     ``connect_errors`` entry (or "not connected"). Checks come in fleet-file order, vehicle by
-    vehicle, then the fleet-wide ones.
+    vehicle, then the fleet-wide ones. ``take_over`` (``--take-over``): a vehicle found armed, in
+    the air or in Offboard is a warning, not a failure (``vehicle_checks.at_rest_check``).
     """
     if mode not in MODES:
         raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
@@ -113,7 +119,7 @@ async def run_preflight(
     checks: list[Check] = []
     for vid in ids:
         if vid in snaps:
-            checks += vehicle_checks(snaps[vid], config, pf, clashes.get(vid))
+            checks += vehicle_checks(snaps[vid], config, pf, clashes.get(vid), take_over=take_over)
         else:
             checks.append(Check(vid, "link", "fail", errors.pop(vid, "not connected")))
     checks += [Check(None, "link", "fail", text) for text in errors.values()]  # errors of no one vehicle
@@ -133,13 +139,16 @@ async def preflight_fleet(
     preflight: PreflightConfig | None = None,
     sensor_options: ReaderOptions | None = None,
     on_settle: Callable[[str], None] | None = None,
+    take_over: bool = False,
 ) -> tuple[list[Check], FleetLinks | None]:
     """Connect the fleet and its sensors, run every check, close; see the module docstring.
 
     ``now`` stamps telemetry and sensor readings (the flight's clock); ``timeout_s`` defaults to
     ``[mission] connect_timeout_s``. With ``keep`` and no failed check, the open connections are
     returned for the flight (the caller closes them); otherwise the second element is None and
-    everything is closed. ``on_settle``: see :func:`~fleetctl.preflight.listening.listen`.
+    everything is closed. ``on_settle``: see :func:`~fleetctl.preflight.listening.listen`;
+    ``take_over``: see :func:`run_preflight`. The caller holds the links' claims
+    (``drivers/mavsdk/link_claims.py``) around this call and the flight.
     """
     from fleetctl.drivers.mavsdk.connect import connect_fleet  # the one way in to the MAVSDK backend
 
@@ -160,7 +169,8 @@ async def preflight_fleet(
                 except ConnectError as again:
                     errors.update(_connect_errors(again))
         checks = await run_preflight(
-            config, vehicles, sensors, mode, preflight=pf, connect_errors=errors, on_settle=on_settle
+            config, vehicles, sensors, mode, preflight=pf, connect_errors=errors, on_settle=on_settle,
+            take_over=take_over,
         )
     except BaseException:
         await FleetLinks(vehicles, sensors).close()
@@ -170,6 +180,22 @@ async def preflight_fleet(
         return checks, links
     await links.close()
     return checks, None
+
+
+def preflight_view(checks: Sequence[Check]) -> Table | str:
+    """What a flight shows of its preflight: the checks that did not pass, or one line if all did."""
+    shown = [c for c in checks if c.status != "pass"]
+    if not shown:
+        return f"preflight: all {len(checks)} checks pass"
+    return render_checks(checks, "preflight (`fleetctl preflight` lists every check)", rows=shown)
+
+
+def preflight_verdict(checks: Sequence[Check]) -> str:
+    """``passed``, ``passed with 2 warnings`` or ``failed``: the flight log's header says it."""
+    if preflight_exit_code(checks):
+        return "failed"
+    warnings = sum(c.status == "warn" for c in checks)
+    return f"passed with {warnings} warnings" if warnings else "passed"
 
 
 def _connect_errors(exc: ConnectError) -> dict[str, str]:

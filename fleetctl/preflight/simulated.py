@@ -57,12 +57,16 @@ async def preflight_sim(
     start: str = "square",
     seed: int = 1,
     preflight: PreflightConfig | None = None,
+    take_over: bool = False,
 ) -> list[Check]:
-    """Build the simulated fleet, connect it, run every check on it, close it."""
+    """Build the simulated fleet, connect it, run every check on it, close it; ``take_over``: as
+    :func:`~fleetctl.preflight.runner.run_preflight`'s."""
     fleet = build_sim_fleet(config, scenario, start, seed)
     checked = replace(config, vehicles=sim_vehicle_configs(config))
     try:
         await asyncio.gather(*(v.connect(config.mission.connect_timeout_s) for v in fleet.vehicles))
-        return await run_preflight(checked, fleet.vehicles, fleet.sensors, mode, clock=fleet.clock, preflight=preflight)
+        return await run_preflight(
+            checked, fleet.vehicles, fleet.sensors, mode, clock=fleet.clock, preflight=preflight, take_over=take_over
+        )
     finally:
         await asyncio.gather(*(v.close() for v in fleet.vehicles))

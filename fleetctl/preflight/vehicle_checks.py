@@ -15,9 +15,9 @@ from fleetctl.preflight.airframe_checks import airframe_checks
 from fleetctl.preflight.checks import Check, Status, VehicleSnapshot, worst
 from fleetctl.preflight.param_checks import param_checks
 from fleetctl.preflight.params import MIN_FIX, PARAMS
-from fleetctl.vehicle import FixType
+from fleetctl.vehicle import FixType, FlightMode
 
-__all__ = ["PARAMS", "Check", "Status", "VehicleSnapshot", "param_checks", "vehicle_checks", "worst"]
+__all__ = ["PARAMS", "Check", "Status", "VehicleSnapshot", "at_rest_check", "param_checks", "vehicle_checks", "worst"]
 
 _CALIBRATION = (  # Health field -> what it means when false
     ("gyro_calibrated", "gyroscope not calibrated"),
@@ -32,16 +32,22 @@ _POSITION = (
 
 
 def vehicle_checks(
-    snap: VehicleSnapshot, config: FleetConfig, pf: PreflightConfig, clash: str | None = None
+    snap: VehicleSnapshot,
+    config: FleetConfig,
+    pf: PreflightConfig,
+    clash: str | None = None,
+    *,
+    take_over: bool = False,
 ) -> list[Check]:
-    """Every per-vehicle check except the sensors': link, GNSS, position, health, battery, parameters,
-    vibration, heading, Remote ID.
+    """Every per-vehicle check except the sensors': link, at rest, GNSS, position, health, battery,
+    parameters, vibration, heading, Remote ID.
 
     ``clash``: why its system id clashes with another vehicle's
-    (:func:`~fleetctl.drivers.system_ids.system_id_clashes`).
+    (:func:`~fleetctl.drivers.system_ids.system_id_clashes`); ``take_over``: see :func:`at_rest_check`.
     """
     return [
         link_check(snap, config, pf, clash),
+        at_rest_check(snap, take_over),
         gnss_check(snap, pf),
         position_check(snap),
         health_check(snap),
@@ -75,6 +81,32 @@ def link_check(snap: VehicleSnapshot, config: FleetConfig, pf: PreflightConfig, 
     if beat > pf.heartbeat_timeout_s / 2:
         return check("warn", f"{detail}: heartbeats irregular (PX4 sends 1 Hz), a lossy link?")
     return check("pass", f"{detail}, PX4")
+
+
+def at_rest_check(snap: VehicleSnapshot, take_over: bool = False) -> Check:
+    """A vehicle armed, in the air or in Offboard before fleetctl commanded it (preflight commands
+    nothing) is someone else's: a fail, or with ``take_over`` (``--take-over``) a warning, which a
+    flight still asks about (or needs ``--yes``). MAVLink has no ownership to ask PX4 about.
+    """
+    tel = snap.telemetry
+    states = [text for text, on in (("armed", tel.armed), ("in the air", tel.in_air)) if on]
+    if not states and tel.mode is not FlightMode.OFFBOARD:
+        return Check(snap.id, "at rest", "pass", f"disarmed, on the ground, in {_mode(tel.mode)}")
+    doing = " and ".join(states) + (" " if states else "") + f"in {_mode(tel.mode)}"
+    if take_over:
+        return Check(snap.id, "at rest", "warn", f"{snap.id} is {doing}: taking it over (--take-over)")
+    return Check(
+        snap.id,
+        "at rest",
+        "fail",
+        f"{snap.id} is {doing}: another ground station may be flying it (--take-over to fly it all the same)",
+    )
+
+
+def _mode(mode: FlightMode) -> str:
+    if mode is FlightMode.UNKNOWN:
+        return "an unreported mode"
+    return "a mode fleetctl does not fly" if mode is FlightMode.OTHER else mode.name.title()
 
 
 def gnss_check(snap: VehicleSnapshot, pf: PreflightConfig) -> Check:

@@ -46,6 +46,7 @@ class VehicleFaults:
     battery_pct: float | None = None  # a fixed battery level (low-battery tests)
     rc_takeover_at_s: float = math.inf  # a pilot switches to Position mode with the sticks
     sys_id: int | None = None  # MAV_SYS_ID other than index + 1 (duplicate-id tests)
+    start_in_air_m: float = 0.0  # > 0: boots armed, hovering this high in Hold (another ground station flew it)
 
 
 class Px4State:
@@ -59,6 +60,10 @@ class Px4State:
         self.faults = faults
         self.sys_id = faults.sys_id if faults.sys_id is not None else index + 1
         self.origin_ned_m = world.pos_ned_m[index].copy()  # where it booted: local frame, home
+        if faults.start_in_air_m > 0:
+            world.pos_ned_m[index, 2] = self.origin_ned_m[2] - faults.start_in_air_m
+            self.autopilot.arm(world.t_s, self.origin_ned_m)
+            self.autopilot.hold(world.pos_ned_m[index])
         self.params_extra: dict[str, float] = {"MAV_SYS_ID": float(self.sys_id)}
         self.arm_denials_left = 1 if startup.first_arm_denied else 0
         self._rc_taken = False
