@@ -81,7 +81,8 @@ def test_three_left_of_four_are_judged_against_the_triangle_and_the_one_that_lef
     text = rendered(summary_table(s, "summary"))
     assert "v2 left the formation" in text and "at 20.1 s: low battery" in text
     assert "equilibrium side / diagonal (3 vehicles)" in text and "11.636 m / 11.636 m" in text
-    assert "v0, v1, v3 (3 vehicles) 50.0 .. 60.0 s; 10 s after each change not judged (re-forming)" in text
+    assert ("v0, v1, v3 (3 vehicles) 50.0 .. 60.0 s; 10 s after each change (re-forming) and 1 s before it "
+            "not judged") in text
 
 
 def test_the_json_summary_names_the_vehicle_that_left_and_the_stretch_judged(left_at_20):
@@ -190,7 +191,8 @@ def test_a_change_inside_the_steady_window_judges_each_stretch_against_its_own_e
     log = write_changing_log(tmp_path / "changing.jsonl", [NO_FIX])
     s = summarize(log, window_s=30.0)  # the steady window: mission time 50 .. 80 s
     square, triangle = s.formation_stretches
-    assert (square.vehicles, square.start_s, square.end_s) == (("v0", "v1", "v2", "v3"), 50.0, 54.95)
+    # not the [safety] link_timeout_s (1 s) before the change: the log may hold a stale position then
+    assert (square.vehicles, square.start_s, square.end_s) == (("v0", "v1", "v2", "v3"), 50.0, 53.95)
     np.testing.assert_allclose(square.expected_distances_m, [SQUARE_SIDE_M] * 4 + [SQUARE_DIAGONAL_M] * 2, atol=1e-3)
     assert (triangle.vehicles, triangle.start_s, triangle.end_s) == (("v0", "v1", "v3"), LEAVE_S + REFORM_S, 80.0)
     np.testing.assert_allclose(triangle.expected_distances_m, [TRIANGLE_SIDE_M] * 3, atol=1e-3)
@@ -234,6 +236,11 @@ def test_why_a_vehicle_left_is_read_from_the_event_that_released_it(tmp_path):
     assert (d.reason, d.event_t_s) == (DepartureReason.LOW_BATTERY, MISSION_T0_S + LEAVE_S - 0.05)
     quiet = departures(replace(log, events=[]), ["v0", "v1", "v2", "v3"], MISSION_T0_S)
     assert [(q.vehicle, q.reason, q.event_text) for q in quiet] == [("v2", DepartureReason.NOT_LOGGED, "")]
+    no_fix = replace(log, events=[], ticks=[{**t, "vehicles": [{**v, "lat": None} if i == 2 and not t["active"][2]
+                                                                else v for i, v in enumerate(t["vehicles"])]}
+                                            for t in log.ticks])
+    (unsaid,) = departures(no_fix, ["v0", "v1", "v2", "v3"], MISSION_T0_S)
+    assert (unsaid.reason, unsaid.event_text) == (DepartureReason.NO_POSITION, "")  # its position null
     new_kind = {"t": MISSION_T0_S + LEAVE_S, "vehicle": "v2", "kind": "gnss_jammed", "text": "GNSS jammed: out"}
     (other,) = departures(replace(log, events=[new_kind]), ["v0", "v1", "v2", "v3"], MISSION_T0_S)
     assert (other.reason, other.event_text) == (DepartureReason.OTHER, "GNSS jammed: out")
@@ -263,3 +270,6 @@ def test_a_change_restarts_the_re_forming_transient():
     judged = judged_ticks(t, np.array([5.0, 12.0]), 10.0)
     assert t[~judged].min() == 5.0 and t[~judged].max() == 21.5  # 5 .. 22 s: the second change restarted it
     assert judged_ticks(t, np.array([]), 10.0).all()
+    before = judged_ticks(t, np.array([5.0, 12.0]), 3.0, before_s=1.0)
+    # [4, 5) before the first, [5, 8) after it, [11, 12) before the second, [12, 15) after it
+    assert list(t[~before]) == [4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0, 7.5, 11.0, 11.5, 12.0, 12.5, 13.0, 13.5, 14.0, 14.5]

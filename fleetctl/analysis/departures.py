@@ -1,12 +1,16 @@
 """Which vehicles left the formation during a flight, when, and why: read back from a flight log.
 
-A vehicle is in the formation at a tick when the tick's ``active`` says so (telemetry fresh, not
-released by a failsafe: ``flight/inputs.py``). It *left* at the first tick it is out after a tick it
-was in (or at the first tick, if it never was in). Why is told by the event that released it:
-the events of that vehicle (their ``vehicle`` field) from :data:`LOOKBACK_S` before that tick to
-:data:`LOOKAHEAD_S` after it, the latest one at or before the tick first. The mission loop logs a
-failsafe in the tick it decides it and the vehicle is out from the next (``flight/orders.py``
-``carry_out``), or, for a lost link, in the same tick.
+A vehicle is in the formation at a tick when the tick's ``active`` says so (linked, a fresh
+position, not released by a failsafe: ``flight/inputs.py``). It *left* at the first tick it is out
+after a tick it was in (or at the first tick, if it never was in). Why is told by the event that
+released it: the events of that vehicle (their ``vehicle`` field) from :data:`LOOKBACK_S` before
+that tick to :data:`LOOKAHEAD_S` after it, the latest one at or before the tick first. The mission
+loop logs a failsafe in the tick it decides it and the vehicle is out from the next
+(``flight/orders.py`` ``carry_out``); a silent vehicle is out when its position is
+``link_timeout_s`` old, and its link is declared lost when its heartbeats have been silent a
+period longer (``flight/inputs.py``, PX4's HEARTBEAT at 1 Hz): 1.0 s after it left, in the
+simulator. With no event to say why, a vehicle whose position is null in its first tick out left
+for want of a position.
 
 :data:`REASONS` is the one table from an event to a reason: its ``kind`` field when the event has
 one (``flight/failsafe.py``'s ``Failsafe.kind``), else the start of its text. A new way of
@@ -36,7 +40,7 @@ __all__ = [
 ]
 
 LOOKBACK_S = 1.0  # an event this long before the first tick out can be why (a tick or a few missed)
-LOOKAHEAD_S = 0.5  # ... or this long after it (an event logged after the tick that recorded the change)
+LOOKAHEAD_S = 2.0  # ... or this long after it: a lost link is declared a heartbeat period (1 s) after
 
 
 class DepartureReason(StrEnum):
@@ -105,6 +109,9 @@ def departures(log: FlightLog, ids: list[str], mission_start_s: float) -> list[D
     out = []
     for k, i in zip(*np.nonzero(left), strict=True):
         event, reason = _why(log.events, ids[i], float(t_s[k]))
+        where = ticks[k]["vehicles"][i]
+        if reason is DepartureReason.NOT_LOGGED and (where.get("lat") is None or where.get("lon") is None):
+            reason = DepartureReason.NO_POSITION
         out.append(
             Departure(
                 vehicle=ids[i],

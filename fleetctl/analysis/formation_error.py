@@ -7,13 +7,17 @@ template of n'), and that is what they are judged against. Pair distance errors 
 the pairs whose two vehicles are in the formation, the altitude error over its vehicles.
 
 Each change of the formation is followed by a re-forming transient, :data:`REFORM_S`, that is
-not judged: measured in the simulator (4 vehicles hovering, one landed on low battery at 20 s of
-the mission, the three re-forming into the triangle; ``tests/test_summary_formation.py``), the
+not judged: measured in the simulator (``python -m bench.reform_transient``: 4 vehicles hovering,
+one landed on low battery at 20 s of the mission, the three re-forming into the triangle), the
 triangle's worst pair error stays below 0.05 m from 4.5 s after the change with the simulator's
-``[sim] velocity_tau_s`` = 0.3 s, and from 9.5 s with 1.1 s (PX4 SIH's measured 1.02-1.15 s,
+``[sim] velocity_tau_s`` = 0.3 s, and from 9.45 s with 1.1 s (PX4 SIH's measured 1.02-1.15 s,
 docs/report.md "How the vehicles followed their setpoints"). A change during the transient
-starts it again. The steady window's ticks left are cut into stretches of one set of vehicles,
-each judged against its own equilibrium (:class:`FormationStretch`).
+starts it again. Nor is the ``[safety] link_timeout_s`` before a change judged: a vehicle whose
+link froze, or whose autopilot restarted, leaves the laws only when its position is that old
+(``flight/inputs.py``), and until then the log holds its last position while it flies on or falls
+(a PX4 restarted in the simulator fell to the ground in that second: altitude error 5 m). The
+steady window's ticks left are cut into stretches of one set of vehicles, each judged against
+its own equilibrium (:class:`FormationStretch`).
 """
 
 from __future__ import annotations
@@ -79,13 +83,18 @@ def change_times_s(t_s: NDArray[np.float64], active: NDArray[np.bool_]) -> NDArr
     return t_s[1:][changed]
 
 
-def judged_ticks(t_s: NDArray[np.float64], changes_s: NDArray[np.float64], reform_s: float) -> NDArray[np.bool_]:
-    """Per tick: at least ``reform_s`` after the latest change at or before it (or no change before it)."""
+def judged_ticks(
+    t_s: NDArray[np.float64], changes_s: NDArray[np.float64], reform_s: float, before_s: float = 0.0
+) -> NDArray[np.bool_]:
+    """Per tick: at least ``reform_s`` after the latest change at or before it (or no change
+    before it), and not within ``before_s`` before the next change."""
     if not len(changes_s):
         return np.ones(len(t_s), bool)
     k = np.searchsorted(changes_s, t_s, side="right") - 1
     since = t_s - changes_s[np.maximum(k, 0)]
-    return (k < 0) | (since >= reform_s - 1e-9)
+    nxt = np.minimum(k + 1, len(changes_s) - 1)
+    until = np.where(k + 1 < len(changes_s), changes_s[nxt] - t_s, np.inf)
+    return ((k < 0) | (since >= reform_s - 1e-9)) & (until > before_s + 1e-9)
 
 
 def formation_errors(

@@ -94,6 +94,7 @@ class FlightSummary:
     departures: tuple[Departure, ...] = ()  # each vehicle's exit from the formation: when, why
     formation_stretches: tuple[FormationStretch, ...] = ()  # the steady window's judged runs, one set of vehicles each
     reform_s: float = REFORM_S  # the re-forming transient not judged after each change
+    before_change_s: float = 1.0  # ... nor this long before it (the log's [safety] link_timeout_s)
 
     @property
     def formation_changed(self) -> bool:
@@ -141,7 +142,8 @@ def summarize(
     whole = flight_arrays(log, phase=None, body=body)
     ids = vehicle_ids(log)
     assert whole.active is not None
-    judged = steady & judged_ticks(t, change_times_s(whole.t_s, whole.active), reform_s)
+    link_timeout_s = float((cfg.get("safety") or {}).get("link_timeout_s", 1.0))
+    judged = steady & judged_ticks(t, change_times_s(whole.t_s, whole.active), reform_s, link_timeout_s)
     formation = formation_errors(arr, judged, sw, ids, float(t[0]))
     _, _, whole_pair = pair_distances_m(whole)
     sep = whole_pair.min(axis=1) if n > 1 else np.full(len(whole.t_s), math.inf)
@@ -215,5 +217,6 @@ def summarize(
         departures=tuple(departures(log, ids, float(t[0]))),
         formation_stretches=formation.stretches,
         reform_s=reform_s,
+        before_change_s=link_timeout_s,
         **loc,
     )

@@ -111,7 +111,7 @@ def formation_rows(s: FlightSummary) -> list[tuple[str, str]]:
         return []
     judged = "; ".join(f"{', '.join(st.vehicles)} ({len(st.vehicles)} vehicles) {st.start_s:.1f} .. {st.end_s:.1f} s"
                        for st in s.formation_stretches)
-    skipped = f"{s.reform_s:g} s after each change not judged (re-forming)"
+    skipped = f"{s.reform_s:g} s after each change (re-forming) and {s.before_change_s:g} s before it not judged"
     return [*departure_rows(s), (f"formation judged ({steady_window(s)})", f"{judged or 'none'}; {skipped}")]
 
 
