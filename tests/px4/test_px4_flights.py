@@ -127,6 +127,24 @@ def fly(px4: SitlFleet, log: Path, *args: str) -> subprocess.CompletedProcess[st
     return result
 
 
+def start_checked_hover(px4: SitlFleet, config: Path, log: Path) -> subprocess.Popen:
+    """``fleetctl hover --yes --duration 30`` with its preflight, in the background (as ``hover``);
+    returns once its mission has begun (once more after a flapping preflight, as :func:`fly`)."""
+    for attempt in (1, 2):
+        log.unlink(missing_ok=True)
+        process = px4.popen("hover", "-c", str(config), "--yes", "--duration", "30", "--log", str(log), name="hover")
+        if not wait_for(lambda p=process: mission_started(log) or p.poll() is not None, 180):
+            process.kill()
+            pytest.fail(f"the mission never started:\n{px4.output('hover')[1][-2000:]}")
+        if process.poll() is None:
+            return process
+        err = px4.output("hover")[1]
+        if attempt == 2 or not not_armable_at_preflight(process.returncode, err):
+            pytest.fail(f"fleetctl exited ({process.returncode}) before the mission:\n{err[-3000:]}")
+        retry_note(px4, err)
+    raise AssertionError("unreachable")
+
+
 def start_flight(px4: SitlFleet, name: str, config: Path, log: Path, *args: str) -> subprocess.Popen:
     """``fleetctl hover`` started in the background; returns once its mission has begun."""
     for attempt in (1, 2):
@@ -206,9 +224,18 @@ def test_sitl_turns_off_the_api_link_streams_fleetctl_does_not_read(px4):
 
 
 def test_hover_with_preflight_forms_the_square_from_gnss_and_px4_lands_every_vehicle(px4, tmp_path):
+    """While it flies, a second ``fleetctl hover`` on the same fleet file is refused before it
+    connects, naming the first (link_claims.py), and the first flies on to land every vehicle."""
     log = tmp_path / "hover.jsonl"
     config = px4.fleet_file("hover", safety=SAFETY)
-    result = fly(px4, log, "hover", "-c", str(config), "--yes", "--duration", "30")
+    first = start_checked_hover(px4, config, log)
+    second = px4.fleetctl("hover", "-c", str(config), "--yes", "--log", str(tmp_path / "second.jsonl"), timeout_s=60)
+    assert second.returncode == 1, second.stderr[-3000:]
+    named = [line for line in second.stderr.splitlines() if f"is held by fleetctl hover (pid {first.pid})" in line]
+    assert len(named) == 1 and "one fleetctl per fleet" in named[0], second.stderr[-3000:]
+    assert not (tmp_path / "second.jsonl").exists() and "connecting to" not in second.stderr
+    first.wait(timeout=300)
+    result = subprocess.CompletedProcess(first.args, first.returncode, *px4.output("hover"))
     assert result.returncode == 0, result.stderr[-3000:]
     flight = read_flight_log(log)
     assert flight.header["preflight"].startswith("passed"), flight.header["preflight"]  # not skipped
