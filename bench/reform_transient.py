@@ -9,8 +9,11 @@ the triangle), once per ``[sim] velocity_tau_s`` in ``--tau`` (0.3 s: the simula
 1.1 s: PX4 SIH's measured velocity response, docs/report.md). For each it prints how long after v2
 left the three's worst pair error (against the triangle's equilibrium) stays below 0.1 and 0.05 m
 for good, and the summary's pair distance and altitude errors: as judged now, and as they were
-judged before (every pair against the square, every vehicle's altitude). Not a timing benchmark:
-the numbers are simulated seconds and metres, the same on any machine.
+judged before (every pair against the square, every vehicle's altitude). Then a track flight
+(body on the line) whose v1 PX4 restarts 25 s after the first arm (``sim/faults.py``
+``autopilot_reboot``, 5 s of boot): the summary's numbers with and without the second before the
+change left out (``before_change_s``). Not a timing benchmark: the numbers are simulated seconds
+and metres, the same on any machine.
 """
 
 from __future__ import annotations
@@ -31,8 +34,9 @@ from fleetctl.control.step import Goal
 from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission
 from fleetctl.flightlog import FlightLog, FlightLogWriter, read_flight_log
+from fleetctl.sim.faults import Fault, FaultKind, FaultSchedule, WorldFaults
 
-__all__ = ["fly_with_one_leaving", "main", "settled_after_s"]
+__all__ = ["fly_with_a_restart", "fly_with_one_leaving", "main", "settled_after_s"]
 
 LEAVER = 2  # v2
 THRESHOLDS_M = (0.1, 0.05)
@@ -54,6 +58,19 @@ def fly_with_one_leaving(path: Path, leave_at_s: float, duration_s: float, tau_s
     with FlightLogWriter(path) as log:
         handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", truth=fleet.truth)
         asyncio.run(Mission(handle, config, FlightPlan(Goal("hover"), duration_s), log, on_tick=on_tick).run())
+    return read_flight_log(path)
+
+
+def fly_with_a_restart(path: Path, restart_at_s: float = 25.0, duration_s: float = 60.0) -> FlightLog:
+    """A simulated track flight (body on the line) whose v1 PX4 restarts ``restart_at_s`` after
+    the first arm, with 5 s of boot (the link-lost failsafe then holds the fleet)."""
+    config = default_config()
+    fleet = build_sim_fleet(config, "line", "square", seed=5)
+    restart = Fault(FaultKind.AUTOPILOT_REBOOT, 1, restart_at_s, value=5.0)
+    fleet.world.set_faults(WorldFaults(FaultSchedule((restart,))))
+    with FlightLogWriter(path) as log:
+        handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", truth=fleet.truth)
+        asyncio.run(Mission(handle, config, FlightPlan(Goal("track"), duration_s), log).run())
     return read_flight_log(path)
 
 
@@ -104,6 +121,12 @@ def main(argv: list[str] | None = None) -> None:
             print(f"| {tau:g} s | {settled[0]:.2f} s | {settled[1]:.2f} s | {s.distance_error_max_m:.3f} / "
                   f"{s.distance_error_mean_m:.3f} m | {s.altitude_error_max_m:.3f} m | "
                   f"{worst_before:.3f} m, {alt_before:.3f} m |")
+        log = fly_with_a_restart(Path(tmp) / "restart.jsonl")
+        print("\n| v1's PX4 restarts | pair error worst | altitude max |\n|---|---|---|")
+        for before_s in (0.0, None):
+            s = summarize(log, before_change_s=before_s)
+            print(f"| {s.before_change_s:g} s before the change not judged | {s.distance_error_max_m:.3f} m "
+                  f"| {s.altitude_error_max_m:.3f} m |")
 
 
 if __name__ == "__main__":

@@ -126,9 +126,11 @@ def summarize(
     offline_localization: bool = False,
     body: BodyPath | None = None,
     reform_s: float = REFORM_S,
+    before_change_s: float | None = None,
 ) -> FlightSummary:
     """The flight's numbers; the formation's over its vehicles at each tick, ``reform_s`` after
-    each change of them (``analysis/formation_error.py``). Localization error: from the logged
+    each change of them and ``before_change_s`` before it (None: the log's ``[safety]
+    link_timeout_s``; ``analysis/formation_error.py``). Localization error: from the logged
     ``target_estimate``, or with ``offline_localization`` replayed from the log's ranges when it
     has none (needs the truth: the simulator's, or ``body``'s path from outside the log, NaN where
     it has none)."""
@@ -142,8 +144,9 @@ def summarize(
     whole = flight_arrays(log, phase=None, body=body)
     ids = vehicle_ids(log)
     assert whole.active is not None
-    link_timeout_s = float((cfg.get("safety") or {}).get("link_timeout_s", 1.0))
-    judged = steady & judged_ticks(t, change_times_s(whole.t_s, whole.active), reform_s, link_timeout_s)
+    if before_change_s is None:
+        before_change_s = float((cfg.get("safety") or {}).get("link_timeout_s", 1.0))
+    judged = steady & judged_ticks(t, change_times_s(whole.t_s, whole.active), reform_s, before_change_s)
     formation = formation_errors(arr, judged, sw, ids, float(t[0]))
     _, _, whole_pair = pair_distances_m(whole)
     sep = whole_pair.min(axis=1) if n > 1 else np.full(len(whole.t_s), math.inf)
@@ -217,6 +220,6 @@ def summarize(
         departures=tuple(departures(log, ids, float(t[0]))),
         formation_stretches=formation.stretches,
         reform_s=reform_s,
-        before_change_s=link_timeout_s,
+        before_change_s=before_change_s,
         **loc,
     )
