@@ -121,8 +121,8 @@ class Telemetry:
     """One vehicle's latest telemetry, as the mission loop reads it once a tick.
 
     ``stamp_s`` is the clock time at which the newest position message arrived (``-inf`` when none
-    ever did): the link's liveness is ``now - stamp_s``; ``distance_sensor_stamp_s`` the same for
-    DISTANCE_SENSOR. Fields not yet received are NaN; :attr:`is_valid` says if a law may use them."""
+    ever did), ``heartbeat_stamp_s`` for HEARTBEAT (the link lives while they come, a position may not:
+    GNSS lost), ``distance_sensor_stamp_s`` for DISTANCE_SENSOR. Fields not yet received are NaN."""
 
     lat_deg: float
     lon_deg: float
@@ -136,6 +136,7 @@ class Telemetry:
     stamp_s: float
     distance_sensor_m: float = math.nan  # PX4 DISTANCE_SENSOR (laser = "mavlink"), NaN if none
     distance_sensor_stamp_s: float = -math.inf  # PX4 sends DISTANCE_SENSOR only while its laser reads
+    heartbeat_stamp_s: float = -math.inf
 
     @property
     def is_valid(self) -> bool:

@@ -51,6 +51,12 @@ def _climb_tolerance(config: FleetConfig) -> str | None:
                    f"climb ends on the ground; got {tol:g}")
 
 
+def _floor_below_the_mission(config: FleetConfig) -> str | None:
+    floor, h_des, tol = config.safety.min_altitude_m, config.swarm.h_des, config.mission.climb_tolerance_m
+    return _unless(floor < h_des - tol, f"[safety] min_altitude_m: expected below [swarm] h_des - [mission] "
+                   f"climb_tolerance_m ({h_des - tol:g} m), or the mission begins under its own floor; got {floor:g}")
+
+
 def _fence_holds_the_formation(config: FleetConfig) -> str | None:
     n, _, radius, shape = formation_shape(config)
     fence = config.safety.geofence_radius_m
@@ -74,6 +80,7 @@ Rule = Callable[[FleetConfig], "str | None"]
 RULES: tuple[Rule, ...] = (
     _ceiling,
     _climb_tolerance,
+    _floor_below_the_mission,
     _fence_holds_the_formation,
     _watchdog_after_a_tick,
     _yaw_threshold_reachable,

@@ -93,6 +93,7 @@ class SimVehicle:
             stamp_s=w.t_s if self.connected else -math.inf,
             distance_sensor_m=float(-w.pos_ned_m[i, 2]),
             distance_sensor_stamp_s=w.t_s if self.connected else -math.inf,
+            heartbeat_stamp_s=w.t_s if self.connected else -math.inf,
         )
 
     async def arm(self) -> None:

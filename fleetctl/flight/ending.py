@@ -1,16 +1,31 @@
 """What is true at the end of a flight, said plainly: "every vehicle landed and disarmed" only when
-every vehicle is; otherwise each vehicle that is not, with its last known state and who must land
-it (issue 11: fleetctl once said so while a vehicle hovered armed at 5 m)."""
+every vehicle is; otherwise each vehicle that is not, with what PX4 last said of it (armed, in the
+air or landed, its mode) and who must land it. A vehicle counts as down only while its link lives
+(a silent one may be anywhere); one whose position is lost but whose heartbeats come is judged on
+those (GNSS lost: PX4 landed it and says so).
+
+A flight ended as planned when every vehicle is landed and disarmed, or, for ``end_action =
+"hold"``, holding in the air (or down) under fleetctl's command."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from fleetctl.clock import Clock
 from fleetctl.flight.events import EventLog
+from fleetctl.flight.inputs import is_linked
 from fleetctl.vehicle import FlightMode, Telemetry, Vehicle
 
-__all__ = ["MODE_SETTLE_S", "landed_and_disarmed", "report_final_states", "vehicle_state", "wait_out_of_offboard"]
+__all__ = [
+    "MODE_SETTLE_S",
+    "VehicleEnd",
+    "landed_and_disarmed",
+    "report_final_states",
+    "vehicle_end",
+    "vehicle_state",
+    "wait_out_of_offboard",
+]
 
 # PX4 reports its mode in HEARTBEAT, at 1 Hz on a MAVSDK link: a Hold acknowledged at the end is
 # still "offboard" in telemetry for up to a second (seen against PX4 SITL, end action hold)
@@ -37,31 +52,44 @@ def vehicle_state(t: Telemetry) -> str:
 
 def landed_and_disarmed(linked: bool, armed: bool, in_air: bool) -> bool:
     """The rule behind "every vehicle landed and disarmed", for the end's events and ``--json``: a
-    vehicle counts only if its telemetry is fresh (a silent one may be anywhere)."""
+    vehicle counts only if its link lives (a silent one may be anywhere)."""
     return linked and not armed and not in_air
 
 
-def report_final_states(vehicles: Sequence[Vehicle], events: EventLog, link_timeout_s: float) -> bool:
-    """An event for every vehicle not down and disarmed; True (and one event saying so) if none."""
+@dataclass(frozen=True, slots=True)
+class VehicleEnd:
+    """One vehicle at the end: ``as_planned`` (down, or holding for a hold end); else the event's
+    level and text."""
+
+    as_planned: bool
+    level: str = "info"
+    text: str = ""
+
+
+def vehicle_end(t: Telemetry, now_s: float, link_timeout_s: float, hold_end: bool) -> VehicleEnd:
+    linked = is_linked(t, now_s, link_timeout_s)
+    if landed_and_disarmed(linked, t.armed, t.in_air):
+        return VehicleEnd(True)
+    if not linked:
+        last = max(t.stamp_s, t.heartbeat_stamp_s)
+        seen = "never seen" if last == float("-inf") else f"last seen {now_s - last:.0f} s ago {vehicle_state(t)}"
+        return VehicleEnd(False, "error", f"no link ({seen}): PX4's own failsafe flies it now; check it and land it")
+    no_position = "" if now_s - t.stamp_s <= link_timeout_s else "no position, "
+    if t.mode is FlightMode.MANUAL:
+        owner = "in a pilot's mode: the pilot must land it"
+    else:
+        owner = "fleetctl leaves it so: land it from a ground station or its radio"
+    held = hold_end and t.armed and t.in_air and t.mode is FlightMode.HOLD
+    return VehicleEnd(held, "info" if held else "warning", f"{no_position}{vehicle_state(t)}; {owner}")
+
+
+def report_final_states(vehicles: Sequence[Vehicle], events: EventLog, link_timeout_s: float, hold_end: bool) -> bool:
+    """An event for every vehicle not as planned; True (and one event saying so) if every one is."""
     now = events.clock.now()
-    left = []
-    for v in vehicles:
-        t = v.telemetry()
-        age = now - t.stamp_s
-        if landed_and_disarmed(age <= link_timeout_s, t.armed, t.in_air):
-            continue
-        if age > link_timeout_s:
-            seen = "never seen" if t.stamp_s == float("-inf") else f"last seen {age:.0f} s ago {vehicle_state(t)}"
-            left.append((v.id, "error", f"no link ({seen}): PX4's own failsafe flies it now; check it and land it"))
-        else:
-            if t.mode is FlightMode.MANUAL:
-                owner = "in a pilot's mode: the pilot must land it"
-            else:
-                owner = "fleetctl leaves it so: land it from a ground station or its radio"
-            left.append((v.id, "warning", f"{vehicle_state(t)}; {owner}"))
-    if not left:
+    ends = [(v.id, vehicle_end(v.telemetry(), now, link_timeout_s, hold_end)) for v in vehicles]
+    told = [(vid, e) for vid, e in ends if e.text]  # every vehicle not down, held ones too
+    if not told:
         events("info", "every vehicle landed and disarmed")
-        return True
-    for vid, level, text in left:
-        events(level, f"at the end: {text}", vid)
-    return False
+    for vid, e in told:
+        events(e.level, f"at the end: {e.text}", vid)
+    return all(e.as_planned for _, e in ends)

@@ -10,10 +10,16 @@ condition          vehicle                                           the fleet
 =================  ================================================  ==========================
 link lost          leaves the formation (no more setpoints)          ``on_link_loss``: continue,
                                                                      hold (default) or land
+no position        leaves the formation: heartbeats come, positions  ``on_link_loss``
+                   do not (GNSS lost)
 mode changed       released: a pilot or PX4 took it (no setpoints)   the others hold
 low battery        lands, leaves the formation                       ``on_low_battery``: land
                                                                      (the rest re-form) or
                                                                      land_all
+on the ground      released, zero setpoint, landed (PX4 disarms it)  hold
+after flying
+under the floor    released and held (``min_altitude_m``, mission    hold, then ``on_geofence``
+                   only, the lower of laser and PX4's altitude)
 closer than        repulsive override (control/separation.py), and   -
 min_separation     a warning
 closer than        -                                                 hold
@@ -21,9 +27,16 @@ separation_floor
 GNSS and UWB       a warning                                         -
 disagree
 geofence           -                                                 hold, then ``on_geofence``
+(PX4's position;
+ceiling: the
+higher of laser
+and PX4's altitude)
 target lost        -                                                 after ``target_lost_timeout_s``
                                                                      ``on_sensor_loss``
 =================  ================================================  ==========================
+
+A laser distrusted against PX4's altitude (``height_check.py``) is not a failsafe: the altitude
+law takes PX4's altitude for that vehicle, and the narrator says so.
 """
 
 from __future__ import annotations
@@ -36,17 +49,35 @@ from numpy.typing import NDArray
 
 from fleetctl.config import SafetyConfig
 from fleetctl.control.geometry import pair_indices
+from fleetctl.flight.inputs import TickInputs
 from fleetctl.vehicle import FlightMode, Telemetry
 
-__all__ = ["Failsafe", "FailsafeMonitor"]
+__all__ = ["Failsafe", "FailsafeMonitor", "SafetyInputs"]
 
 OFFBOARD_GRACE_S = 3.0  # from the climb's start, a vehicle not yet reported in Offboard is not "left"
+GROUND_CONTACT_M = 0.3  # lower than this (by the lower height source) after flying: on the ground
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyInputs:
+    """What the failsafes judge on one tick of the climb or the mission: the tick's inputs, the
+    vehicles released so far, each one's horizontal distance from the takeoff centre by PX4's
+    position, the UWB pair distances the laws used, whether the target ranges are fresh (None when
+    not tracking), and whether the mission (where the floor applies) has begun."""
+
+    now_s: float
+    tick: TickInputs
+    released: NDArray[np.bool_]
+    horizontal_from_start_m: NDArray[np.float64]
+    uwb_distance_m: NDArray[np.float64]
+    target_ranges_ok: bool | None
+    in_mission: bool
 
 
 @dataclass(frozen=True, slots=True)
 class Failsafe:
     """One decision. ``vehicle`` is an index or None; ``release`` takes it out of the formation;
-    ``vehicle_action`` is "land" or "" for that vehicle; ``fleet_action`` is "hold", "land" or ""."""
+    ``vehicle_action`` is "land", "hold" or "" for that vehicle; ``fleet_action`` is "hold", "land" or ""."""
 
     kind: str
     text: str
@@ -65,6 +96,10 @@ class FailsafeMonitor:
     _target_ok_s: float = math.nan
     _seen_offboard: set[int] = field(default_factory=set)
     _first_check_s: float = math.nan
+    _airborne: NDArray[np.bool_] = field(init=False)  # seen in the air above the floor this flight
+
+    def __post_init__(self) -> None:
+        self._airborne = np.zeros(len(self.ids), bool)
 
     def _once(self, kind: str, i: int = -1, j: int = -1) -> bool:
         key = (kind, i, j)
@@ -73,95 +108,99 @@ class FailsafeMonitor:
         self._latched.add(key)
         return True
 
-    def check(
-        self,
-        now_s: float,
-        telemetry: list[Telemetry],
-        linked: NDArray[np.bool_],
-        released: NDArray[np.bool_],
-        horizontal_from_start_m: NDArray[np.float64],
-        height_m: NDArray[np.float64],
-        gnss_distance_m: NDArray[np.float64],
-        uwb_distance_m: NDArray[np.float64],
-        target_ranges_ok: bool | None,
-    ) -> list[Failsafe]:
+    def check(self, view: SafetyInputs) -> list[Failsafe]:
         """Decisions for this tick of the climb or the mission (in both the separation guard pushes
-        close pairs apart); ``target_ranges_ok`` is None when not tracking. A released vehicle stays under the battery,
-        separation and fence checks while its link is up; one in a pilot's mode only gets warnings."""
-        s = self.safety
+        close pairs apart). A released vehicle stays under the battery, separation and fence checks
+        while its link is up; one in a pilot's mode only gets warnings."""
+        s, tick, now_s = self.safety, view.tick, view.now_s
         out: list[Failsafe] = []
         self._first_check_s = now_s if math.isnan(self._first_check_s) else self._first_check_s
-        self._seen_offboard.update(i for i, t in enumerate(telemetry) if t.mode is FlightMode.OFFBOARD)
-        for i, t in enumerate(telemetry):
-            if released[i]:
-                if linked[i]:
-                    out += self._released_battery(i, t)
+        self._seen_offboard.update(i for i, t in enumerate(tick.telemetry) if t.mode is FlightMode.OFFBOARD)
+        lowest = tick.heights.lowest_m
+        with np.errstate(invalid="ignore"):
+            self._airborne |= np.array([t.in_air for t in tick.telemetry]) & (lowest > s.min_altitude_m)
+        for i, t in enumerate(tick.telemetry):
+            if view.released[i]:
+                out += self._released(i, t, tick)
                 continue
-            if not linked[i]:
-                if self._once("link", i):
-                    act = "" if s.on_link_loss == "continue" else s.on_link_loss
-                    out.append(
-                        Failsafe(
-                            "link_lost",
-                            f"link lost (no telemetry for {s.link_timeout_s:g} s): "
-                            f"left the formation; fleet: {s.on_link_loss}",
-                            vehicle=i,
-                            release=True,
-                            fleet_action=act,
-                        )
-                    )
+            if not tick.positioned[i]:
+                out += self._lost(i, tick)
             elif t.mode is not FlightMode.OFFBOARD and self._left_offboard(i, now_s):
                 if self._once("mode", i):
-                    out.append(
-                        Failsafe(
-                            "mode_change",
-                            f"left offboard (now {t.mode}): released, the others hold",
-                            vehicle=i,
-                            release=True,
-                            fleet_action="hold",
-                        )
-                    )
+                    out.append(Failsafe("mode_change", f"left offboard (now {t.mode}): released, the others hold",
+                                        vehicle=i, release=True, fleet_action="hold"))
             elif math.isfinite(t.battery_pct) and t.battery_pct < s.min_battery_pct:
                 if self._once("battery", i):
                     fleet = "land" if s.on_low_battery == "land_all" else ""
-                    out.append(
-                        Failsafe(
-                            "low_battery",
-                            f"battery {t.battery_pct:.0f} % below {s.min_battery_pct:g} %: "
-                            f"landing it; fleet: {'land' if fleet else 're-form without it'}",
-                            vehicle=i,
-                            release=True,
-                            vehicle_action="land",
-                            fleet_action=fleet,
-                        )
-                    )
-        out += self._separation(linked, gnss_distance_m, uwb_distance_m)
-        outside = linked & ((horizontal_from_start_m > s.geofence_radius_m) | (height_m > s.max_altitude_m))
+                    out.append(Failsafe(
+                        "low_battery",
+                        f"battery {t.battery_pct:.0f} % below {s.min_battery_pct:g} %: "
+                        f"landing it; fleet: {'land' if fleet else 're-form without it'}",
+                        vehicle=i, release=True, vehicle_action="land", fleet_action=fleet,
+                    ))
+            else:
+                out += self._ground(i, t, lowest[i], view.in_mission)
+        out += self._separation(tick.linked, tick.state.gnss_distance_m, view.uwb_distance_m)
+        out += self._fence(view)
+        if view.target_ranges_ok is not None:
+            out += self._target(now_s, view.target_ranges_ok)
+        return out
+
+    def _lost(self, i: int, tick: TickInputs) -> list[Failsafe]:
+        """No position: a heartbeat since says the link lives (GNSS lost), none within the heartbeat's
+        timeout says the link is gone; in between, wait (a second at most) to say which."""
+        s = self.safety
+        act = "" if s.on_link_loss == "continue" else s.on_link_loss
+        if tick.heard_without_position[i] and self._once("position", i):
+            return [Failsafe("no_position", f"no position from PX4 for {s.link_timeout_s:g} s while its heartbeats "
+                             f"come (GNSS lost?): left the formation; fleet: {s.on_link_loss}",
+                             vehicle=i, release=True, fleet_action=act)]
+        if not tick.linked[i] and self._once("link", i):
+            return [Failsafe("link_lost", f"link lost (no telemetry for {s.link_timeout_s:g} s): "
+                             f"left the formation; fleet: {s.on_link_loss}", vehicle=i, release=True, fleet_action=act)]
+        return []
+
+    def _released(self, i: int, t: Telemetry, tick: TickInputs) -> list[Failsafe]:
+        """A vehicle out of the formation: its battery while linked (its position lost, the
+        supervisor says: ``supervision.py``)."""
+        return self._released_battery(i, t) if tick.linked[i] else []
+
+    def _ground(self, i: int, t: Telemetry, lowest_m: float, in_mission: bool) -> list[Failsafe]:
+        """A vehicle that flew and is on the ground again (PX4's land detector, or under
+        :data:`GROUND_CONTACT_M` by the lower height source); in the mission, one under the floor."""
+        s = self.safety
+        low = math.isfinite(lowest_m) and lowest_m < GROUND_CONTACT_M
+        if self._airborne[i] and (not t.in_air or low) and self._once("ground", i):
+            how = "PX4 reports it landed" if not t.in_air else f"{lowest_m:.2f} m high"
+            return [Failsafe("ground_contact", f"on the ground during the flight ({how}): released, zero setpoint, "
+                             "landing it; every vehicle holds", vehicle=i, release=True, vehicle_action="land",
+                             fleet_action="hold")]
+        if in_mission and math.isfinite(lowest_m) and lowest_m < s.min_altitude_m and self._once("floor", i):
+            return [Failsafe("below_floor", f"{lowest_m:.2f} m high by the lower of its laser and PX4's altitude, "
+                             f"under the floor of {s.min_altitude_m:g} m ([safety] min_altitude_m): holding it; "
+                             f"every vehicle holds, then {s.on_geofence}", vehicle=i, release=True,
+                             vehicle_action="hold", fleet_action=s.on_geofence)]
+        return []
+
+    def _fence(self, view: SafetyInputs) -> list[Failsafe]:
+        """Outside the geofence by PX4's position, or above the ceiling by the higher of the laser and
+        PX4's altitude (the laws fly by the laser: the ceiling must not trust it alone)."""
+        s, tick = self.safety, view.tick
+        away, high = view.horizontal_from_start_m, tick.heights.highest_m
+        with np.errstate(invalid="ignore"):
+            outside = tick.linked & tick.positioned & ((away > s.geofence_radius_m) | (high > s.max_altitude_m))
+        out = []
         for index in np.flatnonzero(outside):
             i = int(index)
-            if self._once("fence", i):
-                away, high = horizontal_from_start_m[i], height_m[i]
-                where = f"outside the geofence ({away:.0f} m from the start, {high:.1f} m high)"
-                if telemetry[i].mode is FlightMode.MANUAL:
-                    out.append(
-                        Failsafe(
-                            "geofence",
-                            f"{where}, in a pilot's mode: the pilot must bring it back",
-                            level="warning",
-                            vehicle=i,
-                        )
-                    )
-                else:
-                    out.append(
-                        Failsafe(
-                            "geofence",
-                            f"{where}: every vehicle holds; then {s.on_geofence}",
-                            vehicle=i,
-                            fleet_action=s.on_geofence,
-                        )
-                    )
-        if target_ranges_ok is not None:
-            out += self._target(now_s, target_ranges_ok)
+            if not self._once("fence", i):
+                continue
+            where = f"outside the geofence ({away[i]:.0f} m from the start, {high[i]:.1f} m high)"
+            if tick.telemetry[i].mode is FlightMode.MANUAL:
+                out.append(Failsafe("geofence", f"{where}, in a pilot's mode: the pilot must bring it back",
+                                    level="warning", vehicle=i))
+            else:
+                out.append(Failsafe("geofence", f"{where}: every vehicle holds; then {s.on_geofence}",
+                                    vehicle=i, fleet_action=s.on_geofence))
         return out
 
     def _left_offboard(self, i: int, now_s: float) -> bool:

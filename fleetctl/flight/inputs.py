@@ -2,10 +2,15 @@
 :class:`~fleetctl.control.step.FleetState` the laws see.
 
 Heights come from each vehicle's laser (its serial TeraRanger, or PX4's DISTANCE_SENSOR where the
-fleet file says ``laser = "mavlink"``) and fall back to the autopilot's relative altitude where
-the laser has no fresh valid reading. UWB ranges pass the outlier gate
-(``estimation/ranging.py``), pairs are fused from both directions, and a vehicle takes part in
-the laws while its telemetry is fresh and it has not been released.
+fleet file says ``laser = "mavlink"``), held against PX4's relative altitude (``height_check.py``),
+and fall back to that altitude where the laser has no fresh valid reading or is distrusted. UWB
+ranges pass the outlier gate (``estimation/ranging.py``), pairs are fused from both directions,
+and a vehicle takes part in the laws while it is linked, has a position, and has not been released.
+
+Link and position are two things. A vehicle is linked while its messages come: a position within
+``link_timeout_s``, or a HEARTBEAT (PX4 sends one a second) within :func:`heartbeat_timeout_s`
+(1.5 s by default). Its position is fresh while a valid one came within ``link_timeout_s``;
+a position gone stale while heartbeats still come is "no position" (GNSS lost), not a lost link.
 
 In track mode, once the log's origin is known, the body's estimate (``estimation/localization.py``)
 is made here, once a tick, before the laws: the feed-forward tracker uses it and the recorder logs
@@ -27,21 +32,44 @@ from fleetctl.control.step import BodyEstimate, FleetState
 from fleetctl.estimation.localization import LocalizerParams, LocalizerState, TargetEstimate, estimate_target
 from fleetctl.estimation.multilateration import load_gate_limits
 from fleetctl.estimation.ranging import RangeGate, fused_pair_ranges
+from fleetctl.flight.height_check import HeightCrossCheck, Heights, Px4Altitude
 from fleetctl.geo import LocalFrame
 from fleetctl.sensors.base import SensorSource
 from fleetctl.vehicle import Telemetry, Vehicle
 
-__all__ = ["FleetInputs", "TickInputs", "mean_position_deg"]
+__all__ = ["HEARTBEAT_PERIOD_S", "FleetInputs", "TickInputs", "heartbeat_timeout_s", "is_linked", "mean_position_deg"]
+
+HEARTBEAT_PERIOD_S = 1.0  # PX4's HEARTBEAT rate on every MAVLink link (mavlink_main.cpp: 1 Hz)
+
+
+def heartbeat_timeout_s(link_timeout_s: float) -> float:
+    """No heartbeat this long: the link is lost. Half a period more than a heartbeat's interval,
+    so that one late heartbeat is not a loss (on loopback PX4's come within milliseconds of 1 s)."""
+    return max(link_timeout_s, HEARTBEAT_PERIOD_S) + 0.5 * HEARTBEAT_PERIOD_S
+
+
+def is_linked(t: Telemetry, now_s: float, link_timeout_s: float) -> bool:
+    """The link lives: a position within ``link_timeout_s``, or a heartbeat within :func:`heartbeat_timeout_s`."""
+    return now_s - t.stamp_s <= link_timeout_s or now_s - t.heartbeat_stamp_s <= heartbeat_timeout_s(link_timeout_s)
 
 
 @dataclass(frozen=True, slots=True)
 class TickInputs:
     state: FleetState
     telemetry: list[Telemetry]
-    linked: NDArray[np.bool_]  # telemetry valid and fresher than link_timeout_s
-    laser_failed: NDArray[np.bool_]  # height from the autopilot's altitude this tick, the laser's fault
+    linked: NDArray[np.bool_]  # messages still come (a position, or a heartbeat): see the module's docstring
+    positioned: NDArray[np.bool_]  # a valid position fresher than link_timeout_s
+    heard_without_position: NDArray[np.bool_]  # a heartbeat came after the last position: the link lives
+    heights: Heights  # the laws' height and the worse of the two sources, for the ceiling and the floor
+    laser_failed: NDArray[np.bool_]  # no fresh valid laser reading this tick, the laser's fault
     target_estimate: TargetEstimate | None = None  # track: the body's estimate, in origin_frame
     origin_frame: LocalFrame | None = None  # the log's origin, once known
+
+    @property
+    def unresolved(self) -> NDArray[np.bool_]:
+        """Linked, without a position, and no heartbeat since it stopped: a frozen link or a lost
+        position, not yet told apart (for one heartbeat period at most)."""
+        return self.linked & ~self.positioned & ~self.heard_without_position
 
 
 BURST_REJECTIONS = 2  # a target range stream gated this many times in a row: NLOS, not one stray reading
@@ -61,6 +89,7 @@ class FleetInputs:
         self._laser_from_px4 = (
             np.array([v.laser == "mavlink" for v in config.vehicles]) if config.vehicles else np.zeros(n, bool)
         )
+        self.heights = HeightCrossCheck(n, config.safety.laser_alt_margin_m)
         self.locate_target = locate_target
         self.origin_frame: LocalFrame | None = None  # the log's origin, set once known
         self._loc_params = LocalizerParams.from_config(config)
@@ -73,10 +102,15 @@ class FleetInputs:
         n = len(tel)
         sf = self.safety
         frame = self.sensors.frame()
-        laser, laser_stamp_s = self._laser_heights(tel, frame.laser_m, frame.laser_stamp_s, now)
+        laser, raw_m, laser_stamp_s = self._laser_heights(tel, frame.laser_m, frame.laser_stamp_s, now)
         fallback = ~np.isfinite(laser)
         position_stamp_s = np.array([t.stamp_s for t in tel])
-        position_age_s = now - position_stamp_s
+        heartbeat_stamp_s = np.array([t.heartbeat_stamp_s for t in tel])
+        arriving = now - position_stamp_s <= sf.link_timeout_s  # position messages come, valid or not
+        positioned = np.array([t.is_valid for t in tel]) & arriving
+        linked = np.array([is_linked(t, now, sf.link_timeout_s) for t in tel])
+        # the link is heard without a position: invalid positions arrive, or a heartbeat came after the last one
+        heard = arriving | (heartbeat_stamp_s > position_stamp_s + 0.5 * HEARTBEAT_PERIOD_S)
         # A PX4 laser goes quiet with the whole link, and that is the link's loss to tell, not the
         # laser's: its reading is stale yet no position came later than the timeout after it either.
         # (Comparing the two stamps, not each one's age with the timeout: the two streams' last
@@ -86,26 +120,29 @@ class FleetInputs:
             & (now - laser_stamp_s > sf.sensor_timeout_s)
             & (position_stamp_s - laser_stamp_s <= sf.sensor_timeout_s)
         )
-        height = np.where(fallback, np.array([t.alt_rel_m for t in tel]), laser)
+        px4 = Px4Altitude(np.array([t.alt_rel_m for t in tel]), np.array([t.vel_ned_m_s[2] for t in tel]))
+        heights = self.heights.update(now, laser, raw_m, px4)
         self.gate.update(frame.uwb_m, frame.uwb_stamp_s)
         fresh = self.gate.fresh(now, sf.sensor_timeout_s)
-        linked = np.array([t.is_valid for t in tel]) & (position_age_s <= sf.link_timeout_s)
         lat = np.array([t.lat_deg for t in tel])
         lon = np.array([t.lon_deg for t in tel])
         state = FleetState(
             lat_deg=lat,
             lon_deg=lon,
-            height_m=np.nan_to_num(height),
+            height_m=np.nan_to_num(heights.laws_m),
             heading_deg=np.array([t.heading_deg for t in tel]),
             pair_range_m=fused_pair_ranges(fresh[:, :n]),
             gnss_distance_m=gnss_distance_matrix_m(lat, lon),
             target_range_m=fresh[:, n],
-            active=linked & ~released,
+            active=linked & positioned & ~released,
         )
         estimate = self._estimate_target(now, state)
         if estimate is not None:
             state = replace(state, target_estimate=self._body_estimate(estimate, state.active))
-        return TickInputs(state, tel, linked, fallback & ~link_quiet, estimate, self.origin_frame)
+        return TickInputs(
+            state, tel, linked, positioned, heard & ~positioned, heights, fallback & ~link_quiet, estimate,
+            self.origin_frame,
+        )
 
     def _estimate_target(self, now: float, state: FleetState) -> TargetEstimate | None:
         """The body's position and velocity from the UWB ranges of the vehicles taking part."""
@@ -140,9 +177,9 @@ class FleetInputs:
 
     def _laser_heights(
         self, tel: list[Telemetry], laser_m: np.ndarray, stamp_s: np.ndarray, now: float
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Each vehicle's laser height, from its serial reader or PX4's DISTANCE_SENSOR (NaN when
-        stale or invalid: the caller falls back), and the time of that reading.
+        stale or invalid: the caller falls back), that reading as it came, and its time.
 
         PX4's comes at 5 Hz (``connect.DISTANCE_SENSOR_HZ``): its height is carried to this tick by
         the climb since it arrived at the vertical velocity (GLOBAL_POSITION_INT's, 20 Hz). Not by
@@ -153,7 +190,7 @@ class FleetInputs:
         age_s = now - stamp_s
         climb_m = -np.array([t.vel_ned_m_s[2] for t in tel]) * np.clip(age_s, 0.0, timeout_s)
         height_m = np.where(px4, laser_m + climb_m, laser_m)
-        return np.where(age_s <= timeout_s, height_m, np.nan), stamp_s
+        return np.where(age_s <= timeout_s, height_m, np.nan), laser_m, stamp_s
 
 
 def mean_position_deg(telemetry: Sequence[Telemetry]) -> tuple[float, float]:

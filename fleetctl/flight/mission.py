@@ -27,7 +27,7 @@ from fleetctl.control.step import ControlOutput, LawState, climb_step, control_s
 from fleetctl.flight.control_params import control_params
 from fleetctl.flight.ending import report_final_states, wait_out_of_offboard
 from fleetctl.flight.events import EventLog, describe
-from fleetctl.flight.failsafe import FailsafeMonitor
+from fleetctl.flight.failsafe import FailsafeMonitor, SafetyInputs
 from fleetctl.flight.inputs import FleetInputs, TickInputs
 from fleetctl.flight.launch import Launch
 from fleetctl.flight.narration import Narrator
@@ -80,6 +80,7 @@ class Mission:
         self._interrupts_done = 0
         self._end_reason = ""
         self._schedule = TickSchedule(fleet.clock, self._period_s)
+        self.vehicles_as_planned: bool | None = None  # the end report's verdict, once the flight ended
 
     @property
     def events(self) -> list[dict[str, Any]]:
@@ -92,6 +93,7 @@ class Mission:
     # --- the lifecycle ---------------------------------------------------------------------
 
     async def run(self) -> MissionResult:
+        """Fly the plan. ``vehicles_as_planned`` is then what the end report found (None: nothing flew)."""
         watchdog = self.fleet.watchdog
         launch = Launch(self.fleet, self.config, self.plan, self.log, self._narrator, self._orders)
         try:
@@ -105,7 +107,6 @@ class Mission:
             if watchdog is not None:
                 watchdog.start()
             reason = await self._fly()
-            return MissionResult(reason, self._schedule.ticks, self._schedule.missed, self.events)
         except BaseException as exc:
             if self.phase.streams_setpoints:
                 self._events("error", f"flight aborted: {describe(exc)}; holding every vehicle")
@@ -120,7 +121,11 @@ class Mission:
             if self.phase not in (Phase.CONNECT, Phase.ARM):
                 await out_of_offboard_on_the_ground(self.vehicles, self._orders)
                 await wait_out_of_offboard(self.vehicles, self.fleet.clock)
-                report_final_states(self.vehicles, self._events, self.config.safety.link_timeout_s)
+                hold_end = self.config.mission.end_action == "hold" and self.phase is Phase.MISSION
+                self.vehicles_as_planned = report_final_states(
+                    self.vehicles, self._events, self.config.safety.link_timeout_s, hold_end
+                )
+        return MissionResult(reason, self._schedule.ticks, self._schedule.missed, self.events)
 
     # --- the ticks -------------------------------------------------------------------------
 
@@ -133,8 +138,9 @@ class Mission:
             inputs = self._inputs.gather(now, self._orders.released)
             await self._operator(now, inputs)
             self._narrator.laser_fallbacks(inputs.laser_failed, self.phase in (Phase.MISSION, Phase.HELD))
+            self._narrator.lasers_distrusted(inputs.heights.distrusted_now)
             output = await self._steer(now, inputs)
-            flown = inputs.state.active & ~self._orders.released & self.phase.streams_setpoints
+            flown = (inputs.state.active | inputs.unresolved) & ~self._orders.released & self.phase.streams_setpoints
             await self._supervisor.watch(now, inputs, flown, fleet_landing=self.phase is Phase.LAND)
             compute_ms = (time.perf_counter() - tick_t0) * 1000.0
             late_ms = max(0.0, now - schedule.scheduled_s) * 1000.0
@@ -172,6 +178,7 @@ class Mission:
             climb, self._laws = climb_step(state, self._laws, self._params, self._period_s)
             if not await self._apply_failsafes(now, inputs, climb.uwb_distance_m, None):
                 await self._orders.send(climb.command_ned_m_s, climb.yaw_deg, state.active)
+                await self._stop_unresolved(inputs)
             return None
         if self.phase is not Phase.MISSION:
             return None
@@ -179,6 +186,7 @@ class Mission:
         tracking = output.tracking_ranges_ok if self.plan.goal.mode == "track" else None
         if not await self._apply_failsafes(now, inputs, output.uwb_distance_m, tracking):
             await self._orders.send(output.command_ned_m_s, output.yaw_deg, state.active)
+            await self._stop_unresolved(inputs)
         self._narrator.pair_fallbacks(output.gnss_fallback)
         self._narrator.tracking(output.tracking_ranges_ok)
         return output
@@ -247,17 +255,11 @@ class Mission:
         assert self._start_frame is not None
         state = inputs.state
         ned = self._start_frame.to_ned(state.lat_deg, state.lon_deg)
-        decisions = self._failsafes.check(
-            now,
-            inputs.telemetry,
-            inputs.linked,
-            self._orders.released,
-            np.hypot(ned[:, 0], ned[:, 1]),
-            state.height_m,
-            state.gnss_distance_m,
-            uwb_distance_m,
-            tracking_ok,
+        view = SafetyInputs(
+            now, inputs, self._orders.released, np.hypot(ned[:, 0], ned[:, 1]), uwb_distance_m, tracking_ok,
+            in_mission=self.phase is Phase.MISSION,
         )
+        decisions = self._failsafes.check(view)
         fleet_action = await self._orders.carry_out(decisions)
         if not fleet_action:
             return False
@@ -269,6 +271,13 @@ class Mission:
         else:
             await self._hold_fleet(now, inputs, f"failsafe ({kind})")
         return True
+
+    async def _stop_unresolved(self, inputs: TickInputs) -> None:
+        """A zero setpoint to each vehicle whose position stopped while the failsafes wait to tell
+        a lost link from a lost position (a second at most): not its last velocity, resent by MAVSDK."""
+        unresolved = inputs.unresolved & ~self._orders.released
+        if unresolved.any():
+            await self._orders.stop([v for v, u in zip(self.vehicles, unresolved, strict=True) if u])
 
     def _commandable(self, inputs: TickInputs) -> list[Vehicle]:
         return [v for v, c in zip(self.vehicles, commandable(inputs), strict=True) if c]

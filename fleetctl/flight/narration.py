@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.flight.events import EventLog
+from fleetctl.flight.height_check import LaserDistrust
 from fleetctl.flight.library_logs import LibraryLogs
 from fleetctl.flight.watchdog import Watchdog
 from fleetctl.vehicle import Vehicle
@@ -55,6 +56,12 @@ class Narrator:
             else:
                 self.events("info", "laser readings back", vid)
         self._laser_fallback = fallback
+
+    def lasers_distrusted(self, distrusted: Sequence[LaserDistrust]) -> None:
+        """Say which lasers were distrusted this tick against PX4's altitude (``height_check.py``)."""
+        for d in distrusted:
+            text = f"{d.reason}: laser distrusted for the rest of the flight; the altitude law takes PX4's altitude"
+            self.events("warning", text, self.vehicles[d.vehicle].id, kind="laser_distrusted")
 
     def tracking(self, ok: bool) -> None:
         if ok != self._tracking_ok:

@@ -76,12 +76,14 @@ class FleetOrders:
         fleet_action = ""
         for d in decisions:
             vehicle = None if d.vehicle is None else self.vehicles[d.vehicle]
-            self.events(d.level, d.text, vehicle.id if vehicle else None)
+            self.events(d.level, d.text, vehicle.id if vehicle else None, kind=d.kind)
             if d.release and vehicle is not None:
                 self.released[self.vehicles.index(vehicle)] = True
                 await self.stop([vehicle])
             if d.vehicle_action == "land" and vehicle is not None:
                 await self.land([vehicle])
+            elif d.vehicle_action == "hold" and vehicle is not None:
+                await self.hold([vehicle])
             if d.fleet_action == "land" or (d.fleet_action == "hold" and fleet_action != "land"):
                 fleet_action = d.fleet_action
         return fleet_action

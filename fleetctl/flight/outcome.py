@@ -8,8 +8,8 @@ works. Fields:
 - ``end_reason``: the mission's (``duration``, ``arrived``, ``interrupted``, ``landed``, ``climb
   timeout``, ``failsafe: ...``, ``landing timeout``), or ``aborted`` (``message`` says why),
   ``connect failed`` (``message`` too), ``preflight failed``, ``not armed``;
-- ``vehicles``: each vehicle's last known state: ``id``, ``linked`` (telemetry fresher than the
-  link timeout), ``armed``, ``in_air``, ``mode``, ``alt_rel_m``, ``battery_pct``, ``lat``, ``lon``;
+- ``vehicles``: each vehicle's last known state: ``id``, ``linked`` (its position or heartbeats
+  still come: ``flight/inputs.py``), ``position`` (a valid position within the link timeout), ``armed``, ``in_air``, ``mode``, ``alt_rel_m``, ``battery_pct``, ``lat``, ``lon``;
   and ``every_vehicle_landed_and_disarmed``;
 - ``summary``: the end-of-flight numbers (``fleetctl.analysis.metrics.FlightSummary``'s fields,
   units in their names), null when no mission was flown; for goto its ``goto`` holds
@@ -29,6 +29,7 @@ from typing import Any
 
 from fleetctl.analysis.metrics import FlightSummary
 from fleetctl.flight.ending import landed_and_disarmed
+from fleetctl.flight.inputs import is_linked
 from fleetctl.flightlog import json_ready
 from fleetctl.vehicle import Vehicle
 
@@ -50,7 +51,8 @@ def vehicle_states(vehicles: Sequence[Vehicle], now_s: float, link_timeout_s: fl
         t = v.telemetry()
         states.append(json_ready({
             "id": v.id,
-            "linked": now_s - t.stamp_s <= link_timeout_s,
+            "linked": is_linked(t, now_s, link_timeout_s),
+            "position": t.is_valid and now_s - t.stamp_s <= link_timeout_s,
             "armed": bool(t.armed),
             "in_air": bool(t.in_air),
             "mode": str(t.mode),

@@ -24,6 +24,7 @@ from fleetctl.control.goto import distance_to_goal_m
 from fleetctl.control.step import Goal, formation_pair_distances_m
 from fleetctl.flight.control_params import swarm_gains
 from fleetctl.flight.display import flight_display
+from fleetctl.flight.exit_codes import flight_exit_code
 from fleetctl.flight.library_logs import LibraryLogs, captured_library_logs
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission, MissionAborted
 from fleetctl.flight.outcome import flight_outcome, outcome_json, vehicle_states
@@ -253,24 +254,20 @@ async def run_mission(
     with contextlib.suppress(NotImplementedError, RuntimeError):
         loop.add_signal_handler(signal.SIGINT, mission.interrupt)
         loop.add_signal_handler(signal.SIGTERM, mission.interrupt)  # as Ctrl-C: a service manager stops us
-    code, reason, message = 0, "", ""
+    reason, message = "", ""
     try:
         with writer, display if display else contextlib.nullcontext():
-            result = await mission.run()
-        reason = result.reason
-        if result.reason == "interrupted":
-            code = 130
-        elif result.reason.startswith("failsafe") or result.reason.endswith("timeout"):
-            code = 1
+            reason = (await mission.run()).reason
     except MissionAborted as exc:
         err.print(f"fleetctl: flight aborted: {exc}", markup=False)
-        code, reason, message = 1, "aborted", str(exc)
+        reason, message = "aborted", str(exc)
     finally:
         with contextlib.suppress(NotImplementedError, RuntimeError):
             loop.remove_signal_handler(signal.SIGINT)
             loop.remove_signal_handler(signal.SIGTERM)
     summary = _print_summary(Console(highlight=False, stderr=screen.as_json), err, path, goal)
     states = vehicle_states(fleet.vehicles, fleet.clock.now(), config.safety.link_timeout_s)
+    code = int(flight_exit_code(reason, goal.mode == "goto", mission.vehicles_as_planned is not False))
     return code, flight_outcome(
         goal.mode, fleet.backend, reason, code, flight_log=path, vehicles=states, summary=summary, message=message
     )

@@ -39,6 +39,7 @@ class OffboardSupervisor:
         self.events = events
         self._was_lost = np.zeros(n, bool)
         self._pilot_said = np.zeros(n, bool)
+        self._no_position_said = np.zeros(n, bool)
         self._released_before = np.zeros(n, bool)  # released on an earlier tick than this one
 
     async def watch(self, now: float, inputs: TickInputs, flown: NDArray[np.bool_], fleet_landing: bool) -> None:
@@ -54,6 +55,7 @@ class OffboardSupervisor:
                     self.events("warning", f"link lost; last seen {t.mode}, {t.alt_rel_m:.1f} m high", v.id)
                 self._was_lost[i] = True
                 continue
+            self._tell_position(i, inputs, released_now[i])
             back = "link back, " if self._was_lost[i] else ""
             if back:
                 self.events("info", f"link back: {t.mode}, {'armed' if t.armed else 'disarmed'}", v.id)
@@ -71,6 +73,20 @@ class OffboardSupervisor:
             elif fleet_landing and t.armed and t.in_air and t.mode is not FlightMode.LAND:
                 self.events("info", f"in {t.mode}, in the air: landing it with the fleet", v.id)
                 await self.orders.land([v])
+
+
+    def _tell_position(self, i: int, inputs: TickInputs, released_now: bool) -> None:
+        """A position lost while heartbeats come, and its return, said once each; a loss that
+        released the vehicle from the formation this tick the failsafe monitor tells."""
+        lost = bool(inputs.heard_without_position[i])
+        if lost and not self._no_position_said[i]:
+            if not released_now:
+                self.events("warning", "no position from PX4 while its heartbeats come (GNSS lost?)",
+                            self.vehicles[i].id, kind="no_position")
+            self._no_position_said[i] = True
+        elif inputs.positioned[i] and self._no_position_said[i]:
+            self.events("info", "position back", self.vehicles[i].id)
+            self._no_position_said[i] = False
 
 
 async def out_of_offboard_on_the_ground(vehicles: Sequence[Vehicle], orders: FleetOrders) -> None:

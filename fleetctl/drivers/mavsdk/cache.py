@@ -145,4 +145,5 @@ class TelemetryCache:
             stamp_s=self._stamps.get("position", -math.inf),
             distance_sensor_m=nan if distance is None else float(distance.current_distance_m),
             distance_sensor_stamp_s=self._stamps.get("distance_sensor", -math.inf),
+            heartbeat_stamp_s=self._stamps.get("armed", -math.inf),  # ``armed``: one a HEARTBEAT (status.py)
         )
