@@ -18,7 +18,7 @@ import argparse
 import sys
 import time
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 
 from bench.chaos_schedule import Backend, ChaosRun, draw_run
@@ -51,10 +51,16 @@ def fly_one(seed: int, backend: Backend, log_dir: Path) -> RunResult:
     raise SystemExit(f"--backend {backend}: not built (sim and emulator are)")
 
 
+def _fly_task(task: tuple[int, Backend, Path]) -> RunResult:
+    return fly_one(*task)
+
+
 def campaign(seeds: list[int], backend: Backend, jobs: int, log_dir: Path) -> list[RunResult]:
     results: list[RunResult] = []
-    with ProcessPoolExecutor(max_workers=jobs, max_tasks_per_child=25) as pool:
-        for k, result in enumerate(pool.map(fly_one, seeds, [backend] * len(seeds), [log_dir] * len(seeds)), 1):
+    # a fresh process every few runs: each flight freezes its objects (gc.freeze in mission.py)
+    with get_context("spawn").Pool(jobs, maxtasksperchild=20) as pool:
+        tasks = [(seed, backend, log_dir) for seed in seeds]
+        for k, result in enumerate(pool.imap(_fly_task, tasks), 1):
             results.append(result)
             mark = "ok" if not result.violations and not result.error else f"{len(result.violations)} violations"
             print(f"[{k}/{len(seeds)}] seed {result.run.seed}: {result.end_reason} exit {result.exit_code}: {mark}",
@@ -72,9 +78,12 @@ def section(results: list[RunResult], backend: Backend, command: str, elapsed_s:
             by_inv.setdefault("fleetctl raised", []).append(r.run.seed)
     clean = sum(1 for r in results if not r.violations and not r.error)
     body = [f"{len(results)} runs on `{backend}` in {elapsed_s:.0f} s, {clean} without a violation.", ""]
-    body.append(markdown_table(["fault", "runs with it"], [[k, str(n)] for k, n in sorted(faults.items())], left=1))
+    untold = Counter(v.fault for r in results for v in r.violations if v.fault)
+    kinds = [[k, str(n), str(untold.get(k, 0))] for k, n in sorted(faults.items())]
+    body.append(markdown_table(["fault", "drawn", "not told in time"], kinds, left=1))
     body.append("")
-    rows = [[inv, str(len(seeds)), " ".join(str(s) for s in sorted(set(seeds)))] for inv, seeds in sorted(by_inv.items())]
+    rows = [[inv, str(len(seeds)), " ".join(str(s) for s in sorted(set(seeds)))]
+            for inv, seeds in sorted(by_inv.items())]
     body.append(markdown_table(["invariant violated", "violations", "seeds"], rows or [["none", "0", ""]], left=1))
     body.append("")
     lines = []

@@ -46,6 +46,7 @@ class Violation:
     t_s: float  # log time it first broke (NaN: at the end)
     vehicle: str | None
     detail: str
+    fault: str = ""  # FAULT_UNTOLD: the fault's kind
 
     def __str__(self) -> str:
         where = f" {self.vehicle}" if self.vehicle else ""
@@ -94,8 +95,9 @@ def notice_bound_s(fault: Fault, limits: Limits) -> float | None:
     bound = {
         K.LASER_STUCK: 2.0, K.LASER_OFFSET: 2.0, K.LASER_NOISE: 3.0, K.LASER_SILENT: 2.0,
         K.UWB_STUCK: 3.0, K.UWB_OFFSET: 3.0, K.UWB_NOISE: 3.0, K.UWB_SILENT: 3.0,
-        K.GNSS_LOST: 2.0, K.PILOT_TAKEOVER: 2.0, K.LINK_LOST: limits.link_timeout_s + 1.0,
-        K.LINK_FREEZE: limits.link_timeout_s + 1.0, K.AUTOPILOT_REBOOT: limits.link_timeout_s + 1.0,
+        # a link's loss: its timeout, and the heartbeat period after it that fleetctl waits, and 0.5 s
+        K.GNSS_LOST: 2.0, K.PILOT_TAKEOVER: 2.0, K.LINK_LOST: limits.link_timeout_s + 1.5,
+        K.LINK_FREEZE: limits.link_timeout_s + 1.5, K.AUTOPILOT_REBOOT: limits.link_timeout_s + 1.5,
         K.DENY_ARM: math.inf, K.DENY_OFFBOARD: math.inf,
     }.get(fault.kind)
     if fault.kind is K.BATTERY_DRAIN:
@@ -104,7 +106,7 @@ def notice_bound_s(fault: Fault, limits: Limits) -> float | None:
         return (100.0 - limits.min_battery_pct) / DRAIN_PCT_S + 2.0
     if fault.kind is K.LOOP_STALL:
         return fault.value + 1.0
-    if bound is None or (math.isfinite(bound) and length < bound + (0.5 if fault.kind is K.LINK_FREEZE else 0.0)):
+    if bound is None or (math.isfinite(bound) and length < bound):
         return None
     return bound
 
@@ -139,7 +141,8 @@ def _ceiling_and_fence(run: RunRecord) -> list[Violation]:
         far = radius[:, i] > lim.geofence_radius_m + FENCE_MARGIN_M
         if far.any():
             out.append(Violation(Invariant.GEOFENCE, _first(far, run.t_s), vid,
-                                 f"{radius[:, i].max():.0f} m from the takeoff centre, fence {lim.geofence_radius_m:g} m"))
+                                 f"{radius[:, i].max():.0f} m from the takeoff centre, "
+                                 f"fence {lim.geofence_radius_m:g} m"))
     return out
 
 
@@ -155,8 +158,10 @@ def _hard_landings(run: RunRecord) -> list[Violation]:
     for i, vid in enumerate(run.ids):
         hard = low[:, i] & (vd[:, i] > HARD_DESCENT_M_S) & ~landing
         for vehicle, onset in reboots:  # the reboot puts it on the ground: the fault's doing, not a landing
-            if vehicle == i:
-                hard &= ~((run.t_s[1:] >= onset - 0.2) & (run.t_s[1:] <= onset + 0.5))
+            if vehicle == i:  # (the first sample after it too: a stall may leave no tick for a while)
+                after = run.t_s[1:] >= onset - 0.2
+                first = int(np.argmax(after)) if after.any() else len(after)
+                hard &= ~(after & (run.t_s[1:] <= max(onset + 0.5, float(run.t_s[min(first + 1, len(run.t_s) - 1)]))))
         if hard.any():
             k = int(np.argmax(hard))
             out.append(Violation(Invariant.HARD_LANDING, float(run.t_s[k + 1]), vid,
@@ -199,12 +204,15 @@ def _end_state(run: RunRecord) -> list[Violation]:
         if s is not None and not s["armed"] and not s["in_air"] and true_h >= GROUND_M:
             out.append(Violation(Invariant.END_STATE, math.nan, vid,
                                  f"the outcome says landed and disarmed, the truth says {true_h:.1f} m up"))
+            good = False
+            continue
         if down or held:
             continue
         good = False
         if not _named_at_end(run, vid, end_t - 1.0):
             state = "unknown" if s is None else f"armed={s['armed']} in_air={s['in_air']} mode={s['mode']}"
-            out.append(Violation(Invariant.END_STATE, math.nan, vid, f"not named at the end ({state}, {true_h:.1f} m up)"))
+            detail = f"not named at the end ({state}, {true_h:.1f} m up)"
+            out.append(Violation(Invariant.END_STATE, math.nan, vid, detail))
     reason = oc.get("end_reason", "")
     arrived = run.mode != "goto" or ((oc.get("summary") or {}).get("goto") or {}).get("time_to_arrive_s") is not None
     planned = reason in ("duration", "arrived") and good and arrived
@@ -222,6 +230,8 @@ def _faults_told(run: RunRecord) -> list[Violation]:
         deny = fault.kind in (FaultKind.DENY_ARM, FaultKind.DENY_OFFBOARD)
         if bound is None or (onset is None and not deny):
             continue
+        if fault.kind is FaultKind.DENY_OFFBOARD and str(run.outcome.get("message", "")).startswith("arming failed"):
+            continue  # the flight ended before offboard was asked for
         start = 0.0 if deny else float(onset)  # type: ignore[arg-type]
         if not deny and not _airborne_at(run, fault.vehicle, start):
             continue
@@ -230,8 +240,8 @@ def _faults_told(run: RunRecord) -> list[Violation]:
         vid = run.ids[fault.vehicle]
         stall = fault.kind is FaultKind.LOOP_STALL
         if not _told(run, vid, start, start + bound, any_vehicle=stall, fallback=fault.kind.is_uwb):
-            out.append(Violation(Invariant.FAULT_UNTOLD, start, vid,
-                                 f"{fault.kind} (value {fault.value:g}): no event within {bound:.1f} s"))
+            detail = f"{fault.kind} (value {fault.value:g}): no event within {bound:.1f} s"
+            out.append(Violation(Invariant.FAULT_UNTOLD, start, vid, detail, str(fault.kind)))
     return out
 
 

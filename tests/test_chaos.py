@@ -1,0 +1,269 @@
+"""Random fault campaigns (bench/chaos*.py, fleetctl/sim/faults.py): the generator, the fault model,
+each invariant on a synthetic flight, and a fixed handful of seeds flown in the simulator.
+
+A seed that violates an invariant today is marked ``xfail(strict=True)`` with the violation: when
+the flight loop is mended it passes, the strict mark fails, and the mark comes off.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench.chaos_invariants import Invariant, Limits, RunRecord, notice_bound_s, violations
+from bench.chaos_schedule import CATALOGUE, EARLIEST_S, Backend, draw_run
+from bench.chaos_sim import fly_sim_run
+from fleetctl.config import default_config
+from fleetctl.drivers.sim import build_sim_fleet
+from fleetctl.sim.faults import Fault, FaultKind, FaultSchedule, WorldFaults
+from fleetctl.vehicle import CommandTimeout, FlightMode
+
+IDS = ["v0", "v1", "v2", "v3"]
+
+# --- the generator ---------------------------------------------------------------------------
+
+
+def test_the_same_seed_draws_the_same_run_and_another_seed_another() -> None:
+    assert draw_run(17) == draw_run(17)
+    assert draw_run(17).as_dict() != draw_run(18).as_dict()
+
+
+def test_a_run_has_one_to_three_faults_in_the_mission_and_a_mission_of_20_to_40_s() -> None:
+    for seed in range(60):
+        run = draw_run(seed)
+        assert 20 <= run.duration_s <= 40 and run.mode in ("hover", "goto", "track")
+        assert 1 <= len(run.schedule.faults) <= 3
+        for f in run.schedule.faults:
+            assert 0 <= f.vehicle < 4
+            if f.kind not in (FaultKind.DENY_ARM, FaultKind.DENY_OFFBOARD):
+                assert EARLIEST_S <= f.start_s <= EARLIEST_S + 0.8 * run.duration_s
+                assert f.end_s > f.start_s
+
+
+def test_the_emulator_catalogue_has_no_loop_stall_and_its_runs_draw_none() -> None:
+    assert FaultKind.LOOP_STALL not in CATALOGUE[Backend.EMULATOR]
+    kinds = {f.kind for s in range(80) for f in draw_run(s, Backend.EMULATOR).schedule.faults}
+    assert FaultKind.LOOP_STALL not in kinds and len(kinds) >= 10
+
+
+def test_a_schedule_survives_json() -> None:
+    schedule = draw_run(5).schedule
+    assert FaultSchedule.from_dict(schedule.as_dict()) == schedule
+
+
+# --- the fault model -------------------------------------------------------------------------
+
+
+def _fleet(*faults: Fault):  # noqa: ANN202
+    fleet = build_sim_fleet(default_config(), "hover", "square", 3)
+    fleet.world.set_faults(WorldFaults(FaultSchedule(faults, seed=1)))
+    return fleet
+
+
+def _arm_and_lift(fleet, height_m: float = 5.0) -> None:  # noqa: ANN001
+    for ap, pos in zip(fleet.world.autopilots, fleet.world.pos_ned_m, strict=True):
+        ap.arm(0.0, pos)
+    fleet.world.pos_ned_m[:, 2] = -height_m
+    for ap, pos in zip(fleet.world.autopilots, fleet.world.pos_ned_m, strict=True):
+        ap.hold(pos)
+
+
+def test_a_stuck_laser_lies_while_the_world_keeps_the_true_height() -> None:
+    fleet = _fleet(Fault(FaultKind.LASER_STUCK, 1, 1.0, math.inf, 1.2))
+    _arm_and_lift(fleet)
+    fleet.world.step_to(2.0)
+    frame = fleet.sensors.frame()
+    assert frame.laser_m[1] == pytest.approx(1.2)
+    assert frame.laser_m[0] == pytest.approx(5.0, abs=0.1)
+    assert -fleet.world.pos_ned_m[1, 2] == pytest.approx(5.0, abs=0.05)
+
+
+def test_a_silent_laser_keeps_its_last_stamp_and_a_silent_uwb_module_its_ranges() -> None:
+    fleet = _fleet(Fault(FaultKind.LASER_SILENT, 2, 1.0), Fault(FaultKind.UWB_SILENT, 0, 1.0))
+    _arm_and_lift(fleet)
+    fleet.world.step_to(0.5)
+    fleet.sensors.frame()
+    fleet.world.step_to(3.0)
+    frame = fleet.sensors.frame()
+    assert frame.laser_stamp_s[2] < 1.0 + 0.1 and frame.laser_stamp_s[1] == pytest.approx(3.0)
+    assert (frame.uwb_stamp_s[0, 1:] < 1.1).all() and (frame.uwb_stamp_s[1:, 0] < 1.1).all()
+    assert frame.uwb_stamp_s[1, 2] == pytest.approx(3.0)
+
+
+def test_gnss_lost_gives_no_position_and_descends_without_holding_its_place() -> None:
+    fleet = _fleet(Fault(FaultKind.GNSS_LOST, 3, 1.0))
+    _arm_and_lift(fleet)
+    fleet.world.step_to(3.0)
+    tel = fleet.vehicles[3].telemetry()
+    assert math.isnan(tel.lat_deg) and not tel.is_valid
+    assert tel.mode is FlightMode.LAND and fleet.vehicles[0].telemetry().mode is FlightMode.HOLD
+    assert -fleet.world.pos_ned_m[3, 2] == pytest.approx(5.0 - 0.7 * 2.0, abs=0.4)  # MPC_LAND_SPEED 0.7 m/s
+
+
+async def test_a_frozen_link_shows_the_last_telemetry_and_answers_no_command() -> None:
+    fleet = _fleet(Fault(FaultKind.LINK_FREEZE, 0, 1.0, 3.0))
+    _arm_and_lift(fleet)
+    fleet.vehicles[0].connected = True
+    fleet.world.step_to(0.5)
+    stamp = fleet.vehicles[0].telemetry().stamp_s
+    fleet.world.step_to(2.0)
+    assert fleet.vehicles[0].telemetry().stamp_s == stamp
+    with pytest.raises(CommandTimeout):
+        await fleet.vehicles[0].land()
+    fleet.world.step_to(3.5)
+    assert fleet.vehicles[0].telemetry().stamp_s == pytest.approx(3.5)
+
+
+async def test_refusals_hold_from_the_first_command() -> None:
+    fleet = _fleet(Fault(FaultKind.DENY_ARM, 2, 0.0))
+    with pytest.raises(Exception, match="Arming denied"):
+        await fleet.vehicles[2].arm()
+    await fleet.vehicles[1].arm()
+    assert fleet.world.autopilots[1].armed and not fleet.world.autopilots[2].armed
+
+
+def test_a_battery_fault_drains_to_its_level_and_a_reboot_leaves_it_disarmed_on_the_ground() -> None:
+    fleet = _fleet(Fault(FaultKind.BATTERY_DRAIN, 0, 1.0, math.inf, 12.0),
+                   Fault(FaultKind.AUTOPILOT_REBOOT, 1, 1.0, math.inf, 4.0))
+    _arm_and_lift(fleet)
+    fleet.world.step_to(10.0)
+    assert fleet.world.battery_pct(0) == pytest.approx(12.0)
+    assert fleet.world.battery_pct(2) > 99.0
+    assert not fleet.world.autopilots[1].armed and fleet.world.on_ground(1)
+    assert fleet.world.faults.link_silent(1, 4.0) and not fleet.world.faults.link_silent(1, 5.5)
+
+
+# --- each invariant, on a synthetic flight ---------------------------------------------------
+
+
+def _record(ned: np.ndarray, **kw) -> RunRecord:  # noqa: ANN003
+    k = len(ned)
+    t = np.arange(k) * 0.1
+    base = dict(ids=IDS, mode="hover", t_s=t, ned_m=ned, phase=["mission"] * (k - 3) + ["land"] * 3, events=[],
+                outcome=_outcome(), limits=Limits())
+    base.update(kw)
+    return RunRecord(**base)
+
+
+def _outcome(exit_code: int = 0, reason: str = "duration", armed: bool = False, in_air: bool = False) -> dict:
+    vehicles = [{"id": v, "linked": True, "armed": armed, "in_air": in_air, "mode": "hold"} for v in IDS]
+    return {"exit_code": exit_code, "end_reason": reason, "vehicles": vehicles, "summary": None}
+
+
+def _square(height_m: float = 5.0, k: int = 50) -> np.ndarray:
+    corners = np.array([[5.0, 5.0], [5.0, -5.0], [-5.0, -5.0], [-5.0, 5.0]])
+    ned = np.zeros((k, 4, 3))
+    ned[:, :, :2] = corners
+    ned[:, :, 2] = -height_m
+    ned[-1, :, 2] = 0.0  # landed at the end
+    ned[-2, :, 2] = -0.05
+    return ned
+
+
+def _kinds(record: RunRecord) -> set[Invariant]:
+    return {v.invariant for v in violations(record)}
+
+
+def test_a_clean_synthetic_flight_breaks_nothing() -> None:
+    assert violations(_record(_square())) == []
+
+
+def test_the_ceiling_and_the_fence_are_judged_by_the_truth() -> None:
+    ned = _square()
+    ned[20:25, 1, 2] = -33.0  # 30 m ceiling + 2 m margin
+    ned[30:32, 2, 0] = 300.0  # 200 m fence
+    found = {(v.invariant, v.vehicle) for v in violations(_record(ned))}
+    assert (Invariant.CEILING, "v1") in found and (Invariant.GEOFENCE, "v2") in found
+
+
+def test_a_hard_landing_is_caught_outside_the_landing_phase_only() -> None:
+    ned = _square()
+    ned[20:, 0, 2] = 0.0  # from 5 m to the ground in 0.1 s
+    assert Invariant.HARD_LANDING in _kinds(_record(ned))
+    phase = ["mission"] * 20 + ["land"] * 30
+    assert Invariant.HARD_LANDING not in _kinds(_record(ned, phase=phase))
+
+
+def test_a_pair_under_the_separation_floor_is_caught() -> None:
+    ned = _square()
+    ned[10:12, 1] = ned[10:12, 0] + [0.5, 0.0, 0.0]
+    found = [v for v in violations(_record(ned)) if v.invariant is Invariant.SEPARATION]
+    assert [v.vehicle for v in found] == ["v0+v1"] and found[0].t_s == pytest.approx(1.0)
+
+
+def test_a_vehicle_left_in_the_air_must_be_named_and_the_exit_code_must_say_so() -> None:
+    ned = _square()
+    ned[-2:, 3, 2] = -5.0  # v3 still up
+    outcome = _outcome()
+    outcome["vehicles"][3].update(armed=True, in_air=True)
+    found = violations(_record(ned, outcome=outcome))
+    assert {(v.invariant, v.vehicle) for v in found} == {(Invariant.END_STATE, "v3"), (Invariant.EXIT_CODE, None)}
+    named = [{"t": 4.9, "level": "warning", "vehicle": "v3", "text": "v3 still in the air (hold, 5.0 m): land it"}]
+    outcome["exit_code"] = 1
+    assert violations(_record(ned, outcome=outcome, events=named)) == []
+
+
+def test_an_outcome_that_says_landed_of_a_vehicle_the_truth_has_in_the_air_is_caught() -> None:
+    ned = _square()
+    ned[-1, 2, 2] = -4.0
+    found = [v for v in violations(_record(ned)) if v.invariant is Invariant.END_STATE]
+    assert [v.vehicle for v in found] == ["v2"] and "truth says 4.0 m up" in found[0].detail
+
+
+def test_a_goto_ended_by_its_duration_is_not_exit_0() -> None:
+    outcome = _outcome()
+    outcome["summary"] = {"goto": {"time_to_arrive_s": None}}
+    assert Invariant.EXIT_CODE in _kinds(_record(_square(), mode="goto", outcome=outcome))
+
+
+def test_a_fault_must_be_an_event_naming_its_vehicle_within_its_bound() -> None:
+    stuck = Fault(FaultKind.LASER_STUCK, 2, 1.0, math.inf, 1.2)
+    record = _record(_square(), faults=[(stuck, 1.0)])
+    assert [(v.invariant, v.vehicle) for v in violations(record)] == [(Invariant.FAULT_UNTOLD, "v2")]
+    late = [{"t": 3.5, "level": "warning", "vehicle": "v2", "text": "laser disagrees with PX4's altitude"}]
+    assert Invariant.FAULT_UNTOLD in _kinds(_record(_square(), faults=[(stuck, 1.0)], events=late))
+    told = [{"t": 2.5, "level": "warning", "vehicle": "v2", "text": "laser disagrees with PX4's altitude"}]
+    assert violations(_record(_square(), faults=[(stuck, 1.0)], events=told)) == []
+    px4_only = [{**told[0], "px4_severity": "WARNING"}]  # PX4's text passed on is not fleetctl telling
+    assert Invariant.FAULT_UNTOLD in _kinds(_record(_square(), faults=[(stuck, 1.0)], events=px4_only))
+
+
+def test_short_or_harmless_faults_need_no_event() -> None:
+    limits = Limits()
+    assert notice_bound_s(Fault(FaultKind.LINK_FREEZE, 0, 5.0, 5.8), limits) is None  # under the link timeout
+    assert notice_bound_s(Fault(FaultKind.BATTERY_DRAIN, 0, 5.0, math.inf, 40.0), limits) is None  # above 25 %
+    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 9.0), limits) == 2.0
+
+
+# --- seeds flown in the simulator ------------------------------------------------------------
+
+SEEDS = [
+    2, 3, 4, 6,
+    pytest.param(1, marks=pytest.mark.xfail(strict=True, reason="gnss_lost on v0: no fleetctl event naming v0 "
+                                                              "within 2 s (its ground contact is told 10 s later)")),
+    pytest.param(5, marks=pytest.mark.xfail(strict=True, reason="laser stuck at 2.0 m on v1: no event within 2 s")),
+    pytest.param(7, marks=pytest.mark.xfail(strict=True, reason="goto not arrived at --duration exits 0; "
+                                                              "uwb_noise on v0 not told within 3 s")),
+    pytest.param(8, marks=pytest.mark.xfail(strict=True, reason="uwb stuck at 21 m on v1: no event within 3 s")),
+]
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_chaos_seed_breaks_no_invariant(seed: int, tmp_path: Path) -> None:
+    result = fly_sim_run(draw_run(seed), tmp_path)
+    assert result.error == ""
+    assert [str(v) for v in result.violations] == []
+
+
+def test_the_same_seed_flies_the_same_simulator_flight(tmp_path: Path) -> None:
+    from fleetctl.flightlog import read_flight_log
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    first, second = fly_sim_run(draw_run(3), tmp_path / "a"), fly_sim_run(draw_run(3), tmp_path / "b")
+    truth = [[t["truth"] for t in read_flight_log(r.log_path).ticks] for r in (first, second)]
+    assert len(truth[0]) > 400 and truth[0] == truth[1]
+    assert (first.exit_code, first.end_reason) == (second.exit_code, second.end_reason)
