@@ -241,9 +241,7 @@ def test_short_or_harmless_faults_need_no_event() -> None:
 # --- seeds flown in the simulator ------------------------------------------------------------
 
 SEEDS = [
-    2, 3, 4, 6,
-    pytest.param(1, marks=pytest.mark.xfail(strict=True, reason="gnss_lost on v0: no fleetctl event naming v0 "
-                                                              "within 2 s (its ground contact is told 10 s later)")),
+    1, 2, 3, 4, 6,
     pytest.param(5, marks=pytest.mark.xfail(strict=True, reason="laser stuck at 2.0 m on v1: no event within 2 s")),
     pytest.param(7, marks=pytest.mark.xfail(strict=True, reason="goto not arrived at --duration exits 0; "
                                                               "uwb_noise on v0 not told within 3 s")),
