@@ -234,6 +234,12 @@ def test_why_a_vehicle_left_is_read_from_the_event_that_released_it(tmp_path):
     # not v1's link (another vehicle), not v2's old event (45 s before), not the geofence (a known
     # reason first; an unknown kind only when nothing else says why)
     assert (d.reason, d.event_t_s) == (DepartureReason.LOW_BATTERY, MISSION_T0_S + LEAVE_S - 0.05)
+    distrust = {"t": MISSION_T0_S + LEAVE_S - 0.05, "level": "warning", "vehicle": "v2", "kind": "laser_distrusted",
+                "text": "laser 3.1 m against PX4's 5.0 m: distrusted"}
+    lost = {"t": MISSION_T0_S + LEAVE_S - 0.1, "level": "error", "vehicle": "v2", "kind": "link_lost",
+            "text": "link lost (no telemetry for 1 s): left the formation; fleet: hold"}
+    (released,) = departures(replace(log, events=[lost, distrust]), ["v0", "v1", "v2", "v3"], MISSION_T0_S)
+    assert released.reason is DepartureReason.LINK_LOST  # the failsafe (an error), not the later warning
     quiet = departures(replace(log, events=[]), ["v0", "v1", "v2", "v3"], MISSION_T0_S)
     assert [(q.vehicle, q.reason, q.event_text) for q in quiet] == [("v2", DepartureReason.NOT_LOGGED, "")]
     no_fix = replace(log, events=[], ticks=[{**t, "vehicles": [{**v, "lat": None} if i == 2 and not t["active"][2]
@@ -257,6 +263,10 @@ def test_why_a_vehicle_left_is_read_from_the_event_that_released_it(tmp_path):
     ({"kind": "low_battery", "text": "anything"}, DepartureReason.LOW_BATTERY),
     ({"kind": "no_position", "text": "anything"}, DepartureReason.NO_POSITION),
     ({"kind": "laser_distrusted", "text": "anything"}, DepartureReason.LASER_DISTRUSTED),
+    ({"kind": "ground_contact", "text": "anything"}, DepartureReason.ON_GROUND),
+    ({"kind": "below_floor", "text": "0.80 m high by the lower of its laser and PX4's altitude"},
+     DepartureReason.BELOW_FLOOR),
+    ({"text": "0.80 m high by the lower of its laser and PX4's altitude"}, None),
     ({"kind": "something_new", "text": "anything"}, DepartureReason.OTHER),
     ({"text": "PX4: Landing detected"}, None),
     ({"text": "laser readings back"}, None),

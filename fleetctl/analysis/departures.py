@@ -48,6 +48,8 @@ class DepartureReason(StrEnum):
     LEFT_OFFBOARD = "left offboard (a pilot or PX4 took it)"
     LOW_BATTERY = "low battery"
     NO_POSITION = "no position"
+    ON_GROUND = "on the ground during the flight"
+    BELOW_FLOOR = "below the mission's floor"
     LASER_DISTRUSTED = "laser distrusted"
     OTHER = "other"  # an event of a kind the table does not know: its text says why
     NOT_LOGGED = "no event says why"
@@ -59,6 +61,8 @@ REASONS: tuple[tuple[str, str, DepartureReason], ...] = (
     ("mode_change", "left offboard", DepartureReason.LEFT_OFFBOARD),
     ("low_battery", "battery ", DepartureReason.LOW_BATTERY),
     ("no_position", "no position", DepartureReason.NO_POSITION),
+    ("ground_contact", "on the ground during the flight", DepartureReason.ON_GROUND),
+    ("below_floor", "", DepartureReason.BELOW_FLOOR),  # its text begins with the height
     ("laser_distrusted", "laser distrusted", DepartureReason.LASER_DISTRUSTED),
 )
 
@@ -90,7 +94,7 @@ def reason_of(event: dict[str, Any]) -> DepartureReason | None:
     kind = event.get("kind")
     text = str(event.get("text") or "").lower()
     for row_kind, start, reason in REASONS:
-        if kind == row_kind or (kind is None and text.startswith(start)):
+        if kind == row_kind or (kind is None and start and text.startswith(start)):
             return reason
     return DepartureReason.OTHER if kind is not None else None
 
@@ -127,9 +131,10 @@ def departures(log: FlightLog, ids: list[str], mission_start_s: float) -> list[D
 
 
 def _why(events: list[dict[str, Any]], vehicle: str, t_out_s: float) -> tuple[dict[str, Any] | None, DepartureReason]:
-    """The event that released ``vehicle`` around ``t_out_s`` and its reason: of the events the
-    table knows (else of those of an unknown kind), the latest at or before it, else the first after
-    it, within the window."""
+    """The event that released ``vehicle`` around ``t_out_s`` and its reason: of the errors the
+    table knows (a failsafe that releases a vehicle is an error; a warning such as a distrusted
+    laser does not release it), else of any event it knows, else of those of an unknown kind, the
+    latest at or before it, else the first after it, within the window."""
     near = [
         (e, r)
         for e in events
@@ -137,7 +142,8 @@ def _why(events: list[dict[str, Any]], vehicle: str, t_out_s: float) -> tuple[di
         and t_out_s - LOOKBACK_S <= float(e.get("t", np.nan)) <= t_out_s + LOOKAHEAD_S
         and (r := reason_of(e)) is not None
     ]
-    for candidates in ([er for er in near if er[1] is not DepartureReason.OTHER], near):
+    known = [er for er in near if er[1] is not DepartureReason.OTHER]
+    for candidates in ([er for er in known if er[0].get("level") == "error"], known, near):
         before = [er for er in candidates if float(er[0]["t"]) <= t_out_s]
         if before:
             return before[-1]
