@@ -138,18 +138,25 @@ async def test_params_apply_sets_the_profile_on_every_emulated_px4_and_preflight
     text = console.export_text()
     assert code == 0, text
     (needed,) = asked
+    # PX4's fence, off in stock PX4: 200 m about the centre + 5.8 m from it to each home (the emulated
+    # triangle's circumradius) + 9 m of margin, rounded up; 30 m ceiling + 2.8 m; GF_ACTION 2 Hold already
+    fence = [("GF_MAX_HOR_DIST", 0.0, 215.0), ("GF_MAX_VER_DIST", 0.0, 33.0)]
     assert [(c.vehicle, c.name, c.old, c.new) for c in needed] == [
         ("v0", "COM_OBL_RC_ACT", 0, 4),
+        *(("v0", *f) for f in fence),
         ("v1", "COM_OBL_RC_ACT", 0, 4),
+        *(("v1", *f) for f in fence),
         ("v2", "COM_OF_LOSS_T", 5.0, 1.0),
         ("v2", "COM_OBL_RC_ACT", 0, 4),
         ("v2", "NAV_DLL_ACT", 2, 0),
+        *(("v2", *f) for f in fence),
     ]
-    assert "fleetctl params apply: done" in text and text.count("set, read back") == 5
-    assert "│ v2      │ COM_OF_LOSS_T  │ 5 s" in text and "│ 1 s" in text and "0 Position" in text
+    assert "fleetctl params apply: done" in text and text.count("set, read back") == 11
+    assert "│ v2      │ COM_OF_LOSS_T   │ 5 s" in text and "│ 1 s" in text and "0 Position" in text
     for i in range(3):  # what emulated PX4 itself now holds
         held = px4_params(emu, i)
         assert held["COM_OBL_RC_ACT"] == 4 and held["COM_OF_LOSS_T"] == pytest.approx(1.0)
+        assert (held["GF_MAX_HOR_DIST"], held["GF_MAX_VER_DIST"], held.get("GF_ACTION", 2)) == (215, 33, 2)
     assert px4_params(emu, 2)["NAV_DLL_ACT"] == 0 and px4_params(emu, 2)["COM_RC_IN_MODE"] == 1  # 1: accepted
 
     again = Console(width=160, record=True)
@@ -168,7 +175,7 @@ def test_preflight_passes_the_parameters_after_params_apply_on_the_command_line(
     assert px4_params(emu, 0)["COM_OBL_RC_ACT"] == 0
     done = runner.invoke(app, ["params", "apply", "-c", str(path), "--yes"], prog_name="fleetctl")
     assert done.exit_code == 0, done.output
-    assert done.output.count("set, read back") == 2
+    assert done.output.count("set, read back") == 2 * 3  # COM_OBL_RC_ACT, GF_MAX_HOR_DIST, GF_MAX_VER_DIST
     console = Console(width=200, record=True)
     config = config_from_mapping(tomllib.loads(path.read_text()), str(path))
     assert run_preflight_command(config, "hover", console=console, preflight=LISTEN) == 0, console.export_text()

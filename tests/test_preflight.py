@@ -12,6 +12,7 @@ from dataclasses import replace
 
 import pytest
 from emulator_support import free_base_port
+from fence_support import apply_px4_fence
 from rich.console import Console
 from typer.testing import CliRunner
 
@@ -56,7 +57,7 @@ FAST = StartupModel(settle_s=0.3, first_arm_denied=True)
 # loaded machine starves (seen at 8-9 Hz with two cores under load); the code under test is not the limit
 LISTEN = PreflightConfig(listen_s=1.0, settle_s=1.0, laser_min_rate_hz=5.0, uwb_min_rate_hz=5.0)
 READERS = ReaderOptions(read_timeout_s=0.01, backoff_initial_s=0.02, backoff_max_s=0.1)
-HOLD = AutopilotParams(com_obl_rc_act=5)  # what a fleet flown without RC should set
+HOLD = AutopilotParams(com_obl_rc_act=5)  # what a fleet flown without RC should set (and PX4's fence: below)
 
 
 @pytest.fixture
@@ -67,6 +68,8 @@ def emulator():
         kwargs.setdefault("startup", FAST)
         emu = Emulator(n, free_base_port(n), **kwargs).start()
         made.append(emu)
+        if kwargs.get("autopilot") is HOLD:  # a fleet as `params apply` leaves it: PX4's fence set too
+            apply_px4_fence(emu)
         return emu
 
     yield make
@@ -116,6 +119,9 @@ VEHICLE_CHECKS = (
     "vibration",
     "heading",
     "remote id",
+    "param GF_MAX_HOR_DIST",
+    "param GF_MAX_VER_DIST",
+    "param GF_ACTION",
     "laser",
 )
 
@@ -173,7 +179,9 @@ async def test_px4_default_offboard_loss_action_without_rc_fails_on_every_vehicl
     emu = emulator(4)  # PX4's defaults: COM_OBL_RC_ACT = 0 (Position), no RC; lasers via PX4, no UWB
     checks, links = await preflight(config_of(emulated_fleet_toml(4, emu.base_port)), "hover", keep=True)
     assert links is None  # issue 11: PX4 descended blind when fleetctl was killed; --yes must not fly this
-    assert statuses(checks, "fail") == [(f"v{i}", "param COM_OBL_RC_ACT") for i in range(4)], problems(checks)
+    fence_off = ("param GF_MAX_HOR_DIST", "param GF_MAX_VER_DIST")  # stock PX4: its own fence off
+    expected = [(f"v{i}", name) for i in range(4) for name in ("param COM_OBL_RC_ACT", *fence_off)]
+    assert statuses(checks, "fail") == expected, problems(checks)
     assert statuses(checks, "warn") == [(None, "uwb")], problems(checks)
     for i in range(4):
         detail = by(checks, f"v{i}", "param COM_OBL_RC_ACT").detail
@@ -315,7 +323,7 @@ def test_preflight_command_prints_json_and_exits_0_for_a_healthy_emulated_fleet(
 def test_fleetctl_preflight_sim_passes_every_check_on_the_simulated_fleet_and_exits_0():
     table = CliRunner().invoke(app, ["preflight", "--sim"], prog_name="fleetctl", terminal_width=200)
     assert table.exit_code == 0, table.output
-    assert "fleetctl preflight: 65 pass, 0 warn, 0 fail" in table.output  # "at rest" of v0-v3 among them
+    assert "fleetctl preflight: 77 pass, 0 warn, 0 fail" in table.output  # "at rest" and GF_* of v0-v3 among them
     result = CliRunner().invoke(app, ["preflight", "--sim", "--mode", "track", "--json"], prog_name="fleetctl")
     assert result.exit_code == 0, result.output
     report = json.loads(result.output)

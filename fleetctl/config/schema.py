@@ -27,7 +27,7 @@ from fleetctl.config.preflight import PreflightConfig
 
 __all__ = [  # the whole file, then its sections in the order of SECTIONS
     "SECTIONS", "FleetConfig", "MissionConfig", "VehicleConfig", "TargetConfig", "SwarmConfig", "TrackConfig",
-    "YawConfig", "SafetyConfig", "SimConfig", "ACTIONS", "TRACK_LAWS",
+    "YawConfig", "SafetyConfig", "SimConfig", "ACTIONS", "PX4_FENCE_ACTIONS", "TRACK_LAWS",
 ]
 
 
@@ -118,6 +118,7 @@ class YawConfig:
 
 
 ACTIONS = ("hold", "land")
+PX4_FENCE_ACTIONS = ("hold", "land")  # GF_ACTION 2 Hold or 5 Land; not Return: RTL climbs to RTL_RETURN_ALT
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,6 +145,8 @@ class SafetyConfig:
     on_sensor_loss: str = opt("hold", choices=ACTIONS)  # the fleet, when the target ranges are lost
     on_low_battery: str = opt("land", choices=("land", "land_all"))  # land that vehicle, or all
     on_geofence: str = opt("hold", choices=ACTIONS)  # after every vehicle held at the fence
+    # PX4's own fence (GF_ACTION, config/px4_fence.py): what PX4 does when fleetctl's fence did not hold
+    px4_fence_action: str = opt("hold", choices=PX4_FENCE_ACTIONS)
     # a fleet-wide Hold (a failsafe, the first Ctrl-C) lasts this long, then every vehicle lands:
     # time to look and to take over with a radio, not an open-ended hover on a draining battery
     held_timeout_s: float = opt(30.0, POSITIVE)

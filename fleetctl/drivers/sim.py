@@ -17,6 +17,7 @@ from concurrent.futures import Future
 from dataclasses import dataclass, replace
 
 from fleetctl.config import FleetConfig
+from fleetctl.config.px4_fence import fences_at_rest
 from fleetctl.sim.autopilot import AutopilotRejection
 from fleetctl.sim.fleet import SimWorld, build_sim_world
 from fleetctl.sim.sensors import SimGnss
@@ -52,6 +53,7 @@ class SimVehicle:
         self.gnss = gnss
         self.connected = False
         self.param_overrides: dict[str, int | float] = {}  # set_param's values, which get_param returns
+        self.px4_fence: dict[str, int | float] = {}  # GF_*: what `params apply` would set (build_sim_fleet)
         self._heard: Telemetry | None = None  # the last telemetry that arrived: all a silent link shows
 
     @property
@@ -155,7 +157,9 @@ class SimVehicle:
         says what the model does on offboard loss, 5 Hold for its 0-2 (no pilot to hand over to);
         NAV_DLL_ACT 0 Disabled and COM_RC_IN_MODE 4 (no sticks) are not modelled: a simulator has
         no ground-station link to lose and no RC, so these are the stock values fleetctl accepts;
-        COM_ARM_ODID 0 (no Remote ID required). A value :meth:`set_param` set is returned as set."""
+        COM_ARM_ODID 0 (no Remote ID required); PX4's fence (GF_*) as ``params apply`` sets it from
+        ``[safety]`` and the start positions (the model does not enforce it). A value
+        :meth:`set_param` set is returned as set."""
         values = self._params()
         if name not in values:
             raise CommandRejected(self._id, f"get parameter {name}: DOES_NOT_EXIST (not simulated)")
@@ -182,7 +186,7 @@ class SimVehicle:
             "COM_ARM_ODID": 0,
             "MAV_SYS_ID": self.index + 1,
         }
-        return values | self.param_overrides
+        return values | self.px4_fence | self.param_overrides
 
     def emergency_halt(self) -> Future[bool]:
         ap, answer = self._autopilot, Future[bool]()
@@ -222,4 +226,7 @@ def build_sim_fleet(
     """The fleet file's simulated world (:func:`~fleetctl.sim.fleet.build_sim_world`) and its vehicles."""
     sim = build_sim_world(config, scenario, start, seed, realtime=realtime)
     vehicles = sim_vehicles(sim, config.vehicle_ids)
+    fences = fences_at_rest(config.safety, config.mission, sim.world.pos_ned_m[:, :2])  # as `params apply` sets
+    for v, fence in zip(vehicles, fences, strict=True):
+        v.px4_fence = fence.applied()
     return SimFleet(sim.world, sim.frame, sim.gnss, sim.sensors, sim.clock, vehicles)

@@ -196,7 +196,7 @@ async def _fly_real(
         else:
             checks, kept = await preflight_fleet(
                 config, goal.mode, clock.now, keep=True, on_settle=lambda text: err.print(text, markup=False),
-                take_over=take_over,
+                take_over=take_over, goal=goal,  # a goto's goal against each vehicle's PX4 fence
             )
             err.print(preflight_view(checks))
             if kept is None:

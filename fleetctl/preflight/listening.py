@@ -4,7 +4,7 @@
 frame every :data:`SAMPLE_PERIOD_S` on the given clock for ``[preflight] listen_s``, then up to
 ``settle_s`` longer while a vehicle still reports what it waits for (a moment of "not armable" is
 waited out, not failed), and reads the PX4 parameters meanwhile
-(``get_param``: the profile's, then COM_ARM_ODID; a PX4 without it fails only after MAVSDK's
+(``get_param``: the profile's, PX4's fence, then COM_ARM_ODID; a PX4 without it fails only after MAVSDK's
 retries, about 3 s). Each new VIBRATION a vehicle reports is kept. On the wall clock that is
 real listening; on the simulator's clock each sleep steps the World, so the simulated fleet is heard
 as it would be, at the CPU's pace.
@@ -22,7 +22,7 @@ import numpy as np
 from fleetctl.clock import Clock
 from fleetctl.config import FleetConfig, PreflightConfig
 from fleetctl.preflight.frame_ports import frame_ports
-from fleetctl.preflight.params import PARAMS, READ_ONLY
+from fleetctl.preflight.params import FENCE_PARAMS, PARAMS, READ_ONLY
 from fleetctl.preflight.sampling import SensorSampler
 from fleetctl.preflight.vehicle_checks import VehicleSnapshot
 from fleetctl.sensors.base import SensorSource
@@ -96,7 +96,9 @@ async def listen(
     return Heard(snaps, sampler, ports)
 
 
-async def read_params(vehicle: Vehicle, names: Sequence[str] = PARAMS + READ_ONLY) -> dict[str, int | float | str]:
+async def read_params(
+    vehicle: Vehicle, names: Sequence[str] = PARAMS + FENCE_PARAMS + READ_ONLY
+) -> dict[str, int | float | str]:
     """Each parameter of ``names``: its value, or why it could not be read."""
     values: dict[str, int | float | str] = {}
     for name in names:

@@ -17,6 +17,11 @@ From PX4 commander_params.yaml and navigator_params.c (SENSORS.md "PX4 offboard"
   deny arming without a working Open Drone ID system (v1.15: 2 "Enforce"; later PX4 adds 3-5,
   in-flight failsafes that also deny arming: commander_params.yaml, openDroneIDCheck.cpp).
 
+PX4's own fence (``FENCE_PARAMS``; geofence_params.c): ``GF_MAX_HOR_DIST`` (m from home, 0 off),
+``GF_MAX_VER_DIST`` (m above home, 0 off), ``GF_ACTION`` (0 None, 1 Warning, 2 Hold (default),
+3 Return, 4 Terminate, 5 Land). What they should be comes from ``[safety]``
+(``config/px4_fence.py``), not from the ``[preflight]`` profile; ``fence_checks.py`` judges them.
+
 The accepted values are the fleet file's ``[preflight]`` profile (``config/preflight.py``);
 :func:`expected` is what ``fleetctl params apply`` sets, so that the checks pass afterwards.
 """
@@ -26,9 +31,12 @@ from __future__ import annotations
 from fleetctl.config import PreflightConfig
 from fleetctl.vehicle import FixType
 
-__all__ = ["MIN_FIX", "PARAMS", "PILOT_MODES", "READ_ONLY", "VALUE_NAMES", "accepted", "expected", "profiled"]
+__all__ = [
+    "FENCE_PARAMS", "MIN_FIX", "PARAMS", "PILOT_MODES", "READ_ONLY", "VALUE_NAMES", "accepted", "expected", "profiled",
+]
 
 PARAMS = ("COM_OF_LOSS_T", "COM_OBL_RC_ACT", "NAV_DLL_ACT", "COM_RC_IN_MODE")  # the profile: checked and set
+FENCE_PARAMS = ("GF_MAX_HOR_DIST", "GF_MAX_VER_DIST", "GF_ACTION")  # PX4's fence: from [safety], checked and set
 READ_ONLY = ("COM_ARM_ODID",)  # read for a check, never set (not every PX4 has it)
 PILOT_MODES = (0, 1, 2)  # COM_OBL_RC_ACT values that need a pilot on the sticks
 VALUE_NAMES: dict[str, dict[int, str]] = {  # the enumerated parameters: value -> meaning
@@ -50,6 +58,7 @@ VALUE_NAMES: dict[str, dict[int, str]] = {  # the enumerated parameters: value -
         3: "RC or Joystick, keep first",
         4: "stick input disabled",
     },
+    "GF_ACTION": {0: "None", 1: "Warning", 2: "Hold", 3: "Return", 4: "Terminate", 5: "Land"},
     "COM_ARM_ODID": {0: "Disabled", 1: "Warning only", 2: "Required", 3: "Required, Return", 4: "Required, Land",
                      5: "Required, Terminate"},
 }

@@ -1,9 +1,11 @@
-"""``fleetctl params apply -c FLEET.toml [--yes]``: set the ``[preflight]`` profile on every vehicle.
+"""``fleetctl params apply -c FLEET.toml [--yes]``: set the ``[preflight]`` profile and PX4's fence on every vehicle.
 
 For each vehicle of the fleet file and each parameter the profile checks
 (:func:`~fleetctl.preflight.params.profiled`), the value PX4 holds now and the one the profile
 expects (:func:`~fleetctl.preflight.params.expected`: the same rule preflight judges by, so a vehicle
-passes those checks afterwards) are shown as a table, old -> new. After a typed confirmation (or
+passes those checks afterwards) are shown as a table, old -> new; so is PX4's own fence,
+``GF_MAX_HOR_DIST``, ``GF_MAX_VER_DIST`` and ``GF_ACTION``, from ``[safety]`` and where each vehicle
+stands now, its home (:func:`plan_fence_changes`, ``config/px4_fence.py``). After a typed confirmation (or
 ``--yes``; with neither and no terminal to ask on, nothing is changed) each change is sent
 (``Vehicle.set_param``: PX4 answers PARAM_SET with PARAM_VALUE, and saves it) and read back.
 
@@ -27,12 +29,17 @@ from rich.table import Table
 from rich.text import Text
 
 from fleetctl.config import ConfigError, FleetConfig, PreflightConfig, load_config
+from fleetctl.config.px4_fence import FENCE_ACTION_OF, FenceBand, GfAction, Px4FenceBands
 from fleetctl.drivers.mavsdk.link_claims import claim_links
+from fleetctl.preflight.fence_checks import vehicle_fence_bands
 from fleetctl.preflight.listening import read_params
-from fleetctl.preflight.params import VALUE_NAMES, expected, profiled
+from fleetctl.preflight.params import FENCE_PARAMS, VALUE_NAMES, expected, profiled
 from fleetctl.vehicle import ConnectError, Vehicle, VehicleError
 
-__all__ = ["Change", "apply_profile", "params_apply", "params_apply_command", "plan_changes", "render_changes"]
+__all__ = [
+    "Change", "apply_profile", "params_apply", "params_apply_command", "plan_changes", "plan_fence_changes",
+    "render_changes",
+]
 
 
 @dataclass(frozen=True)
@@ -65,6 +72,43 @@ def plan_changes(
         new = expected(name, old, pf)
         if new == old:
             out.append(Change(vehicle_id, name, old, None, "as the profile expects"))
+        elif armed:
+            out.append(Change(vehicle_id, name, old, new, "armed: not changed (land and disarm first)", ok=False))
+        else:
+            out.append(Change(vehicle_id, name, old, new))
+    return out
+
+
+def plan_fence_changes(
+    vehicle_id: str,
+    values: Mapping[str, int | float | str],
+    fence: Px4FenceBands | None,
+    action: GfAction,
+    armed: bool = False,
+) -> list[Change]:
+    """What ``[safety]`` changes of PX4's fence on one vehicle: a distance outside the band preflight
+    accepts is set to the band's ``apply`` (``config/px4_fence.py``; ``fence`` None: the vehicle has
+    no position, so its home and its horizontal fence are unknown), GF_ACTION to ``action``."""
+    bands: dict[str, FenceBand | None] = {
+        "GF_MAX_HOR_DIST": fence.horizontal if fence else None,
+        "GF_MAX_VER_DIST": fence.vertical if fence else None,
+    }
+    out = []
+    for name in FENCE_PARAMS:
+        old = values.get(name, "not read")
+        band = bands.get(name)
+        if isinstance(old, str):
+            out.append(Change(vehicle_id, name, old, None, f"cannot read it: {old}", ok=False))
+            continue
+        if name == "GF_ACTION":
+            new: int | float | None = None if int(old) == action else int(action)
+        elif band is None:
+            out.append(Change(vehicle_id, name, old, None, "no valid position: its home is unknown", ok=False))
+            continue
+        else:
+            new = None if band.low <= old <= band.high else band.apply
+        if new is None:
+            out.append(Change(vehicle_id, name, old, None, "as [safety] asks"))
         elif armed:
             out.append(Change(vehicle_id, name, old, new, "armed: not changed (land and disarm first)", ok=False))
         else:
@@ -127,13 +171,15 @@ async def params_apply(
         console.print(f"fleetctl: params apply: {exc}; nothing changed", markup=False)
         return 1
     try:
-        values = await asyncio.gather(*(read_params(v, profiled(pf)) for v in vehicles))
-        changes = [
-            c
-            for v, vals in zip(vehicles, values, strict=True)
-            for c in plan_changes(v.id, vals, pf, armed=v.telemetry().armed)
-        ]
-        console.print(render_changes(changes, f"fleetctl params apply: the [preflight] profile of {config.source}"))
+        values = await asyncio.gather(*(read_params(v, profiled(pf) + FENCE_PARAMS) for v in vehicles))
+        fences = vehicle_fence_bands(config, {v.id: v.telemetry() for v in vehicles})  # homes: where they stand
+        action = FENCE_ACTION_OF[config.safety.px4_fence_action]
+        changes: list[Change] = []
+        for v, vals in zip(vehicles, values, strict=True):
+            armed = v.telemetry().armed
+            changes += plan_changes(v.id, vals, pf, armed) + plan_fence_changes(v.id, vals, fences[v.id], action, armed)
+        title = f"fleetctl params apply: the [preflight] profile and PX4's fence from [safety] of {config.source}"
+        console.print(render_changes(changes, title))
         needed = [c for c in changes if c.needed and c.ok]
         failed = any(not c.ok for c in changes)
         if not needed:
@@ -179,4 +225,6 @@ def _value(name: str, value: int | float | str) -> str:
         return value
     if name in VALUE_NAMES:
         return f"{int(value)} {VALUE_NAMES[name].get(int(value), '(unknown value)')}"
+    if name.startswith("GF_MAX_"):
+        return f"{value:g} m"
     return f"{value:g} s" if name == "COM_OF_LOSS_T" else f"{value:g}"

@@ -37,7 +37,9 @@ from rich.table import Table
 
 from fleetctl.clock import Clock, WallClock
 from fleetctl.config import FleetConfig, PreflightConfig
+from fleetctl.control.step import Goal
 from fleetctl.drivers.system_ids import system_id_clashes
+from fleetctl.preflight.fence_checks import px4_fence_checks
 from fleetctl.preflight.fleet_checks import fleet_checks
 from fleetctl.preflight.listening import listen
 from fleetctl.preflight.report import checks_json, preflight_exit_code, render_checks
@@ -96,12 +98,14 @@ async def run_preflight(
     connect_errors: Mapping[str, str] | None = None,
     on_settle: Callable[[str], None] | None = None,
     take_over: bool = False,
+    goal: Goal | None = None,
 ) -> list[Check]:
     """Every check, for connected ``vehicles`` (a subset of ``config.vehicles``, by id).
 
     Listens on ``clock`` (the wall clock by default; the simulator's for a simulated fleet). A
     configured vehicle that is not in ``vehicles`` fails its link check with its
-    ``connect_errors`` entry (or "not connected"). Checks come in fleet-file order, vehicle by
+    ``connect_errors`` entry (or "not connected"). ``goal``: a goto's, held against each vehicle's
+    PX4 fence (``fence_checks.py``). Checks come in fleet-file order, vehicle by
     vehicle, then the fleet-wide ones. ``take_over`` (``--take-over``): a vehicle found armed, in
     the air or in Offboard is a warning, not a failure (``vehicle_checks.at_rest_check``).
     """
@@ -123,6 +127,7 @@ async def run_preflight(
         else:
             checks.append(Check(vid, "link", "fail", errors.pop(vid, "not connected")))
     checks += [Check(None, "link", "fail", text) for text in errors.values()]  # errors of no one vehicle
+    checks += px4_fence_checks(config, snaps, goal)  # PX4's own fence against fleetctl's and a goto's goal
     checks += sensor_checks(config, pf, mode, snaps, heard.ports, heard.sampler)
     checks += fleet_checks(config, mode, [i for i in ids if i in snaps], snaps)
     order = {vid: k for k, vid in enumerate(ids)}
@@ -140,6 +145,7 @@ async def preflight_fleet(
     sensor_options: ReaderOptions | None = None,
     on_settle: Callable[[str], None] | None = None,
     take_over: bool = False,
+    goal: Goal | None = None,
 ) -> tuple[list[Check], FleetLinks | None]:
     """Connect the fleet and its sensors, run every check, close; see the module docstring.
 
@@ -170,7 +176,7 @@ async def preflight_fleet(
                     errors.update(_connect_errors(again))
         checks = await run_preflight(
             config, vehicles, sensors, mode, preflight=pf, connect_errors=errors, on_settle=on_settle,
-            take_over=take_over,
+            take_over=take_over, goal=goal,
         )
     except BaseException:
         await FleetLinks(vehicles, sensors).close()

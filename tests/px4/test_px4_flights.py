@@ -40,6 +40,8 @@ from fleetctl.analysis.arrays import flight_arrays, tracking_error_m
 from fleetctl.analysis.body_path import read_body_path
 from fleetctl.analysis.response import velocity_response
 from fleetctl.analysis.target_estimates import localization_error_m, target_track
+from fleetctl.config import MissionConfig, SafetyConfig
+from fleetctl.config.px4_fence import px4_fence_bands
 from fleetctl.flightlog import FlightLog, read_flight_log
 from fleetctl.geo import LocalFrame
 from fleetctl.sitl.launcher import home_e7
@@ -171,11 +173,20 @@ def test_stock_px4_fails_preflight_only_for_its_offboard_loss_action_and_params_
     assert stock.returncode == 1, stock.stdout + stock.stderr
     checks = json.loads(stock.stdout)["checks"]
     failed = {(c["vehicle"], c["name"]) for c in checks if c["status"] == "fail"}
-    assert failed == {(f"px4-{k}", "param COM_OBL_RC_ACT") for k in range(4)}  # 0 Position, no RC: fail
+    # 0 Position with no RC; PX4's own fence off (GF_MAX_HOR_DIST = GF_MAX_VER_DIST = 0): fail
+    params = ("param COM_OBL_RC_ACT", "param GF_MAX_HOR_DIST", "param GF_MAX_VER_DIST")
+    assert failed == {(f"px4-{k}", name) for k in range(4) for name in params}
     assert all(c["status"] == "pass" for c in checks if c["name"] == "param COM_RC_IN_MODE")  # 1: no pilot RC
+    assert all(c["status"] == "pass" for c in checks if c["name"] == "param GF_ACTION")  # 2 Hold, PX4's default
     applied = px4.records["params apply"]
     assert applied.returncode == 0, applied.stdout + applied.stderr
     assert {px4.param(k, "COM_OBL_RC_ACT") for k in range(4)} <= {4.0, 5.0}  # PX4 says: Land or Hold
+    # PX4's fence as [safety] says (the defaults): each home 11.0 m from the centre of the 15.6 m square
+    fence = px4_fence_bands(SafetyConfig(), MissionConfig(), 15.6 / math.sqrt(2))
+    for k in range(4):
+        assert fence.horizontal.low <= px4.param(k, "GF_MAX_HOR_DIST") <= fence.horizontal.high  # 218.1-223 m
+        assert px4.param(k, "GF_MAX_VER_DIST") == fence.vertical.apply == 33.0
+        assert px4.param(k, "GF_ACTION") == 2.0  # Hold
 
 
 def test_sitl_leaves_each_px4_its_ground_station_and_api_links_only(px4):

@@ -113,6 +113,11 @@ _PARAMS: dict[str, _Param] = {
     "MIS_TAKEOFF_ALT": _Param(REAL32, None, 2.5),
     "MAV_SYS_ID": _Param(INT32, None, 1),
     "COM_ARM_ODID": _Param(INT32, None, 0),  # Remote ID not required (PX4's default)
+    # PX4's own fence, off as stock PX4 v1.15 ships it (geofence_params.c; PX4 SITL's parameters.json):
+    # distances 0 (disabled), GF_ACTION 2 Hold. `fleetctl params apply` sets them from [safety].
+    "GF_MAX_HOR_DIST": _Param(REAL32, None, 0.0),
+    "GF_MAX_VER_DIST": _Param(REAL32, None, 0.0),
+    "GF_ACTION": _Param(INT32, None, 2),
 }
 PARAM_NAMES: tuple[str, ...] = tuple(_PARAMS)
 
