@@ -7,10 +7,9 @@ released it: the events of that vehicle (their ``vehicle`` field) from :data:`LO
 that tick to :data:`LOOKAHEAD_S` after it, the latest one at or before the tick first. The mission
 loop logs a failsafe in the tick it decides it and the vehicle is out from the next
 (``flight/orders.py`` ``carry_out``); a silent vehicle is out when its position is
-``link_timeout_s`` old, and its link is declared lost when its heartbeats have been silent a
-period longer (``flight/inputs.py``, PX4's HEARTBEAT at 1 Hz): 1.0 s after it left, in the
-simulator. With no event to say why, a vehicle whose position is null in its first tick out left
-for want of a position.
+``link_timeout_s`` old, and its link is declared lost when its heartbeats are silent too
+(``flight/inputs.py`` ``heartbeat_timeout_s``): 0.5 s after it left, in the simulator. With no
+event to say why, a vehicle whose position is null in its first tick out left for want of one.
 
 :data:`REASONS` is the one table from an event to a reason: its ``kind`` field when the event has
 one (``flight/failsafe.py``'s ``Failsafe.kind``), else the start of its text. A new way of
@@ -40,7 +39,7 @@ __all__ = [
 ]
 
 LOOKBACK_S = 1.0  # an event this long before the first tick out can be why (a tick or a few missed)
-LOOKAHEAD_S = 2.0  # ... or this long after it: a lost link is declared a heartbeat period (1 s) after
+LOOKAHEAD_S = 2.0  # ... or this long after it: a lost link is declared when its heartbeats stop too
 
 
 class DepartureReason(StrEnum):
