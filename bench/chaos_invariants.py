@@ -237,12 +237,31 @@ def _faults_told(run: RunRecord) -> list[Violation]:
             continue
         if not deny and start + bound > last_t:  # the flight was over before the bound: nothing to say
             continue
+        if not deny and _nothing_new(run, fault, start):
+            continue
         vid = run.ids[fault.vehicle]
         stall = fault.kind is FaultKind.LOOP_STALL
         if not _told(run, vid, start, start + bound, any_vehicle=stall, fallback=fault.kind.is_uwb):
             detail = f"{fault.kind} (value {fault.value:g}): no event within {bound:.1f} s"
             out.append(Violation(Invariant.FAULT_UNTOLD, start, vid, detail, str(fault.kind)))
     return out
+
+
+def _nothing_new(run: RunRecord, fault: Fault, onset_s: float) -> bool:
+    """The fault changes nothing fleetctl could tell: the same fault on the vehicle already; a
+    sensor's fault while the laws do not run (held, landing), or on a sensor already told of."""
+    for other, t in run.faults:
+        if other is not fault and other.kind is fault.kind and other.vehicle == fault.vehicle \
+                and t is not None and t < onset_s and other.end_s > fault.start_s:
+            return True
+    if not (fault.kind.is_laser or fault.kind.is_uwb):
+        return False
+    k = min(int(np.searchsorted(run.t_s, onset_s)), len(run.t_s) - 1)
+    if run.phase[k] not in ("climb", "mission"):
+        return True
+    sensor, vid = ("laser" if fault.kind.is_laser else "uwb"), run.ids[fault.vehicle]
+    return any(e.get("vehicle") == vid and e["t"] < onset_s and e["level"] != "info" and "px4_severity" not in e
+               and sensor in e["text"].lower() for e in run.events)
 
 
 def _airborne_at(run: RunRecord, vehicle: int, t_s: float) -> bool:

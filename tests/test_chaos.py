@@ -241,11 +241,13 @@ def test_short_or_harmless_faults_need_no_event() -> None:
 # --- seeds flown in the simulator ------------------------------------------------------------
 
 SEEDS = [
-    1, 2, 3, 4, 6,
-    pytest.param(5, marks=pytest.mark.xfail(strict=True, reason="laser stuck at 2.0 m on v1: no event within 2 s")),
-    pytest.param(7, marks=pytest.mark.xfail(strict=True, reason="goto not arrived at --duration exits 0; "
-                                                              "uwb_noise on v0 not told within 3 s")),
-    pytest.param(8, marks=pytest.mark.xfail(strict=True, reason="uwb stuck at 21 m on v1: no event within 3 s")),
+    1, 2, 3, 4, 5, 6, 7, 8, 19, 28,
+    pytest.param(20, marks=pytest.mark.xfail(strict=True, reason="laser noise of sigma 1.1 m on v0 at 8.4 s: "
+                                                               "no event naming v0 within 3 s")),
+    pytest.param(30, marks=pytest.mark.xfail(strict=True, reason="the control loop stalled 1.8 s at 28.6 s "
+                                                               "(MAVSDK resending): no event within 2.8 s")),
+    pytest.param(125, marks=pytest.mark.xfail(strict=True, reason="v1's battery drained to 23 % while the fleet "
+                                                                "held: no event naming v1 within 5.8 s")),
 ]
 
 
@@ -265,3 +267,13 @@ def test_the_same_seed_flies_the_same_simulator_flight(tmp_path: Path) -> None:
     truth = [[t["truth"] for t in read_flight_log(r.log_path).ticks] for r in (first, second)]
     assert len(truth[0]) > 400 and truth[0] == truth[1]
     assert (first.exit_code, first.end_reason) == (second.exit_code, second.end_reason)
+
+
+def test_a_fault_that_changes_nothing_need_not_be_told() -> None:
+    first = Fault(FaultKind.PILOT_TAKEOVER, 1, 1.0)
+    again = Fault(FaultKind.PILOT_TAKEOVER, 1, 2.0)  # the pilot has it already
+    told = [{"t": 1.5, "level": "warning", "vehicle": "v1", "text": "left offboard (now manual): released"}]
+    assert violations(_record(_square(), faults=[(first, 1.0), (again, 2.0)], events=told)) == []
+    stuck = Fault(FaultKind.LASER_STUCK, 2, 1.0, math.inf, 1.2)
+    held = ["held"] * 47 + ["land"] * 3  # the laws do not run: a laser's lie moves nothing
+    assert violations(_record(_square(), faults=[(stuck, 1.0)], phase=held)) == []
