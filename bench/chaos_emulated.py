@@ -1,8 +1,9 @@
 """One chaos run against the emulator, in real time: an emulator process of its own on free
 loopback ports (``bench/chaos_emulator_proc.py``: MAVLink vehicles and their sensors' bytes, the
-run's faults on its World, the truth recorded), ``fleetctl params apply`` and then ``fleetctl <mode>
---config F --yes --json`` flying it through mavsdk, as a user would. The flight is judged by ``bench/chaos_invariants.py``
-with the emulator's truth put on the flight log's clock (both stamp wall time).
+run's faults on its World, the truth recorded), ``fleetctl params apply`` and then
+``fleetctl <mode> --config F --yes --json`` flying it through mavsdk, as a user would. The flight
+is judged by ``bench/chaos_invariants.py`` with the emulator's truth put on the flight log's clock
+(both stamp wall time).
 """
 
 from __future__ import annotations
