@@ -712,7 +712,7 @@ def test_take_over_is_for_real_vehicles_and_preflight_takes_it(tmp_path):
     runner = CliRunner()
     flown = runner.invoke(app, ["hover", "--sim", "--take-over", "--log", str(tmp_path / "f.jsonl")])
     assert flown.exit_code == 2
-    assert "--take-over is for real vehicles: the simulator has none" in flown.output
+    assert "--take-over is for real vehicles: the simulator's are never flown by anyone else" in flown.output
     checked = runner.invoke(app, ["preflight", "--sim", "--take-over", "--json"])
     assert checked.exit_code == 0, checked.output
     rest = [c for c in json.loads(checked.output)["checks"] if c["name"] == "at rest"]

@@ -106,10 +106,10 @@ async def test_a_vehicle_without_a_position_leaves_the_others_gnss_distances_alo
         await v.connect(1.0)
     inputs = FleetInputs(fleet.vehicles, fleet.sensors, config)
     now, released = fleet.clock.now(), np.zeros(4, bool)
-    every = inputs.gather(now, released).state.gnss_distance_m
+    every = inputs.gather(now, released, np.zeros(len(released))).state.gnss_distance_m
     with_position = fleet.vehicles[3].telemetry
     fleet.vehicles[3].telemetry = lambda: replace(with_position(), lat_deg=math.nan, lon_deg=math.nan)
-    three = inputs.gather(now, released).state.gnss_distance_m
+    three = inputs.gather(now, released, np.zeros(len(released))).state.gnss_distance_m
     assert np.isnan(three[3]).all() and np.isnan(three[:, 3]).all()
     np.testing.assert_allclose(three[:3, :3], every[:3, :3], atol=1e-6)
     assert every[0, 1] > 1.0
@@ -131,7 +131,7 @@ async def test_a_px4_laser_is_blamed_only_when_positions_outlive_it(position_aft
     position_s = laser_s + position_after_laser_s
     t = replace(fleet.vehicles[1].telemetry(), distance_sensor_stamp_s=laser_s, stamp_s=position_s)
     fleet.vehicles[1].telemetry = lambda: t
-    gathered = inputs.gather(now, np.zeros(4, bool))
+    gathered = inputs.gather(now, np.zeros(4, bool), np.zeros(4))
     assert gathered.laser_failed.tolist() == [False, told, False, False]
     assert gathered.state.height_m[1] == t.alt_rel_m  # stale either way: the height falls back
 
@@ -147,4 +147,4 @@ async def test_a_px4_laser_height_follows_the_climb_since_its_reading():
     read = replace(fleet.vehicles[0].telemetry(), distance_sensor_m=5.0, distance_sensor_stamp_s=now - 0.1)
     for down_m_s, height_m in ((-2.0, 5.2), (1.0, 4.9)):
         fleet.vehicles[0].telemetry = lambda d=down_m_s: replace(read, vel_ned_m_s=(0.0, 0.0, d))
-        assert inputs.gather(now, np.zeros(1, bool)).state.height_m[0] == pytest.approx(height_m)
+        assert inputs.gather(now, np.zeros(1, bool), np.zeros(1)).state.height_m[0] == pytest.approx(height_m)

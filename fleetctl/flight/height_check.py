@@ -4,20 +4,29 @@ ceiling and the floor are judged on.
 The altitude law flies by the laser (eq. 4.7), so no check that guards the laser's consequences may
 read the laser alone: seen on real PX4, a laser stuck at 1.2 m climbed a vehicle through a 30 m
 ceiling judged on that laser, and one stuck at 9 m flew it into the ground. PX4's relative altitude
-(EKF2: barometer, GNSS, accelerometers) is the second source. A laser is distrusted, for the rest of
-the flight, when
+(EKF2) is the second source, and not a precise one: in a healthy 40 s hover at 3 m on PX4 v1.15
+SITL (SIH) it wandered up to 1.6 m from the laser, and PX4's vertical velocity carried a bias of
+0.1-0.3 m/s while SIH's laser held one centimetre value for seconds (docs/safety.md). So a laser
+is distrusted, for the rest of the flight, when
 
-- it disagrees with PX4's altitude by more than ``[safety] laser_alt_margin_m`` for
-  :data:`DISAGREE_PERSIST_S` (a single stray reading, a person walking under the vehicle, is not
+- it disagrees with PX4's altitude by more than ``[safety] laser_alt_margin_m`` (2.5 m: above that
+  wander) for :data:`DISAGREE_PERSIST_S` (a stray reading, a person under the vehicle, is not
   enough), or
-- its reading stays within :data:`STUCK_TOLERANCE_M` of one value for :data:`STUCK_AFTER_S` while
-  the vehicle climbed or descended more than :data:`STUCK_CLIMB_M` by its own vertical velocity
-  (a laser stuck near the true height, which no margin would catch).
+- it is stuck: its reading stays within :data:`STUCK_TOLERANCE_M` of one value for
+  :data:`STUCK_AFTER_S` while fleetctl commanded a climb or descent of at least
+  :data:`STUCK_COMMAND_M_S` on average and PX4's own vertical velocity says the vehicle moved more
+  than :data:`STUCK_CLIMB_M` that way. A laser stuck off ``h_des`` makes the altitude law command
+  that climb, which PX4 flies and a working laser would see. PX4's velocity bias alone never makes
+  a steady laser stuck: on SITL it reached 0.3 m/s, with the law commanding as much (the vehicle,
+  truly hovering, kept its laser at one value while PX4 flew its biased estimate at the command).
+  So a laser stuck within ``STUCK_COMMAND_M_S / k_h`` (0.5 m) of ``h_des`` is caught by the margin
+  alone.
 
-Then the laws take PX4's altitude for that vehicle. The ceiling reads the higher and the floor the
-lower of PX4's altitude and a laser still trusted and fresh: the worse of the two. A laser that is
-disagreeing but not yet distrusted is left out of the floor, so that the short reading that is about
-to be distrusted does not hold the fleet first.
+Both tests run only above :data:`CHECKED_ABOVE_M` by PX4's altitude: nearer the ground a laser reads
+"too close", and there the floor and the ground-contact failsafes watch. Once distrusted, the laws
+take PX4's altitude for that vehicle. The ceiling reads the higher and the floor the lower of PX4's
+altitude and the laser while it is fresh, distrusted or not: the worse of the two, always (a laser
+wrongly distrusted, PX4's altitude wandering, still guards them).
 """
 
 from __future__ import annotations
@@ -27,12 +36,21 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["DISAGREE_PERSIST_S", "STUCK_AFTER_S", "HeightCrossCheck", "Heights", "LaserDistrust", "Px4Altitude"]
+__all__ = [
+    "DISAGREE_PERSIST_S",
+    "STUCK_AFTER_S",
+    "HeightCrossCheck",
+    "Heights",
+    "LaserDistrust",
+    "VerticalMotion",
+]
 
 DISAGREE_PERSIST_S = 0.25  # five ticks at 20 Hz, a reading and a half of PX4's 5 Hz DISTANCE_SENSOR
 STUCK_TOLERANCE_M = 0.01  # PX4's DISTANCE_SENSOR is in whole centimetres (MAVLink common.xml)
-STUCK_AFTER_S = 1.0
+STUCK_AFTER_S = 0.5  # two or three of PX4's 5 Hz readings, ten of a serial Evo's at 20 Hz
 STUCK_CLIMB_M = 0.3
+STUCK_COMMAND_M_S = 0.5  # above PX4 SITL's vertical velocity bias (0.3 m/s), measured (docs/safety.md)
+CHECKED_ABOVE_M = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,11 +62,13 @@ class LaserDistrust:
 
 
 @dataclass(frozen=True, slots=True)
-class Px4Altitude:
-    """PX4's own height of each vehicle: relative altitude (m above home) and vertical velocity (m/s, down)."""
+class VerticalMotion:
+    """What says each vehicle moved vertically: PX4's relative altitude (m above home) and vertical
+    velocity (m/s, down), and the vertical velocity fleetctl last commanded (m/s, down; 0 when none)."""
 
     alt_rel_m: NDArray[np.float64]
     vel_down_m_s: NDArray[np.float64]
+    commanded_down_m_s: NDArray[np.float64]
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,53 +93,56 @@ class HeightCrossCheck:
         self._disagree_since_s = np.full(n, np.nan)
         self._steady_value_m = np.full(n, np.nan)  # the raw reading the laser has stayed at
         self._steady_since_s = np.full(n, np.nan)
-        self._climb_m = np.zeros(n)  # vertical travel by PX4's velocity since the laser stayed there
+        self._moved_m = np.zeros((2, n))  # climb since then: by PX4's velocity, and as commanded
         self._last_s = np.nan
 
     def update(
-        self, now_s: float, laser_m: NDArray[np.float64], raw_m: NDArray[np.float64], px4: Px4Altitude
+        self, now_s: float, laser_m: NDArray[np.float64], raw_m: NDArray[np.float64], motion: VerticalMotion
     ) -> Heights:
         """``laser_m``: each laser's height this tick, NaN when stale or invalid; ``raw_m`` its latest
-        reading as it came (not carried to the tick); ``px4``: PX4's altitude and vertical velocity."""
-        alt_m, climb_rate = px4.alt_rel_m, -px4.vel_down_m_s
+        reading as it came (not carried to the tick)."""
+        alt_m = motion.alt_rel_m
         dt = 0.0 if np.isnan(self._last_s) else now_s - self._last_s
         self._last_s = now_s
-        both = np.isfinite(laser_m) & np.isfinite(alt_m) & ~self.distrusted
         with np.errstate(invalid="ignore"):
-            apart = both & (np.abs(laser_m - alt_m) > self.margin_m)
+            checked = np.isfinite(laser_m) & (alt_m > CHECKED_ABOVE_M) & ~self.distrusted
+            apart = checked & (np.abs(laser_m - alt_m) > self.margin_m)
         self._disagree_since_s = np.where(apart, np.fmin(self._disagree_since_s, now_s), np.nan)
         found: list[LaserDistrust] = []
         for i in np.flatnonzero(apart & (now_s - self._disagree_since_s >= DISAGREE_PERSIST_S - 1e-9)):
             found.append(LaserDistrust(int(i), (
                 f"laser reads {laser_m[i]:.2f} m, PX4's altitude {alt_m[i]:.2f} m (margin {self.margin_m:g} m)"
             )))
-        found += self._stuck(now_s, np.where(np.isfinite(laser_m), raw_m, np.nan), climb_rate * dt)
+        climbed = -np.stack([motion.vel_down_m_s, motion.commanded_down_m_s]) * dt
+        found += self._stuck(now_s, np.where(checked, raw_m, np.nan), climbed)
         for d in found:
             self.distrusted[d.vehicle] = True
         trusted = np.isfinite(laser_m) & ~self.distrusted
-        suspect = np.isfinite(self._disagree_since_s)
-        laws = np.where(trusted, laser_m, alt_m)
         return Heights(
-            laws_m=laws,
-            highest_m=np.fmax(alt_m, np.where(trusted, laser_m, np.nan)),
-            lowest_m=np.fmin(alt_m, np.where(trusted & ~suspect, laser_m, np.nan)),
+            laws_m=np.where(trusted, laser_m, alt_m),
+            highest_m=np.fmax(alt_m, laser_m),
+            lowest_m=np.fmin(alt_m, laser_m),
             laser_used=trusted,
             distrusted_now=tuple(found),
         )
 
     def _stuck(self, now_s: float, reading_m: NDArray[np.float64], climbed_m: NDArray[np.float64]) -> list[LaserDistrust]:
-        """Lasers whose reading has not moved while the vehicle did."""
+        """Lasers whose reading has not moved while the vehicle did, by PX4's account and by fleetctl's."""
         with np.errstate(invalid="ignore"):
             moved = ~(np.abs(reading_m - self._steady_value_m) <= STUCK_TOLERANCE_M)  # NaN on either side: moved
         self._steady_value_m = np.where(moved, reading_m, self._steady_value_m)
         self._steady_since_s = np.where(moved, now_s, self._steady_since_s)
-        self._climb_m = np.where(moved, 0.0, self._climb_m + np.nan_to_num(climbed_m))
+        self._moved_m = np.where(moved, 0.0, self._moved_m + np.nan_to_num(climbed_m))
+        px4_m, commanded_m = self._moved_m
         held_s = now_s - self._steady_since_s
-        stuck = ~self.distrusted & (held_s >= STUCK_AFTER_S) & (np.abs(self._climb_m) > STUCK_CLIMB_M)
+        with np.errstate(invalid="ignore"):
+            commanded = np.abs(commanded_m) >= STUCK_COMMAND_M_S * held_s
+            followed = (np.sign(px4_m) == np.sign(commanded_m)) & (np.abs(px4_m) > STUCK_CLIMB_M)
+            stuck = ~self.distrusted & (held_s >= STUCK_AFTER_S) & commanded & followed
         return [
             LaserDistrust(int(i), (
                 f"laser reads {self._steady_value_m[i]:.2f} m unchanged for {held_s[i]:.1f} s while PX4 "
-                f"{'climbed' if self._climb_m[i] > 0 else 'descended'} {abs(self._climb_m[i]):.2f} m"
+                f"{'climbed' if px4_m[i] > 0 else 'descended'} {abs(px4_m[i]):.2f} m as commanded"
             ))
             for i in np.flatnonzero(stuck)
         ]

@@ -5,7 +5,7 @@ Heights come from each vehicle's laser (its serial TeraRanger, or PX4's DISTANCE
 fleet file says ``laser = "mavlink"``), held against PX4's relative altitude (``height_check.py``),
 and fall back to that altitude where the laser has no fresh valid reading or is distrusted. UWB
 ranges pass the outlier gate (``estimation/ranging.py``), pairs are fused from both directions,
-and a vehicle takes part in the laws while it is linked, has a position, and has not been released.
+a module that GNSS shows to lie is left out (``uwb_check.py``), and a vehicle takes part in the laws while it is linked, has a position, and has not been released.
 
 Link and position are two things. A vehicle is linked while its messages come: a position within
 ``link_timeout_s``, or a HEARTBEAT (PX4 sends one a second) within :func:`heartbeat_timeout_s`
@@ -32,7 +32,8 @@ from fleetctl.control.step import BodyEstimate, FleetState
 from fleetctl.estimation.localization import LocalizerParams, LocalizerState, TargetEstimate, estimate_target
 from fleetctl.estimation.multilateration import load_gate_limits
 from fleetctl.estimation.ranging import RangeGate, fused_pair_ranges
-from fleetctl.flight.height_check import HeightCrossCheck, Heights, Px4Altitude
+from fleetctl.flight.height_check import HeightCrossCheck, Heights, VerticalMotion
+from fleetctl.flight.uwb_check import UwbCrossCheck, UwbDistrust
 from fleetctl.geo import LocalFrame
 from fleetctl.sensors.base import SensorSource
 from fleetctl.vehicle import Telemetry, Vehicle
@@ -64,6 +65,7 @@ class TickInputs:
     laser_failed: NDArray[np.bool_]  # no fresh valid laser reading this tick, the laser's fault
     target_estimate: TargetEstimate | None = None  # track: the body's estimate, in origin_frame
     origin_frame: LocalFrame | None = None  # the log's origin, once known
+    uwb_distrusted_now: tuple[UwbDistrust, ...] = ()  # modules the check against GNSS distrusted this tick
 
     @property
     def unresolved(self) -> NDArray[np.bool_]:
@@ -90,6 +92,7 @@ class FleetInputs:
             np.array([v.laser == "mavlink" for v in config.vehicles]) if config.vehicles else np.zeros(n, bool)
         )
         self.heights = HeightCrossCheck(n, config.safety.laser_alt_margin_m)
+        self.uwb = UwbCrossCheck(n, config.safety.uwb_gnss_margin_m)
         self.locate_target = locate_target
         self.origin_frame: LocalFrame | None = None  # the log's origin, set once known
         self._loc_params = LocalizerParams.from_config(config)
@@ -97,7 +100,8 @@ class FleetInputs:
         if locate_target:
             load_gate_limits(self._loc_params, n)
 
-    def gather(self, now: float, released: NDArray[np.bool_]) -> TickInputs:
+    def gather(self, now: float, released: NDArray[np.bool_], commanded_down_m_s: NDArray[np.float64]) -> TickInputs:
+        """``commanded_down_m_s``: the vertical velocity fleetctl last sent each vehicle (0: none)."""
         tel = [v.telemetry() for v in self.vehicles]
         n = len(tel)
         sf = self.safety
@@ -120,20 +124,23 @@ class FleetInputs:
             & (now - laser_stamp_s > sf.sensor_timeout_s)
             & (position_stamp_s - laser_stamp_s <= sf.sensor_timeout_s)
         )
-        px4 = Px4Altitude(np.array([t.alt_rel_m for t in tel]), np.array([t.vel_ned_m_s[2] for t in tel]))
-        heights = self.heights.update(now, laser, raw_m, px4)
+        motion = VerticalMotion(
+            np.array([t.alt_rel_m for t in tel]), np.array([t.vel_ned_m_s[2] for t in tel]), commanded_down_m_s
+        )
+        heights = self.heights.update(now, laser, raw_m, motion)
         self.gate.update(frame.uwb_m, frame.uwb_stamp_s)
-        fresh = self.gate.fresh(now, sf.sensor_timeout_s)
         lat = np.array([t.lat_deg for t in tel])
         lon = np.array([t.lon_deg for t in tel])
+        gnss_m = gnss_distance_matrix_m(lat, lon)
+        pairs_m, target_m, uwb_distrusted = self._uwb_ranges(now, gnss_m, heights.laws_m)
         state = FleetState(
             lat_deg=lat,
             lon_deg=lon,
             height_m=np.nan_to_num(heights.laws_m),
             heading_deg=np.array([t.heading_deg for t in tel]),
-            pair_range_m=fused_pair_ranges(fresh[:, :n]),
-            gnss_distance_m=gnss_distance_matrix_m(lat, lon),
-            target_range_m=fresh[:, n],
+            pair_range_m=pairs_m,
+            gnss_distance_m=gnss_m,
+            target_range_m=target_m,
             active=linked & positioned & ~released,
         )
         estimate = self._estimate_target(now, state)
@@ -141,8 +148,22 @@ class FleetInputs:
             state = replace(state, target_estimate=self._body_estimate(estimate, state.active))
         return TickInputs(
             state, tel, linked, positioned, heard & ~positioned, heights, fallback & ~link_quiet, estimate,
-            self.origin_frame,
+            self.origin_frame, uwb_distrusted,
         )
+
+    def _uwb_ranges(
+        self, now: float, gnss_m: NDArray[np.float64], height_m: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], tuple[UwbDistrust, ...]]:
+        """The gated, fused pair ranges and the target ranges, without the modules the check against
+        GNSS distrusts (``uwb_check.py``), and the ones distrusted this tick."""
+        n = len(gnss_m)
+        fresh = self.gate.fresh(now, self.safety.sensor_timeout_s)
+        pairs_m = fused_pair_ranges(fresh[:, :n])
+        found = tuple(self.uwb.update(pairs_m, gnss_m, np.nan_to_num(height_m)))
+        out = self.uwb.distrusted
+        if out.any():
+            pairs_m = np.where(out[:, None] | out[None, :], np.nan, pairs_m)
+        return pairs_m, np.where(out, np.nan, fresh[:, n]), found
 
     def _estimate_target(self, now: float, state: FleetState) -> TargetEstimate | None:
         """The body's position and velocity from the UWB ranges of the vehicles taking part."""

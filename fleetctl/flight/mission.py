@@ -135,10 +135,11 @@ class Mission:
         while True:
             now = self.fleet.clock.now()
             tick_t0 = time.perf_counter()
-            inputs = self._inputs.gather(now, self._orders.released)
+            inputs = self._inputs.gather(now, self._orders.released, self._orders.commanded_down_m_s)
             await self._operator(now, inputs)
             self._narrator.laser_fallbacks(inputs.laser_failed, self.phase in (Phase.MISSION, Phase.HELD))
             self._narrator.lasers_distrusted(inputs.heights.distrusted_now)
+            self._narrator.uwb_distrusted(inputs.uwb_distrusted_now)
             output = await self._steer(now, inputs)
             flown = (inputs.state.active | inputs.unresolved) & ~self._orders.released & self.phase.streams_setpoints
             await self._supervisor.watch(now, inputs, flown, fleet_landing=self.phase is Phase.LAND)

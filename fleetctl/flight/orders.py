@@ -26,6 +26,7 @@ class FleetOrders:
         self.released = np.zeros(n, bool)  # out of the formation: no more setpoints
         self.landing = np.zeros(n, bool)  # told to land
         self.commanded_s = np.full(n, -np.inf)  # when each was last told to hold or land
+        self.commanded_down_m_s = np.zeros(n)  # the vertical velocity last sent (0: none, or a stop)
 
     async def send(self, command: NDArray[np.float64], yaw: NDArray[np.float64], active: NDArray[np.bool_]) -> None:
         """Velocity setpoints (NED, m/s) and yaw (deg) to the ``active`` vehicles.
@@ -34,7 +35,9 @@ class FleetOrders:
         are awaited in turn, not as a task each (N tasks and two more turns of the event loop a tick).
         One that fails does not keep the others from theirs; the first failure is raised after."""
         failure: Exception | None = None
-        for v, c, y, a in zip(self.vehicles, command, yaw, active & ~self.released, strict=True):
+        sent = active & ~self.released
+        self.commanded_down_m_s = np.where(sent, command[:, 2], 0.0)
+        for v, c, y, a in zip(self.vehicles, command, yaw, sent, strict=True):
             if a:
                 try:
                     await v.set_velocity_ned(float(c[0]), float(c[1]), float(c[2]), float(y))
@@ -46,6 +49,8 @@ class FleetOrders:
     async def stop(self, vehicles: Sequence[Vehicle]) -> None:
         """A zero-velocity setpoint at the current heading: what MAVSDK then resends by itself
         (it repeats the last offboard setpoint until offboard is stopped) is harmless."""
+        for v in vehicles:
+            self.commanded_down_m_s[self.vehicles.index(v)] = 0.0
         self.report(await fanout.fan_out(vehicles, "zero setpoint", _zero_setpoint))
 
     async def hold(self, vehicles: Sequence[Vehicle]) -> None:

@@ -82,8 +82,10 @@ def fly_command(
         return asyncio.run(fly_real(fleet, goal, duration_s, log, yes, skip_preflight, screen, take_over=take_over))
     if pull_logs:
         raise ConfigError("--pull-logs is for real vehicles: the simulator keeps no PX4 logs")
-    if forward is not None or take_over:
-        raise ConfigError(f"{'--forward' if forward else '--take-over'} is for real vehicles: the simulator has none")
+    if forward is not None:
+        raise ConfigError("--forward is for real vehicles: the simulator speaks no MAVLink")
+    if take_over:
+        raise ConfigError("--take-over is for real vehicles: the simulator's are never flown by anyone else")
     return asyncio.run(fly_sim(fleet, goal, duration_s, log, scenario, start, seed, realtime, screen))
 
 
