@@ -19,6 +19,7 @@ from fleetctl.flight.run import Screen, run_mission
 from fleetctl.flight.uwb_check import UwbCrossCheck
 from fleetctl.flightlog import read_flight_log
 from fleetctl.sim.faults import Fault, FaultKind, FaultSchedule, WorldFaults
+from fleetctl.vehicle import Severity, StatusText
 
 DT = 0.05
 
@@ -152,3 +153,53 @@ def test_gnss_lost_is_no_position_never_a_lost_link_and_the_end_agrees(tmp_path)
     end = {v["id"]: v for v in outcome["vehicles"]}["v3"]
     assert end["linked"] and not end["position"]
     assert (code, outcome["every_vehicle_landed_and_disarmed"]) == (1, True), outcome  # a failsafe, all down
+
+
+def test_a_stale_px4_altitude_is_no_second_source():
+    """PX4 SITL, GNSS lost: PX4's altitude froze at 4.00 m while the laser followed PX4's own Land."""
+    check = HeightCrossCheck(1, margin_m=2.5)
+    stale = VerticalMotion(np.array([np.nan]), np.array([np.nan]), np.zeros(1))  # inputs.py blanks a stale one
+    for k in range(40):
+        heights = check.update(k * DT, np.array([1.24]), np.array([1.24]), stale)
+        assert heights.distrusted_now == () and heights.highest_m[0] == heights.lowest_m[0] == 1.24
+
+
+class FencedByPx4:
+    """A simulated vehicle whose PX4 breaks its own GF_MAX_VER_DIST at ``at_s`` and holds, as PX4 v1.15 does."""
+
+    TEXT = "Geofence violation: exceeding maximum altitude above Home\t"
+
+    def __init__(self, inner, world, at_s):
+        self.inner, self.world, self.at_s, self.said = inner, world, at_s, False
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    @property
+    def id(self):
+        return self.inner.id
+
+    def drain_status_texts(self):
+        texts = self.inner.drain_status_texts()
+        if not self.said and self.world.t_s >= self.at_s:
+            self.said = True
+            self.world.autopilots[int(self.inner.index)].hold(self.world.pos_ned_m[self.inner.index])
+            texts.append(StatusText(Severity.CRITICAL, self.TEXT, self.world.t_s))
+        return texts
+
+
+def test_px4s_own_fence_is_told_for_what_it_is_and_the_rest_hold(tmp_path):
+    config = default_config()
+    fleet = build_sim_fleet(config, "hover", "square", 1)
+    vehicles = list(fleet.vehicles)
+    vehicles[1] = FencedByPx4(vehicles[1], fleet.world, at_s=15.0)
+    handle = FleetHandle(vehicles, fleet.sensors, fleet.clock, "sim", truth=fleet.truth)
+    log = tmp_path / "f.jsonl"
+    code, _ = asyncio.run(run_mission(config, handle, FlightPlan(Goal("hover"), 30.0), log, Screen(status=False),
+                                      lockstep=True))
+    flight = read_flight_log(log)
+    told = [e for e in flight.events if e.get("kind") == "px4_fence"]
+    assert len(told) == 1 and told[0]["vehicle"] == "v1", [e["text"] for e in flight.events]
+    assert told[0]["text"].startswith("PX4's own fence: above its GF_MAX_VER_DIST at 5.")
+    assert "PX4 flies it in hold: released, every vehicle holds" in told[0]["text"]
+    assert any(t["phase"] == "held" for t in flight.ticks) and code == 1

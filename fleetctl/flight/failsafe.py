@@ -13,6 +13,7 @@ link lost          leaves the formation (no more setpoints)          ``on_link_l
 no position        leaves the formation: heartbeats come, positions  ``on_link_loss``
                    do not (GNSS lost)
 mode changed       released: a pilot or PX4 took it (no setpoints)   the others hold
+PX4's own fence    released: PX4 flies GF_ACTION; said as such       hold
 low battery        lands, leaves the formation                       ``on_low_battery``: land
                                                                      (the rest re-form) or
                                                                      land_all
@@ -42,6 +43,7 @@ law takes PX4's altitude for that vehicle, and the narrator says so.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -50,6 +52,7 @@ from numpy.typing import NDArray
 from fleetctl.config import SafetyConfig
 from fleetctl.control.geometry import pair_indices
 from fleetctl.flight.inputs import TickInputs
+from fleetctl.flight.px4_fence import Px4FenceLimit, Px4FenceViolation
 from fleetctl.vehicle import FlightMode, Telemetry
 
 __all__ = ["Failsafe", "FailsafeMonitor", "SafetyInputs"]
@@ -72,6 +75,7 @@ class SafetyInputs:
     uwb_distance_m: NDArray[np.float64]
     target_ranges_ok: bool | None
     in_mission: bool
+    px4_fence: Sequence[Px4FenceViolation | None] = ()  # per vehicle: PX4's own fence breach it reported
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,8 +131,7 @@ class FailsafeMonitor:
                 out += self._lost(i, tick)
             elif t.mode is not FlightMode.OFFBOARD and self._left_offboard(i, now_s):
                 if self._once("mode", i):
-                    out.append(Failsafe("mode_change", f"left offboard (now {t.mode}): released, the others hold",
-                                        vehicle=i, release=True, fleet_action="hold"))
+                    out.append(self._left(i, t, view.px4_fence[i] if view.px4_fence else None))
             elif math.isfinite(t.battery_pct) and t.battery_pct < s.min_battery_pct:
                 if self._once("battery", i):
                     fleet = "land" if s.on_low_battery == "land_all" else ""
@@ -145,6 +148,17 @@ class FailsafeMonitor:
         if view.target_ranges_ok is not None:
             out += self._target(now_s, view.target_ranges_ok)
         return out
+
+    def _left(self, i: int, t: Telemetry, fence: Px4FenceViolation | None) -> Failsafe:
+        """Out of Offboard: PX4's own fence said why (``px4_fence.py``), or a pilot or PX4's failsafe."""
+        if fence is None:
+            return Failsafe("mode_change", f"left offboard (now {t.mode}): released, the others hold",
+                            vehicle=i, release=True, fleet_action="hold")
+        broke = {Px4FenceLimit.MAX_ALTITUDE: f"above its GF_MAX_VER_DIST at {t.alt_rel_m:.1f} m",
+                 Px4FenceLimit.MAX_DISTANCE: "beyond its GF_MAX_HOR_DIST from home"}.get(fence.limit, "outside its geofence")
+        return Failsafe("px4_fence", f"PX4's own fence: {broke} (\"{fence.text.text.strip()}\"), PX4 flies it in "
+                        f"{t.mode}: released, every vehicle holds, then {self.safety.on_geofence}",
+                        vehicle=i, release=True, fleet_action="hold")
 
     def _lost(self, i: int, tick: TickInputs) -> list[Failsafe]:
         """No position: a heartbeat since says the link lives (GNSS lost), none within the heartbeat's

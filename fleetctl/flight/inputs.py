@@ -124,8 +124,10 @@ class FleetInputs:
             & (now - laser_stamp_s > sf.sensor_timeout_s)
             & (position_stamp_s - laser_stamp_s <= sf.sensor_timeout_s)
         )
-        motion = VerticalMotion(
-            np.array([t.alt_rel_m for t in tel]), np.array([t.vel_ned_m_s[2] for t in tel]), commanded_down_m_s
+        motion = VerticalMotion(  # PX4's altitude only while its position comes: a stale one is no second source
+            np.where(positioned, [t.alt_rel_m for t in tel], np.nan),
+            np.where(positioned, [t.vel_ned_m_s[2] for t in tel], np.nan),
+            commanded_down_m_s,
         )
         heights = self.heights.update(now, laser, raw_m, motion)
         self.gate.update(frame.uwb_m, frame.uwb_stamp_s)

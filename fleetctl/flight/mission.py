@@ -259,6 +259,7 @@ class Mission:
         view = SafetyInputs(
             now, inputs, self._orders.released, np.hypot(ned[:, 0], ned[:, 1]), uwb_distance_m, tracking_ok,
             in_mission=self.phase is Phase.MISSION,
+            px4_fence=self._narrator.px4_fence_breaches(now),
         )
         decisions = self._failsafes.check(view)
         fleet_action = await self._orders.carry_out(decisions)

@@ -4,6 +4,7 @@ that lasts a minute is one event when it starts and one when it ends."""
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 
 import numpy as np
@@ -13,10 +14,14 @@ from fleetctl.flight.events import EventLog
 from fleetctl.flight.height_check import LaserDistrust
 from fleetctl.flight.uwb_check import UwbDistrust
 from fleetctl.flight.library_logs import LibraryLogs
+from fleetctl.flight.px4_fence import Px4FenceViolation, px4_fence_violation
 from fleetctl.flight.watchdog import Watchdog
-from fleetctl.vehicle import Vehicle
+from fleetctl.vehicle import StatusText, Vehicle
 
 __all__ = ["Narrator"]
+
+RECENT_TEXTS = 20  # per vehicle: PX4 says a handful around a failsafe
+PX4_REASON_S = 10.0  # a PX4 text this recent explains a vehicle's leaving Offboard (its fence's, say)
 
 
 class Narrator:
@@ -27,6 +32,7 @@ class Narrator:
         self._pair_fallback = np.zeros((n, n), bool)
         self._laser_fallback = np.zeros(n, bool)
         self._tracking_ok = True
+        self.recent_texts: list[deque[StatusText]] = [deque(maxlen=RECENT_TEXTS) for _ in vehicles]
 
     def pair_fallbacks(self, fallback: NDArray[np.bool_]) -> None:
         """One event a tick for the pairs that started (or stopped) using the GNSS distance.
@@ -79,10 +85,17 @@ class Narrator:
             self._tracking_ok = ok
 
     def status_texts(self) -> None:
-        """Every autopilot's texts since the last call, each an event naming its vehicle."""
-        for v in self.vehicles:
+        """Every autopilot's texts since the last call, each an event naming its vehicle; the
+        recent ones kept (:attr:`recent_texts`) for the failsafes to read PX4's reasons in."""
+        for v, recent in zip(self.vehicles, self.recent_texts, strict=True):
             for text in v.drain_status_texts():
                 self.events.status_text(v.id, text)
+                recent.append(text)
+
+    def px4_fence_breaches(self, now_s: float) -> list[Px4FenceViolation | None]:
+        """Per vehicle, the breach of PX4's own fence it reported in the last :data:`PX4_REASON_S`."""
+        return [px4_fence_violation(t for t in texts if now_s - t.stamp_s <= PX4_REASON_S)
+                for texts in self.recent_texts]
 
     def library_lines(self, logs: LibraryLogs | None) -> None:
         """The libraries' warnings (MAVSDK's), a line per kind and a count of its repeats."""

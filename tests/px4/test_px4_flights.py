@@ -10,7 +10,7 @@ pays for a reboot.
 
 Fleet-file changes the tests make, and why: ``[safety] watchdog_timeout_s = 1.0`` (the machine is
 shared: a busy core must not trip the dead-man watchdog, which has tests of its own), and for the
-fault rows ``[swarm] h_des = 3`` (shorter climbs and landings) and a short ``held_timeout_s``.
+fault rows ``[swarm] h_des = 4`` (shorter climbs and landings; ``min_altitude_m`` 0.5 m) and a short ``held_timeout_s``.
 The fault rows fly with ``--skip-preflight``: preflight has its tests above, and the arming step
 waits for PX4 to be armable by itself, where preflight fails a vehicle whose EKF2 checks flap for a
 moment after the previous landing.
@@ -57,7 +57,8 @@ SIDE_M, DIAGONAL_M = 10.314, 14.586  # eq. 4.10, thesis table 5.1
 CORNER_DEG = 12.0
 SIDE_TOL_M = 0.6
 SAFETY = {"watchdog_timeout_s": 1.0}
-FAULT = {"safety": {**SAFETY, "held_timeout_s": 5.0}, "swarm": {"h_des": 3.0}}
+# at 4 m, the floor at 0.5 m: PX4 SITL's altitude wanders up to 2.5 m from the laser (docs/safety.md)
+FAULT = {"safety": {**SAFETY, "held_timeout_s": 5.0, "min_altitude_m": 0.5}, "swarm": {"h_des": 4.0}}
 ALL_DOWN = "every vehicle landed and disarmed"
 
 
@@ -438,11 +439,59 @@ def test_when_fleetctl_is_killed_px4_leaves_offboard_on_its_own_and_acts_on_com_
         assert px4.land_everyone()
 
 
+def test_lying_lasers_are_distrusted_and_a_lost_gnss_is_no_position_not_a_lost_link(px4, tmp_path):
+    """px4-1's distance sensor stuck short (1.2 m at 4 m) and px4-2's stuck long (9 m), 8 s into the
+    mission; px4-3's GNSS lost (SIM_GPS_USED 2) at 22 s. Before the cross-check the short one climbed
+    to 70.6 m through a 30 m ceiling and the long one was flown into the ground."""
+    log = tmp_path / "liars.jsonl"
+    config = px4.fleet_file("liars", **FAULT)
+    h_des = FAULT["swarm"]["h_des"]
+    process = start_flight(px4, "liars", config, log, "--duration", "35", "--json")
+    healthy = {0, 3}
+    try:
+        time.sleep(8.0)
+        lied = time.time()
+        assert px4.client(1, "param", "set", "SIH_DISTSNSR_OVR", "1.2").returncode == 0
+        assert px4.client(2, "param", "set", "SIH_DISTSNSR_OVR", "9").returncode == 0
+        time.sleep(14.0)
+        for k in (1, 2):  # PX4's own land detector reads the distance sensor too: true again for the landing
+            assert px4.client(k, "param", "set", "SIH_DISTSNSR_OVR", "-1").returncode == 0
+        gnss_lost = time.time()
+        assert px4.client(3, "param", "set", "SIM_GPS_USED", "2").returncode == 0
+        code = finish(process, 120)
+        states = px4.wait_down(timeout_s=30)
+    finally:
+        for k in (1, 2):
+            px4.client(k, "param", "set", "SIH_DISTSNSR_OVR", "-1")
+        px4.client(3, "param", "set", "SIM_GPS_USED", "10")
+    flight = read_flight_log(log)
+    at = wall_to_log_s(flight, lied)
+    flown = [t for t in flight.ticks if t["t"] >= at and t.get("phase") in ("mission", "held")]
+    for k in (1, 2):
+        alts = [t["vehicles"][k]["alt"] for t in flown if t["vehicles"][k]["alt"] is not None]
+        assert alts and h_des - 1.5 <= min(alts) and max(alts) <= h_des + 1.5, (k, min(alts), max(alts))
+        told = [e["t"] for e in flight.events if e.get("vehicle") == f"px4-{k}" and e.get("kind") == "laser_distrusted"]
+        assert told and at - 0.5 <= told[0] <= at + 2.0, [e["text"] for e in flight.events]
+    assert not any(e.get("kind") == "laser_distrusted" and e["vehicle"] in {f"px4-{k}" for k in healthy}
+                   for e in flight.events), [e["text"] for e in flight.events]
+    lost_at = wall_to_log_s(flight, gnss_lost)
+    px4_3 = [e for e in flight.events if e.get("vehicle") == "px4-3"]
+    assert any(e.get("kind") == "no_position" and e["t"] >= lost_at - 0.5 for e in px4_3), [e["text"] for e in px4_3]
+    assert not any("link lost" in e["text"] or "no link" in e["text"] for e in px4_3), [e["text"] for e in px4_3]
+    outcome = json.loads(px4.output("liars")[0])
+    assert outcome["exit_code"] == code
+    ends = {v["id"]: v for v in outcome["vehicles"]}
+    for k, state in states.items():  # the end report agrees with PX4's own account
+        assert (ends[f"px4-{k}"]["armed"], ends[f"px4-{k}"]["in_air"]) == (state.armed, not state.landed), (k, state)
+    assert code == (1 if all(s.down for s in states.values()) else 3), (code, states)
+
+
 def test_a_killed_px4_leaves_the_fleet_the_rest_hold_and_duration_ends_the_flight(px4, tmp_path):
     """Last: the fleet is one PX4 short after it. ``held_timeout_s`` is longer than the flight, so
     it is ``--duration`` (a limit on the whole flight, failsafes included) that lands the rest."""
     log = tmp_path / "gone.jsonl"
-    config = px4.fleet_file("gone", safety={**SAFETY, "held_timeout_s": 120.0}, swarm={"h_des": 3.0})
+    config = px4.fleet_file("gone", safety={**SAFETY, "held_timeout_s": 120.0, "min_altitude_m": 0.5},
+                            swarm={"h_des": FAULT["swarm"]["h_des"]})
     process = start_flight(px4, "gone", config, log, "--duration", "10")
     time.sleep(2.0)
     killed = time.time()
