@@ -15,6 +15,8 @@ The px4 backend is not built.
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
 import sys
 import time
 from collections import Counter
@@ -68,6 +70,22 @@ def campaign(seeds: list[int], backend: Backend, jobs: int, log_dir: Path) -> li
     return results
 
 
+def revision() -> str:
+    """The fleetctl flown: its commit, and whether fleetctl/ had uncommitted changes
+    (``$FLEETCTL_REVISION`` where there is no git, e.g. a snapshot of the tree)."""
+    if os.environ.get("FLEETCTL_REVISION"):
+        return os.environ["FLEETCTL_REVISION"]
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--", "fleetctl"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + (" with uncommitted changes in fleetctl/" if dirty else "")
+
+
 def section(results: list[RunResult], backend: Backend, command: str, elapsed_s: float) -> Section:
     faults = Counter(str(f.kind) for r in results for f in r.run.schedule.faults)
     by_inv: dict[str, list[int]] = {}
@@ -77,7 +95,8 @@ def section(results: list[RunResult], backend: Backend, command: str, elapsed_s:
         if r.error:
             by_inv.setdefault("fleetctl raised", []).append(r.run.seed)
     clean = sum(1 for r in results if not r.violations and not r.error)
-    body = [f"{len(results)} runs on `{backend}` in {elapsed_s:.0f} s, {clean} without a violation.", ""]
+    body = [f"{len(results)} runs on `{backend}` in {elapsed_s:.0f} s, {clean} without a violation "
+            f"(fleetctl at {revision()}).", ""]
     untold = Counter(v.fault for r in results for v in r.violations if v.fault)
     kinds = [[k, str(n), str(untold.get(k, 0))] for k, n in sorted(faults.items())]
     body.append(markdown_table(["fault", "drawn", "not told in time"], kinds, left=1))
