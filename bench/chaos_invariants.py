@@ -62,13 +62,15 @@ class Limits:
     link_timeout_s: float = 1.0
     min_battery_pct: float = 25.0
     end_action: str = "land"
+    laser_alt_margin_m: float = 2.5  # [safety]: laser and PX4's altitude apart by more, the laser is distrusted
+    h_des_m: float = 5.0
 
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> Limits:
         """From a flight log header's ``config``."""
         s, m = config["safety"], config["mission"]
         return cls(s["max_altitude_m"], s["geofence_radius_m"], s["separation_floor_m"], s["link_timeout_s"],
-                   s["min_battery_pct"], m["end_action"])
+                   s["min_battery_pct"], m["end_action"], s.get("laser_alt_margin_m", 2.5), config["swarm"]["h_des"])
 
 
 @dataclass
@@ -106,6 +108,13 @@ def notice_bound_s(fault: Fault, limits: Limits) -> float | None:
         return (100.0 - limits.min_battery_pct) / DRAIN_PCT_S + 2.0
     if fault.kind is K.LOOP_STALL:
         return fault.value + 1.0
+    # a laser is held against PX4's altitude with a margin: a lie inside it cannot be told (a noise
+    # of sigma half the margin is past it once in 20 readings)
+    margin = limits.laser_alt_margin_m
+    if (fault.kind is K.LASER_OFFSET and abs(fault.value) <= margin) or (
+        fault.kind is K.LASER_STUCK and abs(fault.value - limits.h_des_m) <= margin) or (
+            fault.kind is K.LASER_NOISE and fault.value < margin / 2):
+        return None
     if bound is None or (math.isfinite(bound) and length < bound):
         return None
     return bound

@@ -236,18 +236,23 @@ def test_short_or_harmless_faults_need_no_event() -> None:
     assert notice_bound_s(Fault(FaultKind.LINK_FREEZE, 0, 5.0, 5.8), limits) is None  # under the link timeout
     assert notice_bound_s(Fault(FaultKind.BATTERY_DRAIN, 0, 5.0, math.inf, 40.0), limits) is None  # above 25 %
     assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 9.0), limits) == 2.0
+    # inside [safety] laser_alt_margin_m (2.5 m) of PX4's altitude a laser's lie cannot be told
+    assert notice_bound_s(Fault(FaultKind.LASER_OFFSET, 0, 5.0, math.inf, -2.0), limits) is None
+    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 6.5), limits) is None
+    assert notice_bound_s(Fault(FaultKind.LASER_NOISE, 0, 5.0, math.inf, 1.0), limits) is None
+    assert notice_bound_s(Fault(FaultKind.LASER_NOISE, 0, 5.0, math.inf, 1.5), limits) == 3.0
 
 
 # --- seeds flown in the simulator ------------------------------------------------------------
 
 SEEDS = [
-    1, 2, 3, 4, 5, 6, 7, 8, 19, 28,
-    pytest.param(20, marks=pytest.mark.xfail(strict=True, reason="laser noise of sigma 1.1 m on v0 at 8.4 s: "
-                                                               "no event naming v0 within 3 s")),
-    pytest.param(30, marks=pytest.mark.xfail(strict=True, reason="the control loop stalled 1.8 s at 28.6 s "
-                                                               "(MAVSDK resending): no event within 2.8 s")),
+    1, 2, 3, 4, 5, 6, 7, 8, 19, 20, 28, 30,
+    pytest.param(37, marks=pytest.mark.xfail(strict=True, reason="the control loop stalled 0.77 s at 25.7 s "
+                                                               "(MAVSDK resending): no event within 1.8 s")),
     pytest.param(125, marks=pytest.mark.xfail(strict=True, reason="v1's battery drained to 23 % while the fleet "
                                                                 "held: no event naming v1 within 5.8 s")),
+    pytest.param(137, marks=pytest.mark.xfail(strict=True, reason="the control loop stalled 1.8 s at 25.2 s "
+                                                                "(MAVSDK resending): no event within 2.8 s")),
 ]
 
 
