@@ -257,12 +257,18 @@ def _faults_told(run: RunRecord) -> list[Violation]:
 
 
 def _nothing_new(run: RunRecord, fault: Fault, onset_s: float) -> bool:
-    """The fault changes nothing fleetctl could tell: the same fault on the vehicle already; a
-    sensor's fault while the laws do not run (held, landing), or on a sensor already told of."""
+    """The fault changes nothing fleetctl could tell: the same fault on the vehicle already; its
+    link silent; a sensor's fault while the laws do not run (held, landing), or on a sensor
+    already told of."""
     for other, t in run.faults:
-        if other is not fault and other.kind is fault.kind and other.vehicle == fault.vehicle \
-                and t is not None and t < onset_s and other.end_s > fault.start_s:
+        if other is fault or other.vehicle != fault.vehicle:
+            continue
+        if other.kind is fault.kind and t is not None and t < onset_s and other.end_s > fault.start_s:
             return True
+        reboot = other.kind is FaultKind.AUTOPILOT_REBOOT
+        silent_until = other.start_s + _or(other.value, 5.0) if reboot else other.end_s
+        if other.kind in _SILENCING and other.start_s <= fault.start_s < silent_until:
+            return True  # its link is silent: nothing of it can be seen
     if not (fault.kind.is_laser or fault.kind.is_uwb):
         return False
     k = min(int(np.searchsorted(run.t_s, onset_s)), len(run.t_s) - 1)
@@ -271,6 +277,13 @@ def _nothing_new(run: RunRecord, fault: Fault, onset_s: float) -> bool:
     sensor, vid = ("laser" if fault.kind.is_laser else "uwb"), run.ids[fault.vehicle]
     return any(e.get("vehicle") == vid and e["t"] < onset_s and e["level"] != "info" and "px4_severity" not in e
                and sensor in e["text"].lower() for e in run.events)
+
+
+_SILENCING = (FaultKind.LINK_LOST, FaultKind.LINK_FREEZE, FaultKind.AUTOPILOT_REBOOT)
+
+
+def _or(x: float, default: float) -> float:
+    return default if math.isnan(x) else x
 
 
 def _airborne_at(run: RunRecord, vehicle: int, t_s: float) -> bool:

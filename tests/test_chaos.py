@@ -279,6 +279,10 @@ def test_a_fault_that_changes_nothing_need_not_be_told() -> None:
     again = Fault(FaultKind.PILOT_TAKEOVER, 1, 2.0)  # the pilot has it already
     told = [{"t": 1.5, "level": "warning", "vehicle": "v1", "text": "left offboard (now manual): released"}]
     assert violations(_record(_square(), faults=[(first, 1.0), (again, 2.0)], events=told)) == []
+    lost = Fault(FaultKind.LINK_LOST, 3, 1.0)
+    drained = Fault(FaultKind.BATTERY_DRAIN, 3, 2.0, math.inf, 10.0)  # behind a lost link: unseen
+    lost_told = [{"t": 2.5, "level": "error", "vehicle": "v3", "text": "link lost (no telemetry for 1 s)"}]
+    assert violations(_record(_square(), faults=[(lost, 1.0), (drained, 2.0)], events=lost_told)) == []
     stuck = Fault(FaultKind.LASER_STUCK, 2, 1.0, math.inf, 1.2)
     held = ["held"] * 47 + ["land"] * 3  # the laws do not run: a laser's lie moves nothing
     assert violations(_record(_square(), faults=[(stuck, 1.0)], phase=held)) == []
