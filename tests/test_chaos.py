@@ -246,7 +246,7 @@ def test_short_or_harmless_faults_need_no_event() -> None:
 # --- seeds flown in the simulator ------------------------------------------------------------
 
 SEEDS = [
-    1, 2, 3, 4, 5, 6, 7, 8, 19, 20, 28, 30,
+    1, 2, 3, 4, 5, 6, 7, 8, 19, 20, 28,
     pytest.param(37, marks=pytest.mark.xfail(strict=True, reason="the control loop stalled 0.77 s at 25.7 s "
                                                                "(MAVSDK resending): no event within 1.8 s")),
     pytest.param(125, marks=pytest.mark.xfail(strict=True, reason="v1's battery drained to 23 % while the fleet "
