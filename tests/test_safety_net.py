@@ -63,8 +63,8 @@ def test_a_laser_that_does_not_move_while_px4_climbs_as_commanded_is_stuck_even_
         found = list(check.update(t, np.array([4.2]), np.array([4.2]), px4(alt, vd=-0.8, n=1)).distrusted_now)
         t += DT
     assert found and "unchanged" in found[0].reason and "climbed" in found[0].reason
-    assert 0.45 <= t <= 0.65  # half a second unchanged, 0.3 m climbed
-    assert alt - 5.0 < 0.6  # caught long before the margin would have
+    assert 0.28 <= t <= 0.4  # 0.3 s unchanged, 0.15 m climbed
+    assert alt - 5.0 < 0.35  # caught long before the margin would have
 
 
 @pytest.mark.parametrize("commanded", [0.0, 0.27])
@@ -94,13 +94,12 @@ def test_a_uwb_module_that_lies_on_every_pair_is_distrusted_and_one_nlos_pair_is
     assert all(check.update(uwb, gnss, np.full(4, 5.0)) == [] for _ in range(40))
     uwb[2, :] = uwb[:, 2] = 3.0  # vehicle 2's module stuck at 3 m
     np.fill_diagonal(uwb, np.nan)
-    found = []
-    for k in range(20):
+    found, ticks = [], 0
+    while not found and ticks < 20:
         found += check.update(uwb, gnss, np.full(4, 5.0))
-        if found:
-            break
+        ticks += 1
     assert [d.vehicle for d in found] == [2] and "3 of its 3 pairs" in found[0].reason
-    assert 5 <= k <= 8  # about seven ticks in a row: a third of a second at 20 Hz
+    assert 6 <= ticks <= 9  # about seven ticks in a row: a third of a second at 20 Hz
     assert check.distrusted.tolist() == [False, False, True, False]
 
 
@@ -203,3 +202,26 @@ def test_px4s_own_fence_is_told_for_what_it_is_and_the_rest_hold(tmp_path):
     assert told[0]["text"].startswith("PX4's own fence: above its GF_MAX_VER_DIST at 5.")
     assert "PX4 flies it in hold: released, every vehicle holds" in told[0]["text"]
     assert any(t["phase"] == "held" for t in flight.ticks) and code == 1
+
+
+def test_a_noisy_laser_is_distrusted_and_a_steady_one_with_a_step_is_not():
+    rng = np.random.default_rng(4)
+    check = HeightCrossCheck(2, margin_m=2.5)
+    found, k = [], 0
+    while not found and k < 40:
+        laser = np.array([5.0 + rng.normal(0, 0.03), 5.0 + rng.normal(0, 1.0)])  # an Evo; a laser gone noisy
+        if k == 10:
+            laser[0] = 3.8  # one reading off a person's head under vehicle 0
+        found = list(check.update(k * DT, laser, laser, px4(5.0)).distrusted_now)
+        k += 1
+    assert [d.vehicle for d in found] == [1] and "noisy" in found[0].reason
+    assert k <= 12  # judged from the fifth reading on
+
+
+def test_a_laser_following_a_climb_is_not_noisy():
+    check = HeightCrossCheck(1, margin_m=2.5)
+    for k in range(100):  # climbing at 2 m/s, PX4's 5 Hz laser: a new reading every fourth tick
+        alt = 2.0 + 2.0 * k * DT
+        reading = 2.0 + 2.0 * (k // 4) * 4 * DT
+        heights = check.update(k * DT, np.array([reading]), np.array([reading]), px4(alt, vd=-2.0, n=1))
+        assert heights.distrusted_now == ()

@@ -134,7 +134,7 @@ class SafetyConfig:
     geofence_radius_m: float = opt(200.0, POSITIVE)
     max_altitude_m: float = opt(30.0, POSITIVE)
     min_altitude_m: float = opt(1.0, POSITIVE)  # the mission's floor: lower (by laser or PX4), the vehicle holds
-    laser_alt_margin_m: float = opt(2.5, POSITIVE)  # laser and PX4's altitude apart by more: the laser is distrusted
+    laser_alt_margin_m: float = opt(3.5, POSITIVE)  # laser and PX4's altitude apart by more: the laser is distrusted
     min_battery_pct: float = opt(25.0, PERCENTAGE)
     link_timeout_s: float = opt(1.0, POSITIVE)
     watchdog_timeout_s: float = opt(0.3, POSITIVE)  # no completed tick this long: zero velocity, then Hold

@@ -50,15 +50,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.config import SafetyConfig
-from fleetctl.control.geometry import pair_indices
+from fleetctl.flight.failsafe_decision import Failsafe
 from fleetctl.flight.inputs import TickInputs
 from fleetctl.flight.px4_fence import Px4FenceLimit, Px4FenceViolation
+from fleetctl.flight.separation_guard import SeparationGuard
 from fleetctl.vehicle import FlightMode, Telemetry
 
 __all__ = ["Failsafe", "FailsafeMonitor", "SafetyInputs"]
 
 OFFBOARD_GRACE_S = 3.0  # from the climb's start, a vehicle not yet reported in Offboard is not "left"
 GROUND_CONTACT_M = 0.3  # lower than this (by the lower height source) after flying: on the ground
+LOW_PERSIST_S = 0.3  # a height under the floor or the ground's lasts this long before it counts
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,20 +80,6 @@ class SafetyInputs:
     px4_fence: Sequence[Px4FenceViolation | None] = ()  # per vehicle: PX4's own fence breach it reported
 
 
-@dataclass(frozen=True, slots=True)
-class Failsafe:
-    """One decision. ``vehicle`` is an index or None; ``release`` takes it out of the formation;
-    ``vehicle_action`` is "land", "hold" or "" for that vehicle; ``fleet_action`` is "hold", "land" or ""."""
-
-    kind: str
-    text: str
-    level: str = "error"
-    vehicle: int | None = None
-    release: bool = False
-    vehicle_action: str = ""
-    fleet_action: str = ""
-
-
 @dataclass
 class FailsafeMonitor:
     safety: SafetyConfig
@@ -102,8 +90,13 @@ class FailsafeMonitor:
     _first_check_s: float = math.nan
     _airborne: NDArray[np.bool_] = field(init=False)  # seen in the air above the floor this flight
 
+    _below_since_s: NDArray[np.float64] = field(init=False)  # since when under the floor (inf: not)
+    _separation: SeparationGuard = field(init=False)
+
     def __post_init__(self) -> None:
         self._airborne = np.zeros(len(self.ids), bool)
+        self._below_since_s = np.full(len(self.ids), np.inf)
+        self._separation = SeparationGuard(self.safety, self.ids)
 
     def _once(self, kind: str, i: int = -1, j: int = -1) -> bool:
         key = (kind, i, j)
@@ -142,8 +135,8 @@ class FailsafeMonitor:
                         vehicle=i, release=True, vehicle_action="land", fleet_action=fleet,
                     ))
             else:
-                out += self._ground(i, t, lowest[i], view.in_mission)
-        out += self._separation(tick.linked, tick.state.gnss_distance_m, view.uwb_distance_m)
+                out += self._ground(i, t, lowest[i], view)
+        out += self._separation.check(tick.linked, tick.state.gnss_distance_m, view.uwb_distance_m)
         out += self._fence(view)
         if view.target_ranges_ok is not None:
             out += self._target(now_s, view.target_ranges_ok)
@@ -154,8 +147,10 @@ class FailsafeMonitor:
         if fence is None:
             return Failsafe("mode_change", f"left offboard (now {t.mode}): released, the others hold",
                             vehicle=i, release=True, fleet_action="hold")
-        broke = {Px4FenceLimit.MAX_ALTITUDE: f"above its GF_MAX_VER_DIST at {t.alt_rel_m:.1f} m",
-                 Px4FenceLimit.MAX_DISTANCE: "beyond its GF_MAX_HOR_DIST from home"}.get(fence.limit, "outside its geofence")
+        broke = {
+            Px4FenceLimit.MAX_ALTITUDE: f"above its GF_MAX_VER_DIST at {t.alt_rel_m:.1f} m",
+            Px4FenceLimit.MAX_DISTANCE: "beyond its GF_MAX_HOR_DIST from home",
+        }.get(fence.limit, "outside its geofence")
         return Failsafe("px4_fence", f"PX4's own fence: {broke} (\"{fence.text.text.strip()}\"), PX4 flies it in "
                         f"{t.mode}: released, every vehicle holds, then {self.safety.on_geofence}",
                         vehicle=i, release=True, fleet_action="hold")
@@ -179,17 +174,22 @@ class FailsafeMonitor:
         supervisor says: ``supervision.py``)."""
         return self._released_battery(i, t) if tick.linked[i] else []
 
-    def _ground(self, i: int, t: Telemetry, lowest_m: float, in_mission: bool) -> list[Failsafe]:
+    def _ground(self, i: int, t: Telemetry, lowest_m: float, view: SafetyInputs) -> list[Failsafe]:
         """A vehicle that flew and is on the ground again (PX4's land detector, or under
-        :data:`GROUND_CONTACT_M` by the lower height source); in the mission, one under the floor."""
+        :data:`GROUND_CONTACT_M` by the lower height source); in the mission, one under the floor.
+        A height under either must last :data:`LOW_PERSIST_S` (one reading of 0.00 m was seen on PX4
+        SITL as its distance sensor came back)."""
         s = self.safety
-        low = math.isfinite(lowest_m) and lowest_m < GROUND_CONTACT_M
+        below = math.isfinite(lowest_m) and lowest_m < s.min_altitude_m
+        self._below_since_s[i] = min(self._below_since_s[i], view.now_s) if below else math.inf
+        lasting = view.now_s - self._below_since_s[i] >= LOW_PERSIST_S - 1e-9
+        low = lasting and lowest_m < GROUND_CONTACT_M
         if self._airborne[i] and (not t.in_air or low) and self._once("ground", i):
             how = "PX4 reports it landed" if not t.in_air else f"{lowest_m:.2f} m high"
             return [Failsafe("ground_contact", f"on the ground during the flight ({how}): released, zero setpoint, "
                              "landing it; every vehicle holds", vehicle=i, release=True, vehicle_action="land",
                              fleet_action="hold")]
-        if in_mission and math.isfinite(lowest_m) and lowest_m < s.min_altitude_m and self._once("floor", i):
+        if view.in_mission and lasting and self._once("floor", i):
             return [Failsafe("below_floor", f"{lowest_m:.2f} m high by the lower of its laser and PX4's altitude, "
                              f"under the floor of {s.min_altitude_m:g} m ([safety] min_altitude_m): holding it; "
                              f"every vehicle holds, then {s.on_geofence}", vehicle=i, release=True,
@@ -230,54 +230,6 @@ class FailsafeMonitor:
         if t.mode is FlightMode.MANUAL:
             return [Failsafe("low_battery", f"{low}, in a pilot's mode: the pilot must land it", "warning", i)]
         return [Failsafe("low_battery", f"{low}: landing it", vehicle=i, vehicle_action="land")]
-
-    def _separation(
-        self, active: NDArray[np.bool_], gnss: NDArray[np.float64], uwb: NDArray[np.float64]
-    ) -> list[Failsafe]:
-        s = self.safety
-        out = []
-        guarded = np.fmin(gnss, uwb)
-        relaxed = [k for k in self._latched if k[0] == "close" and active[k[1]] and active[k[2]]
-                   and guarded[k[1], k[2]] >= s.min_separation_m * 1.5]
-        self._latched.difference_update(relaxed)
-        # N (N - 1) / 2 pairs (2016 at N = 64): only the ones close or in disagreement, one by one
-        i_idx, j_idx = pair_indices(len(self.ids))
-        with np.errstate(invalid="ignore"):
-            near = guarded[i_idx, j_idx] < max(s.separation_floor_m, s.min_separation_m)
-            apart = np.abs(gnss - uwb)[i_idx, j_idx] > s.uwb_gnss_margin_m  # False where UWB is NaN
-        for k in np.flatnonzero(active[i_idx] & active[j_idx] & (near | apart)):
-            i, j = int(i_idx[k]), int(j_idx[k])
-            d = guarded[i, j]
-            pair = f"{self.ids[i]} and {self.ids[j]}"
-            if d < s.separation_floor_m and self._once("floor", i, j):
-                out.append(
-                    Failsafe(
-                        "separation_floor",
-                        f"{pair} are {d:.2f} m apart, below the floor "
-                        f"of {s.separation_floor_m:g} m: every vehicle holds",
-                        fleet_action="hold",
-                    )
-                )
-            elif d < s.min_separation_m and self._once("close", i, j):
-                out.append(
-                    Failsafe(
-                        "separation",
-                        f"{pair} are {d:.2f} m apart (min {s.min_separation_m:g} m): pushing them apart",
-                        level="warning",
-                    )
-                )
-            if math.isfinite(uwb[i, j]) and abs(gnss[i, j] - uwb[i, j]) > s.uwb_gnss_margin_m:
-                if self._once("disagree", i, j):
-                    out.append(
-                        Failsafe(
-                            "sensor_disagreement",
-                            f"{pair}: GNSS says {gnss[i, j]:.2f} m, "
-                            f"UWB {uwb[i, j]:.2f} m (margin {s.uwb_gnss_margin_m:g} m); the guard uses "
-                            "the smaller",
-                            level="warning",
-                        )
-                    )
-        return out
 
     def _target(self, now_s: float, ok: bool) -> list[Failsafe]:
         s = self.safety

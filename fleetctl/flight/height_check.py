@@ -4,12 +4,12 @@ ceiling and the floor are judged on.
 The altitude law flies by the laser (eq. 4.7), so no check that guards the laser's consequences may
 read the laser alone: seen on real PX4, a laser stuck at 1.2 m climbed a vehicle through a 30 m
 ceiling judged on that laser, and one stuck at 9 m flew it into the ground. PX4's relative altitude
-(EKF2) is the second source, and not a precise one: in a healthy 40 s hover at 3 m on PX4 v1.15
-SITL (SIH) it wandered up to 1.6 m from the laser, and PX4's vertical velocity carried a bias of
+(EKF2) is the second source, and not a precise one: in healthy hovers on PX4 v1.15 SITL (SIH) it
+wandered up to 2.6 m from the laser within 20 s, and PX4's vertical velocity carried a bias of
 0.1-0.3 m/s while SIH's laser held one centimetre value for seconds (docs/safety.md). So a laser
 is distrusted, for the rest of the flight, when
 
-- it disagrees with PX4's altitude by more than ``[safety] laser_alt_margin_m`` (2.5 m: above that
+- it disagrees with PX4's altitude by more than ``[safety] laser_alt_margin_m`` (3.5 m: above that
   wander) for :data:`DISAGREE_PERSIST_S` (a stray reading, a person under the vehicle, is not
   enough), or
 - it is stuck: its reading stays within :data:`STUCK_TOLERANCE_M` of one value for
@@ -22,7 +22,11 @@ is distrusted, for the rest of the flight, when
   So a laser stuck within ``STUCK_COMMAND_M_S / k_h`` (0.5 m) of ``h_des`` is caught by the margin
   alone.
 
-Both tests run only above :data:`CHECKED_ABOVE_M` by PX4's altitude: nearer the ground a laser reads
+- it is noisy: from one reading to the next it jumps, beyond what PX4's vertical velocity explains,
+  by more than :data:`NOISE_M` on a running average (a TeraRanger Evo's noise is a few centimetres,
+  SENSORS.md; one step off a kerb or a person's head moves the average by a fifth of the step).
+
+The tests run only above :data:`CHECKED_ABOVE_M` by PX4's altitude: nearer the ground a laser reads
 "too close", and there the floor and the ground-contact failsafes watch. Once distrusted, the laws
 take PX4's altitude for that vehicle. The ceiling reads the higher and the floor the lower of PX4's
 altitude and the laser while it is fresh, distrusted or not: the worse of the two, always (a laser
@@ -47,10 +51,14 @@ __all__ = [
 
 DISAGREE_PERSIST_S = 0.25  # five ticks at 20 Hz, a reading and a half of PX4's 5 Hz DISTANCE_SENSOR
 STUCK_TOLERANCE_M = 0.01  # PX4's DISTANCE_SENSOR is in whole centimetres (MAVLink common.xml)
-STUCK_AFTER_S = 0.5  # two or three of PX4's 5 Hz readings, ten of a serial Evo's at 20 Hz
-STUCK_CLIMB_M = 0.3
+STUCK_AFTER_S = 0.3  # two of PX4's 5 Hz readings at least, six of a serial Evo's at 20 Hz
+STUCK_CLIMB_M = 0.15  # PX4's velocity bias covers as much in 0.5 s: the command's average is the guard
 STUCK_COMMAND_M_S = 0.5  # above PX4 SITL's vertical velocity bias (0.3 m/s), measured (docs/safety.md)
 CHECKED_ABOVE_M = 1.0
+NOISE_M = 0.4  # the running mean of a reading's unexplained jump that makes a laser noisy
+NOISE_JUMP_CAP_M = 1.0  # one jump counts at most this much: a single step (a wall, a stuck laser's first) is no noise
+NOISE_WEIGHT = 0.2  # of each new reading in that mean: about the last five
+NOISE_READINGS = 5  # judged after this many readings
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +102,10 @@ class HeightCrossCheck:
         self._steady_value_m = np.full(n, np.nan)  # the raw reading the laser has stayed at
         self._steady_since_s = np.full(n, np.nan)
         self._moved_m = np.zeros((2, n))  # climb since then: by PX4's velocity, and as commanded
+        self._last_reading_m = np.full(n, np.nan)
+        self._climb_since_reading_m = np.zeros(n)  # by PX4's velocity
+        self._jump_m = np.zeros(n)  # running mean of the readings' unexplained jumps
+        self._readings = np.zeros(n, int)
         self._last_s = np.nan
 
     def update(
@@ -115,6 +127,7 @@ class HeightCrossCheck:
             )))
         climbed = -np.stack([motion.vel_down_m_s, motion.commanded_down_m_s]) * dt
         found += self._stuck(now_s, np.where(checked, raw_m, np.nan), climbed)
+        found += self._noisy(np.where(checked, raw_m, np.nan), climbed[0], {d.vehicle for d in found})
         for d in found:
             self.distrusted[d.vehicle] = True
         trusted = np.isfinite(laser_m) & ~self.distrusted
@@ -126,7 +139,29 @@ class HeightCrossCheck:
             distrusted_now=tuple(found),
         )
 
-    def _stuck(self, now_s: float, reading_m: NDArray[np.float64], climbed_m: NDArray[np.float64]) -> list[LaserDistrust]:
+    def _noisy(
+        self, reading_m: NDArray[np.float64], climbed_m: NDArray[np.float64], told: set[int]
+    ) -> list[LaserDistrust]:
+        """Lasers whose readings jump more than the vehicle moves (each new reading against the last)."""
+        self._climb_since_reading_m += np.nan_to_num(climbed_m)
+        with np.errstate(invalid="ignore"):
+            new = np.isfinite(reading_m) & (reading_m != self._last_reading_m)
+            jump = np.minimum(np.abs(reading_m - self._last_reading_m - self._climb_since_reading_m), NOISE_JUMP_CAP_M)
+        counted = new & np.isfinite(jump)
+        self._jump_m = np.where(counted, (1 - NOISE_WEIGHT) * self._jump_m + NOISE_WEIGHT * jump, self._jump_m)
+        self._readings += counted
+        self._last_reading_m = np.where(np.isfinite(reading_m), np.where(new, reading_m, self._last_reading_m), np.nan)
+        self._climb_since_reading_m = np.where(new | ~np.isfinite(reading_m), 0.0, self._climb_since_reading_m)
+        noisy = ~self.distrusted & (self._readings >= NOISE_READINGS) & (self._jump_m > NOISE_M)
+        return [
+            LaserDistrust(int(i), f"laser noisy: its readings jump {self._jump_m[i]:.2f} m on average beyond "
+                                  "PX4's own climb")
+            for i in np.flatnonzero(noisy) if int(i) not in told
+        ]
+
+    def _stuck(
+        self, now_s: float, reading_m: NDArray[np.float64], climbed_m: NDArray[np.float64]
+    ) -> list[LaserDistrust]:
         """Lasers whose reading has not moved while the vehicle did, by PX4's account and by fleetctl's."""
         with np.errstate(invalid="ignore"):
             moved = ~(np.abs(reading_m - self._steady_value_m) <= STUCK_TOLERANCE_M)  # NaN on either side: moved

@@ -5,7 +5,8 @@ Heights come from each vehicle's laser (its serial TeraRanger, or PX4's DISTANCE
 fleet file says ``laser = "mavlink"``), held against PX4's relative altitude (``height_check.py``),
 and fall back to that altitude where the laser has no fresh valid reading or is distrusted. UWB
 ranges pass the outlier gate (``estimation/ranging.py``), pairs are fused from both directions,
-a module that GNSS shows to lie is left out (``uwb_check.py``), and a vehicle takes part in the laws while it is linked, has a position, and has not been released.
+a module that GNSS shows to lie is left out (``uwb_check.py``), and a vehicle takes part in the
+laws while it is linked, has a position, and has not been released.
 
 Link and position are two things. A vehicle is linked while its messages come: a position within
 ``link_timeout_s``, or a HEARTBEAT (PX4 sends one a second) within :func:`heartbeat_timeout_s`
@@ -103,7 +104,6 @@ class FleetInputs:
     def gather(self, now: float, released: NDArray[np.bool_], commanded_down_m_s: NDArray[np.float64]) -> TickInputs:
         """``commanded_down_m_s``: the vertical velocity fleetctl last sent each vehicle (0: none)."""
         tel = [v.telemetry() for v in self.vehicles]
-        n = len(tel)
         sf = self.safety
         frame = self.sensors.frame()
         laser, raw_m, laser_stamp_s = self._laser_heights(tel, frame.laser_m, frame.laser_stamp_s, now)

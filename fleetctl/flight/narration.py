@@ -12,9 +12,9 @@ from numpy.typing import NDArray
 
 from fleetctl.flight.events import EventLog
 from fleetctl.flight.height_check import LaserDistrust
-from fleetctl.flight.uwb_check import UwbDistrust
 from fleetctl.flight.library_logs import LibraryLogs
 from fleetctl.flight.px4_fence import Px4FenceViolation, px4_fence_violation
+from fleetctl.flight.uwb_check import UwbDistrust
 from fleetctl.flight.watchdog import Watchdog
 from fleetctl.vehicle import StatusText, Vehicle
 
@@ -73,7 +73,8 @@ class Narrator:
     def uwb_distrusted(self, distrusted: Sequence[UwbDistrust]) -> None:
         """Say which UWB modules were distrusted this tick against GNSS (``uwb_check.py``)."""
         for d in distrusted:
-            text = f"{d.reason}: its UWB module distrusted for the rest of the flight; GNSS for its pairs, no target range"
+            text = (f"{d.reason}: its UWB module distrusted for the rest of the flight; GNSS for its pairs, "
+                    "no target range")
             self.events("warning", text, self.vehicles[d.vehicle].id, kind="uwb_distrusted")
 
     def tracking(self, ok: bool) -> None:

@@ -9,7 +9,8 @@ works. Fields:
   timeout``, ``failsafe: ...``, ``landing timeout``), or ``aborted`` (``message`` says why),
   ``connect failed`` (``message`` too), ``preflight failed``, ``not armed``;
 - ``vehicles``: each vehicle's last known state: ``id``, ``linked`` (its position or heartbeats
-  still come: ``flight/inputs.py``), ``position`` (a valid position within the link timeout), ``armed``, ``in_air``, ``mode``, ``alt_rel_m``, ``battery_pct``, ``lat``, ``lon``;
+  still come: ``flight/inputs.py``), ``position`` (a valid position within the link timeout),
+  ``armed``, ``in_air``, ``mode``, ``alt_rel_m``, ``battery_pct``, ``lat``, ``lon``;
   and ``every_vehicle_landed_and_disarmed``;
 - ``summary``: the end-of-flight numbers (``fleetctl.analysis.metrics.FlightSummary``'s fields,
   units in their names), null when no mission was flown; for goto its ``goto`` holds

@@ -57,7 +57,8 @@ class UwbCrossCheck:
             j = np.flatnonzero(apart[i])
             worst = j[np.argmax(np.abs(pair_range_m[i, j] - gnss_3d[i, j]))]
             found.append(UwbDistrust(int(i), (
-                f"UWB disagrees with GNSS on {n_apart[i]} of its {n_fresh[i]} pairs (e.g. {pair_range_m[i, worst]:.2f} m "
+                f"UWB disagrees with GNSS on {n_apart[i]} of its {n_fresh[i]} pairs "
+                f"(e.g. {pair_range_m[i, worst]:.2f} m "
                 f"against {gnss_3d[i, worst]:.2f} m; margin {self.margin_m:g} m)"
             )))
             self.distrusted[i] = True

@@ -57,7 +57,7 @@ SIDE_M, DIAGONAL_M = 10.314, 14.586  # eq. 4.10, thesis table 5.1
 CORNER_DEG = 12.0
 SIDE_TOL_M = 0.6
 SAFETY = {"watchdog_timeout_s": 1.0}
-# at 4 m, the floor at 0.5 m: PX4 SITL's altitude wanders up to 2.5 m from the laser (docs/safety.md)
+# at 4 m, the floor at 0.5 m: PX4 SITL's altitude wanders up to 2.6 m from the laser (docs/safety.md)
 FAULT = {"safety": {**SAFETY, "held_timeout_s": 5.0, "min_altitude_m": 0.5}, "swarm": {"h_des": 4.0}}
 ALL_DOWN = "every vehicle landed and disarmed"
 
@@ -496,7 +496,7 @@ def test_a_killed_px4_leaves_the_fleet_the_rest_hold_and_duration_ends_the_fligh
     time.sleep(2.0)
     killed = time.time()
     os.kill(px4.pids[3], signal.SIGKILL)
-    assert finish(process, 60) == 1
+    assert finish(process, 60) == 3  # a vehicle unknown at the end outranks the failsafe's 1
     flight = read_flight_log(log)
     lost = event_times(flight, "px4-3", "link")
     assert lost and lost[0] <= wall_to_log_s(flight, killed) + 2.0, [e["text"] for e in flight.events]
