@@ -247,12 +247,9 @@ def test_short_or_harmless_faults_need_no_event() -> None:
 
 SEEDS = [
     1, 2, 3, 4, 5, 6, 7, 8, 19, 20, 28,
-    pytest.param(37, marks=pytest.mark.xfail(strict=True, reason="the control loop stalled 0.77 s at 25.7 s "
-                                                               "(MAVSDK resending): no event within 1.8 s")),
-    pytest.param(125, marks=pytest.mark.xfail(strict=True, reason="v1's battery drained to 23 % while the fleet "
-                                                                "held: no event naming v1 within 5.8 s")),
-    pytest.param(137, marks=pytest.mark.xfail(strict=True, reason="the control loop stalled 1.8 s at 25.2 s "
-                                                                "(MAVSDK resending): no event within 2.8 s")),
+    37, 137,  # a stalled control loop (0.77 s, 1.8 s): said at once
+    125,  # v1's battery drained to 23 % while the fleet held: it lands
+    30,  # a laser stuck at 21.9 m (it once made every pair of its vehicle "0 m apart": test_safety_net.py)
 ]
 
 

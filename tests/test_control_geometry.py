@@ -58,7 +58,8 @@ def test_reverse_bearing_is_opposite(lat, lon, dlat, dlon):
 
 def test_horizontal_distance_from_uwb_and_lasers_eq_4_4():
     assert horizontal_distance_m(5.0, 7.0, 3.0) == pytest.approx(3.0)
-    assert horizontal_distance_m(1.0, 5.0, 3.0) == 0.0  # noise shorter than the height difference
+    assert horizontal_distance_m(1.8, 5.0, 3.0) == 0.0  # noise shorter than the height difference
+    assert np.isnan(horizontal_distance_m(1.0, 5.0, 3.0))  # shorter by more: a height or the range lies
 
 
 def test_gnss_distance_matrix():

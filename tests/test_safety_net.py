@@ -225,3 +225,12 @@ def test_a_laser_following_a_climb_is_not_noisy():
         reading = 2.0 + 2.0 * (k // 4) * 4 * DT
         heights = check.update(k * DT, np.array([reading]), np.array([reading]), px4(alt, vd=-2.0, n=1))
         assert heights.distrusted_now == ()
+
+
+def test_a_laser_stuck_far_long_does_not_make_its_pairs_zero_metres_apart(tmp_path):
+    """Chaos seed 30: a laser stuck at 21.9 m made eq. 4.4 give 0 m for every pair of its vehicle
+    (a range shorter than the height difference), and the separation floor held the fleet."""
+    code, outcome, flight = fly_with_faults(tmp_path, Fault(FaultKind.LASER_STUCK, 1, 6.6, value=21.874))
+    kinds = [e.get("kind") for e in flight.events]
+    assert "separation_floor" not in kinds and "laser_distrusted" in kinds, [e["text"] for e in flight.events]
+    assert code == 0, outcome

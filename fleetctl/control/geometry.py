@@ -83,15 +83,21 @@ def unit_vectors_ne(bearing_deg: ArrayLike) -> NDArray[np.float64]:
     return np.stack([np.cos(theta), np.sin(theta)], axis=-1)
 
 
+RANGE_SLACK_M = 0.5  # a UWB range may fall short of the height difference by this much (noise), no more
+
+
 def horizontal_distance_m(uwb_range_m: ArrayLike, height_i_m: ArrayLike, height_j_m: ArrayLike) -> NDArray[np.float64]:
     """Horizontal distance from a UWB range and the two laser heights (eq. 4.4).
 
     d_hor = sqrt(d_uwb^2 - (h_i - h_j)^2), assuming flat ground; a range shorter than the height
-    difference (noise) gives 0, not NaN.
+    difference by noise (up to :data:`RANGE_SLACK_M`) gives 0; shorter by more, the range and the
+    heights cannot all be true (a laser stuck long made every pair of its vehicle 0 m apart and
+    held the fleet at the separation floor), so NaN: the pair falls back to GNSS.
     """
     d = np.asarray(uwb_range_m, float)
-    dh = np.asarray(height_i_m, float) - np.asarray(height_j_m, float)
-    return np.sqrt(np.maximum(d * d - dh * dh, 0.0))
+    dh = np.abs(np.asarray(height_i_m, float) - np.asarray(height_j_m, float))
+    with np.errstate(invalid="ignore"):
+        return np.where(d < dh - RANGE_SLACK_M, np.nan, np.sqrt(np.maximum(d * d - dh * dh, 0.0)))
 
 
 def gnss_distance_matrix_m(lat_deg: ArrayLike, lon_deg: ArrayLike) -> NDArray[np.float64]:

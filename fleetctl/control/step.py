@@ -171,10 +171,11 @@ class ControlOutput:
 
 
 def pair_distances_m(state: FleetState) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Horizontal pair distances from UWB and lasers (eq. 4.4), GNSS where no UWB is fresh."""
+    """Horizontal pair distances from UWB and lasers (eq. 4.4), GNSS where no UWB is fresh or
+    where the range is shorter than the height difference allows."""
     h = state.height_m
     uwb = horizontal_distance_m(state.pair_range_m, h[:, None], h[None, :])
-    fallback = ~np.isfinite(state.pair_range_m)
+    fallback = ~np.isfinite(uwb)
     np.fill_diagonal(fallback, False)
     return np.where(fallback, state.gnss_distance_m, np.nan_to_num(uwb)), fallback
 

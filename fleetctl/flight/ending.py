@@ -9,7 +9,7 @@ A flight ended as planned when every vehicle is landed and disarmed, or, for ``e
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from fleetctl.clock import Clock
@@ -24,7 +24,9 @@ __all__ = [
     "report_final_states",
     "vehicle_end",
     "vehicle_state",
+    "wait_disarmed_on_the_ground",
     "wait_out_of_offboard",
+    "wait_until",
 ]
 
 # PX4 reports its mode in HEARTBEAT, at 1 Hz on a MAVSDK link: a Hold acknowledged at the end is
@@ -33,14 +35,24 @@ MODE_SETTLE_S = 2.0
 POLL_S = 0.1
 
 
-async def wait_out_of_offboard(vehicles: Sequence[Vehicle], clock: Clock, timeout_s: float = MODE_SETTLE_S) -> None:
-    """After the flight nobody flies Offboard: wait (up to ``timeout_s``) until no armed vehicle
-    reports it, so that the final report says the mode PX4 is in, not the one it was in."""
+async def wait_until(
+    vehicles: Sequence[Vehicle], clock: Clock, settled: Callable[[Telemetry], bool], timeout_s: float = MODE_SETTLE_S
+) -> None:
+    """Wait (up to ``timeout_s``) until every vehicle's telemetry is ``settled``: PX4 tells its mode
+    and arming state in HEARTBEAT, once a second, so the end's report waits for what PX4 is now."""
     deadline = clock.now() + timeout_s
-    while clock.now() < deadline and any(
-        (t := v.telemetry()).armed and t.mode is FlightMode.OFFBOARD for v in vehicles
-    ):
+    while clock.now() < deadline and not all(settled(v.telemetry()) for v in vehicles):
         await clock.sleep_until(clock.now() + POLL_S)
+
+
+async def wait_out_of_offboard(vehicles: Sequence[Vehicle], clock: Clock, timeout_s: float = MODE_SETTLE_S) -> None:
+    """After the flight nobody flies Offboard: no armed vehicle reports it."""
+    await wait_until(vehicles, clock, lambda t: not (t.armed and t.mode is FlightMode.OFFBOARD), timeout_s)
+
+
+async def wait_disarmed_on_the_ground(vehicles: Sequence[Vehicle], clock: Clock) -> None:
+    """After a refused arm, the ones disarmed again say so (seen: the outcome read them armed)."""
+    await wait_until(vehicles, clock, lambda t: t.in_air or not t.armed)
 
 
 def vehicle_state(t: Telemetry) -> str:

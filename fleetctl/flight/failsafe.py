@@ -142,6 +142,10 @@ class FailsafeMonitor:
             out += self._target(now_s, view.target_ranges_ok)
         return out
 
+    def held(self, tick: TickInputs) -> list[Failsafe]:
+        """While the fleet holds (each vehicle in PX4's Hold): a vehicle's low battery lands it."""
+        return [d for i, t in enumerate(tick.telemetry) if tick.linked[i] for d in self._released_battery(i, t)]
+
     def _left(self, i: int, t: Telemetry, fence: Px4FenceViolation | None) -> Failsafe:
         """Out of Offboard: PX4's own fence said why (``px4_fence.py``), or a pilot or PX4's failsafe."""
         if fence is None:

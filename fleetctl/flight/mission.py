@@ -25,7 +25,7 @@ from fleetctl.config import FleetConfig
 from fleetctl.control.lattice import load_assignment_solver
 from fleetctl.control.step import ControlOutput, LawState, climb_step, control_step
 from fleetctl.flight.control_params import control_params
-from fleetctl.flight.ending import report_final_states, wait_out_of_offboard
+from fleetctl.flight.ending import report_final_states, wait_disarmed_on_the_ground, wait_out_of_offboard
 from fleetctl.flight.events import EventLog, describe
 from fleetctl.flight.failsafe import FailsafeMonitor, SafetyInputs
 from fleetctl.flight.inputs import FleetInputs, TickInputs
@@ -118,7 +118,9 @@ class Mission:
             self._narrator.watchdog_trips(watchdog)
             self._narrator.status_texts()
             self._narrator.library_lines(self.fleet.library_logs)
-            if self.phase not in (Phase.CONNECT, Phase.ARM):
+            if self.phase is Phase.ARM:
+                await wait_disarmed_on_the_ground(self.vehicles, self.fleet.clock)
+            elif self.phase is not Phase.CONNECT:
                 await out_of_offboard_on_the_ground(self.vehicles, self._orders)
                 await wait_out_of_offboard(self.vehicles, self.fleet.clock)
                 hold_end = self.config.mission.end_action == "hold" and self.phase is Phase.MISSION
@@ -152,6 +154,8 @@ class Mission:
             if self.fleet.watchdog is not None:
                 self.fleet.watchdog.kick()
                 self._narrator.watchdog_trips(self.fleet.watchdog)
+            else:
+                self._narrator.late_tick(late_ms / 1000.0, self.config.safety.watchdog_timeout_s)
             if (reason := await self._next_phase(now, inputs, output)) is not None:
                 return reason
             await schedule.next()
@@ -179,15 +183,17 @@ class Mission:
             climb, self._laws = climb_step(state, self._laws, self._params, self._period_s)
             if not await self._apply_failsafes(now, inputs, climb.uwb_distance_m, None):
                 await self._orders.send(climb.command_ned_m_s, climb.yaw_deg, state.active)
-                await self._stop_unresolved(inputs)
+                await self._orders.stop_where(inputs.unresolved)
             return None
+        if self.phase is Phase.HELD:  # held by PX4, still watched: a draining battery lands its vehicle
+            await self._orders.carry_out(self._failsafes.held(inputs))
         if self.phase is not Phase.MISSION:
             return None
         output, self._laws = control_step(state, self._laws, self._params, self.plan.goal, self._period_s)
         tracking = output.tracking_ranges_ok if self.plan.goal.mode == "track" else None
         if not await self._apply_failsafes(now, inputs, output.uwb_distance_m, tracking):
             await self._orders.send(output.command_ned_m_s, output.yaw_deg, state.active)
-            await self._stop_unresolved(inputs)
+            await self._orders.stop_where(inputs.unresolved)
         self._narrator.pair_fallbacks(output.gnss_fallback)
         self._narrator.tracking(output.tracking_ranges_ok)
         return output
@@ -273,13 +279,6 @@ class Mission:
         else:
             await self._hold_fleet(now, inputs, f"failsafe ({kind})")
         return True
-
-    async def _stop_unresolved(self, inputs: TickInputs) -> None:
-        """A zero setpoint to each vehicle whose position stopped while the failsafes wait to tell
-        a lost link from a lost position (a second at most): not its last velocity, resent by MAVSDK."""
-        unresolved = inputs.unresolved & ~self._orders.released
-        if unresolved.any():
-            await self._orders.stop([v for v, u in zip(self.vehicles, unresolved, strict=True) if u])
 
     def _commandable(self, inputs: TickInputs) -> list[Vehicle]:
         return [v for v, c in zip(self.vehicles, commandable(inputs), strict=True) if c]

@@ -106,6 +106,13 @@ class Narrator:
             more = f" ({line.repeats} more like it in {logs.window_s:g} s)" if line.repeats else ""
             self.events(line.level, f"{line.logger}: {line.text}{more}", library=line.logger)
 
+    def late_tick(self, late_s: float, limit_s: float) -> None:
+        """Without a watchdog (the simulator), a tick later than the watchdog's limit is said: on
+        real vehicles the watchdog would have stopped every vehicle, here MAVSDK's resend flew on."""
+        if late_s > limit_s:
+            self.events("warning", f"control loop stalled: a tick {late_s:.2f} s late (the watchdog's limit "
+                        f"{limit_s:g} s; the simulator has none)", kind="loop_stall")
+
     def watchdog_trips(self, watchdog: Watchdog | None) -> None:
         if watchdog is None:
             return

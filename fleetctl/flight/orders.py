@@ -53,6 +53,13 @@ class FleetOrders:
             self.commanded_down_m_s[self.vehicles.index(v)] = 0.0
         self.report(await fanout.fan_out(vehicles, "zero setpoint", _zero_setpoint))
 
+    async def stop_where(self, chosen: NDArray[np.bool_]) -> None:
+        """A zero setpoint to each chosen vehicle not released (those whose position stopped while
+        the failsafes tell a lost link from a lost position): not its last velocity, resent by MAVSDK."""
+        chosen = chosen & ~self.released
+        if chosen.any():
+            await self.stop([v for v, c in zip(self.vehicles, chosen, strict=True) if c])
+
     async def hold(self, vehicles: Sequence[Vehicle]) -> None:
         await self.stop(vehicles)
         self.report(await fanout.hold_all(vehicles))
