@@ -148,11 +148,18 @@ class FlightLog:
 def read_flight_log(path: str | Path) -> FlightLog:
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        data = path.read_bytes()
     except FileNotFoundError:
         raise FlightLogError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FlightLogError(f"{path}: cannot read: {exc}") from None
+    except OSError as exc:
+        raise FlightLogError(f"{path}: cannot read: {exc.strerror}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(data) - 3:  # not a character cut by a crash at the very end
+            byte = f"byte 0x{data[exc.start]:02x} at offset {exc.start}"
+            raise FlightLogError(f"{path}: {byte} is not UTF-8 text; not a fleetctl flight log") from None
+        text = data[: exc.start].decode("utf-8")
     lines = text.split("\n")
     truncated = bool(lines and lines[-1].strip())  # no newline after the last line
     complete = lines[:-1]

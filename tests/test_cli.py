@@ -21,7 +21,7 @@ def run(*args):
         (["hover", "--sim", "--start", "nowhere"], "Invalid value for '--start'"),
         (["hover", "--sim", "--duration", "-3"], "Invalid value for '--duration'"),
         (["goto", "45.0628", "--sim"], "Missing argument 'lon'"),
-        (["goto", "95", "7", "--sim"], "Invalid value for 'lat': Input should be less than or equal to 90"),
+        (["goto", "95", "7", "--sim"], "Invalid value for 'lat': expected a latitude in -90..90 degrees, got 95.0"),
         (["goto", "46", "8", "--sim"], "outside the geofence radius of 200 m"),
         (["hover", "--sim", "--bogus"], "No such option: --bogus"),
         (["hover"], "built-in defaults: no [[vehicles]] to fly; give a fleet file with --config, or use --sim"),

@@ -131,3 +131,25 @@ def test_forward_is_refused_for_the_simulator_and_a_bad_url_is_named(tmp_path):
     assert (result.exit_code, result.output.strip()) == (
         2, "fleetctl: error: --forward: expected udpout://HOST:PORT, got 'udpout://127.0.0.1'")
     assert not (tmp_path / "x.jsonl").exists()
+
+
+@pytest.mark.parametrize(("args", "line"), [
+    (("hover", "--sim", "--seed", "-1"), "Invalid value for '--seed': Input should be greater than or equal to 0"),
+    (("hover", "--sim", "--duration", "inf"), "Invalid value for '--duration': expected a finite number, got inf"),
+    (("goto", "nan", "7.66", "--sim"), "Invalid value for 'lat': expected a latitude in -90..90 degrees, got nan"),
+    (("goto", "45.06", "181", "--sim"),
+     "Invalid value for 'lon': expected a longitude in -180..180 degrees, got 181.0"),
+])
+def test_bad_numbers_get_one_line_naming_the_option_and_exit_2(args, line, tmp_path):
+    result = run(*args, "--log", tmp_path / "x.jsonl")
+    assert result.exit_code == 2 and line in result.output, result.output
+    assert "Traceback" not in result.output and not (tmp_path / "x.jsonl").exists()
+
+
+def test_report_on_a_picture_names_the_byte_that_is_not_text(tmp_path):
+    picture = tmp_path / "figure.png"
+    picture.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
+    result = run("report", picture)
+    assert result.exit_code == 2, result.output
+    not_text = "byte 0x89 at offset 0 is not UTF-8 text; not a fleetctl flight log"
+    assert result.output.strip() == f"fleetctl: error: {picture}: {not_text}"

@@ -256,7 +256,7 @@ def test_a_log_cut_before_the_mission_reports_its_events(fly, tmp_path, capsys):
         ("t,lat,lon\n0,45,7\n", "line 1 is not JSON; not a fleetctl flight log"),
         ('{"type": "tick", "t": 0}\n', "line 1 is not a flight log header"),
         ("", "empty file, not a flight log"),
-        (b"\x89PNG\r\n\x1a\n\x00\xff", "cannot read"),
+        (b"\x89PNG\r\n\x1a\n\x00\xff", "byte 0x89 at offset 0 is not UTF-8 text"),
     ],
 )
 def test_a_file_that_is_not_a_flight_log_is_one_clear_error(tmp_path, content, message):

@@ -7,6 +7,7 @@ is held to the module size limit. The enums and option types are shared with ``p
 from __future__ import annotations
 
 import inspect
+import math
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any
@@ -38,10 +39,18 @@ ConfigOpt = Annotated[
     typer.Option("--config", "-c", help="Fleet file (TOML).", dir_okay=False, show_default="the built-in defaults"),
 ]
 SimOpt = Annotated[bool, typer.Option("--sim", help="Fly the built-in simulator, no hardware.")]
+def finite(value: float | None) -> float | None:
+    """typer's range check lets ``inf`` and ``nan`` through; a flight needs a number."""
+    if value is not None and not math.isfinite(value):
+        raise typer.BadParameter(f"expected a finite number, got {value}")
+    return value
+
+
 DurationOpt = Annotated[
     float | None,
     typer.Option(
-        "--duration", min=0.1, help="Mission time in seconds, after the climb.", show_default="60; goto: 600, a limit"
+        "--duration", min=0.1, callback=finite, help="Mission time in seconds, after the climb.",
+        show_default="60; goto: 600, a limit",
     ),
 ]
 LogOpt = Annotated[
@@ -50,7 +59,7 @@ LogOpt = Annotated[
 ]
 YesOpt = Annotated[bool, typer.Option("--yes", "-y", help="Arm real vehicles without asking.")]
 StartOpt = Annotated[Start, typer.Option("--start", help="Simulator: where the vehicles start.")]
-SeedOpt = Annotated[int, typer.Option("--seed", help="Simulator: random seed; one seed, one flight.")]
+SeedOpt = Annotated[int, typer.Option("--seed", min=0, help="Simulator: random seed; one seed, one flight.")]
 RealtimeOpt = Annotated[
     bool,
     typer.Option(
@@ -124,13 +133,25 @@ def _flight_options(
     """The options of every flying command: only its signature is used (see flight_command)."""
 
 
+def _degrees_within(what: str, limit: float) -> Any:
+    def check(value: float) -> float:
+        if not (math.isfinite(value) and -limit <= value <= limit):  # NaN fails every comparison
+            raise typer.BadParameter(f"expected {what} in -{limit:g}..{limit:g} degrees, got {value}")
+        return value
+
+    return check
+
+
 _GOAL_POINT = [
     inspect.Parameter(
         name,
         inspect.Parameter.POSITIONAL_OR_KEYWORD,
-        annotation=Annotated[float, typer.Argument(help=text, min=-limit, max=limit)],
+        annotation=Annotated[float, typer.Argument(help=text, callback=_degrees_within(what, limit))],
     )
-    for name, text, limit in (("lat", "Goal latitude, degrees.", 90), ("lon", "Goal longitude, degrees.", 180))
+    for name, what, text, limit in (
+        ("lat", "a latitude", "Goal latitude, degrees.", 90.0),
+        ("lon", "a longitude", "Goal longitude, degrees.", 180.0),
+    )
 ]
 
 
