@@ -34,7 +34,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geographiclib.geodesic import Geodesic
-from px4_support import NAV_LAND, NAV_LOITER, NAV_OFFBOARD, SitlFleet, log_records, mission_started, wait_for
+from px4_support import (
+    NAV_LAND,
+    NAV_LOITER,
+    NAV_OFFBOARD,
+    SitlFleet,
+    log_records,
+    mission_started,
+    not_armable_at_preflight,
+    wait_for,
+)
 
 from fleetctl.analysis.arrays import flight_arrays, tracking_error_m
 from fleetctl.analysis.body_path import read_body_path
@@ -104,15 +113,6 @@ def finish(process: subprocess.Popen, timeout_s: float) -> int:
             time.sleep(1.0)
         process.wait(timeout=60)
         pytest.fail(f"fleetctl did not end by itself within {timeout_s:.0f} s (two Ctrl-Cs sent)")
-
-
-def not_armable_at_preflight(code: int | None, stderr: str) -> bool:
-    """PX4 said "not armable" when preflight looked, or denied the arm for its own checks: EKF2's
-    checks ("horizontal velocity unstable") flap for a moment now and then on a busy machine, and
-    a flight with ``--skip-preflight`` meets that at the arm; the operator tries again."""
-    at_preflight = "preflight failed" in stderr and "not armable" in stderr
-    at_arm = "arming failed" in stderr and "COMMAND_DENIED" in stderr and "PX4: Preflight Fail: " in stderr
-    return code == 1 and (at_preflight or at_arm)
 
 
 def retry_note(px4: SitlFleet, stderr: str) -> None:
