@@ -121,3 +121,26 @@ def test_every_section_is_declared_and_validated_by_the_one_field_helper():
             assert set(f.metadata) == {"check", "choices"}, f"{cls.__name__}.{f.name} is not declared with fields.opt"
     empty = config_from_mapping(tomllib.loads("[preflight]\ncom_rc_in_mode = []\n"), "test")
     assert empty.preflight.com_rc_in_mode == ()  # an empty profile list: that parameter is not checked
+
+
+@pytest.mark.parametrize(("second", "said"), [
+    ('url = "udpin://0.0.0.0:14540"', "b: url 'udpin://0.0.0.0:14540' is a's url too; each vehicle needs its own"),
+    ('url = "udpin://127.0.0.1:14541"\nuwb = "socket://127.0.0.1:7101"',
+     "b: uwb 'socket://127.0.0.1:7101' is a's uwb too; each vehicle needs its own"),
+])
+def test_two_vehicles_sharing_a_link_or_a_sensor_port_are_refused(tmp_path, second, said):
+    path = write(tmp_path, f"""
+[[vehicles]]
+id = "a"
+url = "udpin://127.0.0.1:14540"
+uwb = "socket://127.0.0.1:7101"
+uwb_node = 1
+
+[[vehicles]]
+id = "b"
+{second}
+uwb_node = 2
+""")
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert str(err.value) == f"{path}: [[vehicles]] {said}"

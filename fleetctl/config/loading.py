@@ -71,7 +71,34 @@ def _vehicles(items: Any, source: str) -> tuple[VehicleConfig, ...]:
     for vid in ids:
         if ids.count(vid) > 1:
             raise ConfigError(f"{source}: [[vehicles]]: id {vid!r} appears {ids.count(vid)} times")
+    _check_shared_ports(vehicles, source)
     return tuple(vehicles)
+
+
+def _port_of(url: str) -> str:
+    """What two URLs must not share: a listening MAVSDK URL's transport and port (``udpin://0.0.0.0:14541``
+    and ``udpin://127.0.0.1:14541`` bind the same port), else the URL itself."""
+    scheme, _, rest = url.partition("://")
+    if scheme in ("udpin", "tcpin") and rest.rpartition(":")[2].isdigit():
+        return f"{scheme[:3]} port {rest.rpartition(':')[2]}"
+    return url
+
+
+def _check_shared_ports(vehicles: list[VehicleConfig], source: str) -> None:
+    """Each vehicle its own MAVLink link, laser and UWB module: a shared one would read one
+    vehicle's data as two vehicles' (seen: two vehicles with one url passed config check)."""
+    seen: dict[str, tuple[str, str]] = {}  # port -> (vehicle, key)
+    for v in vehicles:
+        for key, url in (("url", v.url), ("laser", v.laser), ("uwb", v.uwb)):
+            if not url or url == "mavlink":
+                continue
+            port = _port_of(url)
+            if port in seen:
+                other, its = seen[port]
+                raise ConfigError(f"{source}: [[vehicles]] {v.id}: {key} {url!r} is {other}'s {its} too; "
+                                  "each vehicle needs its own")
+            seen[port] = (v.id, key)
+
 
 
 def _check_urls(vehicle: VehicleConfig, source: str, where: str) -> None:
