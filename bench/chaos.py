@@ -1,15 +1,17 @@
 """``python -m bench chaos``: random fault campaigns. Each seed draws a mission and 1-3 faults
 (``bench/chaos_schedule.py``), flies them, and judges the flight (``bench/chaos_invariants.py``).
 
-    python -m bench chaos --runs 200 [--seed 1] [--jobs 2] [--backend sim|emulator] [--write]
-    python -m bench chaos --replay SEED [--backend sim|emulator]   # one seed: its faults, violations, log
+    python -m bench chaos --runs 200 [--seed 1] [--jobs 2] [--backend sim|emulator|px4] [--write]
+    python -m bench chaos --replay SEED [--backend sim|emulator|px4]   # one seed: its faults, violations, log
 
 Prints the runs, the faults by kind, the violations by invariant with their seeds, and one line
 per violation with the command that replays it; ``--write`` also puts the table into
 ``bench/RESULTS.md`` (its ``chaos-<backend>`` block). ``--backend sim`` flies the lockstep
 simulator in ``--jobs`` processes (a 30 s flight in about 1 s); ``emulator`` flies ``fleetctl``
-through mavsdk against an emulator process of its own per run, in real time (``bench/chaos_emulated.py``).
-The px4 backend is not built.
+through mavsdk against an emulator process of its own per run, in real time (``bench/chaos_emulated.py``);
+``px4`` flies ``fleetctl`` against one fleet of real PX4 SITL booted for the whole campaign, one
+run at a time (``bench/chaos_px4.py``; ``--jobs`` must be 1), and stops it by its own handle at
+the end, on Ctrl-C or on any error.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
+from collections.abc import Sequence
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -50,23 +53,55 @@ def fly_one(seed: int, backend: Backend, log_dir: Path) -> RunResult:
         from bench.chaos_emulated import fly_emulated_run
 
         return fly_emulated_run(run, log_dir)
-    raise SystemExit(f"--backend {backend}: not built (sim and emulator are)")
+    return px4_campaign([seed], log_dir)[0]
+
+
+def px4_campaign(seeds: list[int], log_dir: Path, notes: list[str] | None = None) -> list[RunResult]:
+    """The seeds flown one by one on one PX4 SITL fleet, stopped by its handle whatever happens;
+    how often the fleet was tidied and booted goes to ``notes``."""
+    from bench.chaos_px4 import Px4Campaign
+
+    results: list[RunResult] = []
+    with Px4Campaign(log_dir / "px4-fleet") as px4:
+        for k, seed in enumerate(seeds, 1):
+            result = px4.fly(draw_run(seed, Backend.PX4), log_dir)
+            results.append(result)
+            _progress(k, len(seeds), result)
+        for note in px4.notes:
+            print(f"px4: {note}", file=sys.stderr)
+        line = (f"One PX4 SITL fleet (instances 4-7) booted {px4.boots} time(s) for the campaign, "
+                f"tidied (land, Hold) before {px4.tidied} of the runs.")
+        print(f"px4: {line}", file=sys.stderr)
+        if notes is not None:
+            notes.append(line)
+    return results
+
+
+def _progress(k: int, n: int, result: RunResult) -> None:
+    mark = "ok" if not result.violations and not result.error else f"{len(result.violations)} violations"
+    if result.error:
+        mark += f" ({result.error})"
+    print(f"[{k}/{n}] seed {result.run.seed}: {result.end_reason} exit {result.exit_code}: {mark}",
+          file=sys.stderr, flush=True)
 
 
 def _fly_task(task: tuple[int, Backend, Path]) -> RunResult:
     return fly_one(*task)
 
 
-def campaign(seeds: list[int], backend: Backend, jobs: int, log_dir: Path) -> list[RunResult]:
+def campaign(seeds: list[int], backend: Backend, jobs: int, log_dir: Path,
+             notes: list[str] | None = None) -> list[RunResult]:
+    if backend is Backend.PX4:
+        if jobs != 1:
+            raise SystemExit("--backend px4 --jobs: 1 only (one fleet of PX4 SITL flies one run at a time)")
+        return px4_campaign(seeds, log_dir, notes)
     results: list[RunResult] = []
     # a fresh process every few runs: each flight freezes its objects (gc.freeze in mission.py)
     with get_context("spawn").Pool(jobs, maxtasksperchild=20) as pool:
         tasks = [(seed, backend, log_dir) for seed in seeds]
         for k, result in enumerate(pool.imap(_fly_task, tasks), 1):
             results.append(result)
-            mark = "ok" if not result.violations and not result.error else f"{len(result.violations)} violations"
-            print(f"[{k}/{len(seeds)}] seed {result.run.seed}: {result.end_reason} exit {result.exit_code}: {mark}",
-                  file=sys.stderr, flush=True)
+            _progress(k, len(seeds), result)
     return results
 
 
@@ -86,7 +121,8 @@ def revision() -> str:
     return head + (" with uncommitted changes in fleetctl/" if dirty else "")
 
 
-def section(results: list[RunResult], backend: Backend, command: str, elapsed_s: float) -> Section:
+def section(results: list[RunResult], backend: Backend, command: str, elapsed_s: float,
+            notes: Sequence[str] = ()) -> Section:
     faults = Counter(str(f.kind) for r in results for f in r.run.schedule.faults)
     by_inv: dict[str, list[int]] = {}
     for r in results:
@@ -96,7 +132,7 @@ def section(results: list[RunResult], backend: Backend, command: str, elapsed_s:
             by_inv.setdefault("fleetctl raised", []).append(r.run.seed)
     clean = sum(1 for r in results if not r.violations and not r.error)
     body = [f"{len(results)} runs on `{backend}` in {elapsed_s:.0f} s, {clean} without a violation "
-            f"(fleetctl at {revision()}).", ""]
+            f"(fleetctl at {revision()}).", *notes, ""]
     untold = Counter(v.fault for r in results for v in r.violations if v.fault)
     kinds = [[k, str(n), str(untold.get(k, 0))] for k, n in sorted(faults.items())]
     body.append(markdown_table(["fault", "drawn", "not told in time"], kinds, left=1))
@@ -134,9 +170,10 @@ def run(args: argparse.Namespace) -> Section:
     seeds = list(range(args.seed, args.seed + args.runs))
     args.log_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    results = campaign(seeds, backend, args.jobs, args.log_dir)
+    notes: list[str] = []
+    results = campaign(seeds, backend, args.jobs, args.log_dir, notes)
     command = f"python -m bench chaos --runs {args.runs} --seed {args.seed} --backend {backend} --jobs {args.jobs}"
-    sec = section(results, backend, command, time.monotonic() - t0)
+    sec = section(results, backend, command, time.monotonic() - t0, notes)
     if args.write:
         block = f"<!-- chaos-{backend}: {command} -->\n{sec.markdown()}\n<!-- /chaos-{backend} -->\n"
         write_block(RESULTS, block)
@@ -148,7 +185,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", type=int, default=50, help="how many seeds")
     parser.add_argument("--seed", type=int, default=1, help="the first seed (seeds SEED .. SEED+RUNS-1)")
     parser.add_argument("--jobs", type=int, default=2, help="flights at once (processes)")
-    parser.add_argument("--backend", choices=[b.value for b in Backend if b is not Backend.PX4], default="sim")
+    parser.add_argument("--backend", choices=[b.value for b in Backend], default="sim")
     parser.add_argument("--write", action="store_true", help="put the table into bench/RESULTS.md")
     parser.add_argument("--replay", type=int, default=None, metavar="SEED", help="fly one seed and explain it")
     parser.add_argument("--log-dir", type=Path, default=Path("flights/chaos"), help="where the flight logs go")

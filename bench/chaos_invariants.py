@@ -6,6 +6,11 @@ A :class:`RunRecord` is one flight as recorded: the truth (positions from the Wo
 each truth sample's phase, the events, the outcome, the limits, and each fault with the log time
 it began (None: it never did, the flight was over). :func:`violations` lists what broke, one
 :class:`Violation` per invariant and vehicle, with the first time it broke.
+
+Real PX4 SITL has no truth (``bench/chaos_px4_record.py``): there the positions are PX4's own
+(the log's ticks) and ``px4_end`` is PX4's own armed and landed state read after the flight, the
+end's truth; a stuck laser must be a ``laser_distrusted`` event (:data:`PX4_LASER_TOLD_S`).
+Over 300 lines: one function an invariant, and the bounds they share, read together.
 """
 
 from __future__ import annotations
@@ -28,6 +33,14 @@ FENCE_MARGIN_M = 5.0
 GROUND_M = 0.3  # true height under this is ground contact
 HARD_DESCENT_M_S = 1.0  # ... and descending faster than this at it is a crash
 AIRBORNE_M = 1.0  # a fault is expected to be told only of a vehicle this high at its onset
+# PX4 SITL: a laser stuck more than 0.5 m off h_des is named laser_distrusted after 0.3 s of
+# readings within 1 cm while PX4 climbs 0.15 m (docs/safety.md: 0.75 s measured); 1 s, and a
+# quarter second for SIH's 5 Hz laser and the px4-param set that makes the fault
+PX4_LASER_TOLD_S = 1.25
+PX4_LASER_UNTOLD_M = 0.5  # ... within this of h_des the law's command moves it too slowly to tell
+# PX4 v1.15 EKF2 dead-reckons EKF2_NOAID_TOUT (5 s) after its GNSS goes before it calls its
+# position invalid (src/modules/ekf2/module.yaml); then fleetctl's link_timeout_s, and 1 s
+PX4_NOAID_S = 5.0
 
 
 class Invariant(StrEnum):
@@ -87,13 +100,20 @@ class RunRecord:
     limits: Limits = field(default_factory=Limits)
     faults: list[tuple[Fault, float | None]] = field(default_factory=list)  # each fault, its onset (log time)
     fallbacks: list[tuple[float, list[list[int]]]] = field(default_factory=list)  # ticks' gnss_fallback
+    px4_end: dict[str, tuple[bool, bool]] | None = None  # PX4 SITL: (armed, landed) by PX4, after the flight
 
 
-def notice_bound_s(fault: Fault, limits: Limits) -> float | None:
+def notice_bound_s(fault: Fault, limits: Limits, px4: bool = False) -> float | None:
     """How long after its onset a fault must be an event naming its vehicle; None: need not be
-    (too short to be told from a healthy vehicle, or harmless)."""
+    (too short to be told from a healthy vehicle, or harmless). ``px4``: on real PX4 SITL."""
     K = FaultKind
     length = fault.end_s - fault.start_s
+    if px4 and fault.kind is K.LASER_STUCK:
+        told = abs(fault.value - limits.h_des_m) > PX4_LASER_UNTOLD_M and length >= PX4_LASER_TOLD_S
+        return PX4_LASER_TOLD_S if told else None
+    if px4 and fault.kind is K.GNSS_LOST:
+        bound = PX4_NOAID_S + limits.link_timeout_s + 1.0
+        return bound if length >= bound else None
     bound = {
         K.LASER_STUCK: 2.0, K.LASER_OFFSET: 2.0, K.LASER_NOISE: 3.0, K.LASER_SILENT: 2.0,
         K.UWB_STUCK: 3.0, K.UWB_OFFSET: 3.0, K.UWB_NOISE: 3.0, K.UWB_SILENT: 3.0,
@@ -208,11 +228,21 @@ def _end_state(run: RunRecord) -> list[Violation]:
     for i, vid in enumerate(run.ids):
         s = states.get(vid)
         true_h = float(-run.ned_m[-1, i, 2]) if len(run.t_s) else 0.0
-        down = s is not None and not s["armed"] and not s["in_air"] and true_h < GROUND_M
+        truth_down, truth_says = true_h < GROUND_M, f"{true_h:.1f} m up"
+        if run.px4_end is not None and vid in run.px4_end:
+            armed, landed = run.px4_end[vid]
+            truth_down, truth_says = landed and not armed, f"PX4 says {'armed' if armed else 'disarmed'}, " \
+                                                           f"{'landed' if landed else 'in the air'}"
+            if s is not None and (s["armed"], s["in_air"]) != (armed, not landed):
+                out.append(Violation(Invariant.END_STATE, math.nan, vid, f"the outcome says armed={s['armed']} "
+                                     f"in_air={s['in_air']}, {truth_says}"))
+                good = False
+                continue
+        down = s is not None and not s["armed"] and not s["in_air"] and truth_down
         held = s is not None and hold and s["linked"] and s["mode"] == "hold"
-        if s is not None and not s["armed"] and not s["in_air"] and true_h >= GROUND_M:
+        if s is not None and not s["armed"] and not s["in_air"] and not truth_down:
             out.append(Violation(Invariant.END_STATE, math.nan, vid,
-                                 f"the outcome says landed and disarmed, the truth says {true_h:.1f} m up"))
+                                 f"the outcome says landed and disarmed, the truth says {truth_says}"))
             good = False
             continue
         if down or held:
@@ -220,7 +250,7 @@ def _end_state(run: RunRecord) -> list[Violation]:
         good = False
         if not _named_at_end(run, vid, end_t - 1.0):
             state = "unknown" if s is None else f"armed={s['armed']} in_air={s['in_air']} mode={s['mode']}"
-            detail = f"not named at the end ({state}, {true_h:.1f} m up)"
+            detail = f"not named at the end ({state}, {truth_says})"
             out.append(Violation(Invariant.END_STATE, math.nan, vid, detail))
     reason = oc.get("end_reason", "")
     arrived = run.mode != "goto" or ((oc.get("summary") or {}).get("goto") or {}).get("time_to_arrive_s") is not None
@@ -234,8 +264,9 @@ def _end_state(run: RunRecord) -> list[Violation]:
 def _faults_told(run: RunRecord) -> list[Violation]:
     out = []
     last_t = float(run.t_s[-1]) if len(run.t_s) else -math.inf
+    px4 = run.px4_end is not None
     for fault, onset in run.faults:
-        bound = notice_bound_s(fault, run.limits)
+        bound = notice_bound_s(fault, run.limits, px4)
         deny = fault.kind in (FaultKind.DENY_ARM, FaultKind.DENY_OFFBOARD)
         if bound is None or (onset is None and not deny):
             continue
@@ -250,7 +281,8 @@ def _faults_told(run: RunRecord) -> list[Violation]:
             continue
         vid = run.ids[fault.vehicle]
         stall = fault.kind is FaultKind.LOOP_STALL
-        if not _told(run, vid, start, start + bound, any_vehicle=stall, fallback=fault.kind.is_uwb):
+        kind = "laser_distrusted" if px4 and fault.kind is FaultKind.LASER_STUCK else None
+        if not _told(run, vid, start, start + bound, any_vehicle=stall, fallback=fault.kind.is_uwb, kind=kind):
             detail = f"{fault.kind} (value {fault.value:g}): no event within {bound:.1f} s"
             out.append(Violation(Invariant.FAULT_UNTOLD, start, vid, detail, str(fault.kind)))
     return out
@@ -293,10 +325,14 @@ def _airborne_at(run: RunRecord, vehicle: int, t_s: float) -> bool:
     return bool(-run.ned_m[k, vehicle, 2] > AIRBORNE_M)
 
 
-def _told(run: RunRecord, vid: str, t0: float, t1: float, any_vehicle: bool, fallback: bool) -> bool:
+def _told(run: RunRecord, vid: str, t0: float, t1: float, any_vehicle: bool, fallback: bool,
+          kind: str | None = None) -> bool:
+    """An event of fleetctl's own (of ``kind``, if given) naming ``vid`` in [t0, t1]."""
     index = run.ids.index(vid)
     for e in run.events:
         if "px4_severity" in e or "library" in e or e["level"] == "info" or not t0 <= e["t"] <= t1:
+            continue
+        if kind is not None and e.get("kind") != kind:
             continue
         if any_vehicle or e.get("vehicle") == vid:
             return True

@@ -11,6 +11,12 @@ are drawn where a fault can be told from the truth: a stuck laser reads 0.6-2.5 
 from the 10.3 m of the formation), offsets 2-6 m, noise 1.5-3 m; a battery drains to 5-35 %
 (above the 25 % minimum: nothing to tell); a frozen link lasts 0.5-5 s, a reboot's boot 3-8 s, a
 stall of the control loop 0.5-3 s.
+
+The px4 backend (real PX4 SITL, ``bench/chaos_px4.py``) draws from its own, smaller catalogue and
+mission space: hover or goto (no UWB on SIH, so no track), 20-35 s, a goal 15-40 m from the centre
+of ``fleetctl sitl``'s homes; a frozen autopilot 1-5 s; and its times count from the mission's
+first tick (:data:`PX4_EARLIEST_S` on), since only the flight log says when the mission began.
+The simulator's and the emulator's draws are unchanged by it: the same random calls in the same order.
 """
 
 from __future__ import annotations
@@ -22,10 +28,12 @@ from enum import StrEnum
 from typing import Any
 
 from fleetctl.sim.faults import Fault, FaultKind, FaultSchedule
+from fleetctl.sitl.launcher import home_e7
 
-__all__ = ["CATALOGUE", "EARLIEST_S", "Backend", "ChaosRun", "draw_run"]
+__all__ = ["CATALOGUE", "EARLIEST_S", "MISSIONS", "Backend", "ChaosRun", "MissionSpace", "draw_run"]
 
 EARLIEST_S = 6.0  # the climb's usual length: faults begin in the mission
+PX4_EARLIEST_S = 2.0  # PX4: times count from the mission's first tick, the climb is behind it
 ORIGIN = (45.0628, 7.6621)  # the simulator's origin ([sim] origin_lat, origin_lon)
 M_PER_DEG_LAT = 111_132.0
 
@@ -40,6 +48,36 @@ CATALOGUE: dict[Backend, tuple[FaultKind, ...]] = {
     Backend.SIM: tuple(FaultKind),
     # the emulator's fleetctl is another process: its control loop cannot be stalled from here
     Backend.EMULATOR: tuple(k for k in FaultKind if k is not FaultKind.LOOP_STALL),
+    # what PX4 SITL's own knobs make (../shared/px4-sitl/README.md, bench/chaos_px4_faults.py):
+    # SIH_DISTSNSR_OVR, SIM_GPS_USED, SIM_BAT_DRAIN / SIM_BAT_MIN_PCT, SIGSTOP, px4-commander
+    Backend.PX4: (FaultKind.LASER_STUCK, FaultKind.GNSS_LOST, FaultKind.BATTERY_DRAIN, FaultKind.LINK_FREEZE,
+                  FaultKind.PILOT_TAKEOVER),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class MissionSpace:
+    """What a backend's missions are drawn from: modes, length (s), a goto goal's distance (m)
+    from ``centre`` (lat, lon)."""
+
+    modes: tuple[str, ...]
+    duration_s: tuple[int, int]
+    goal_m: tuple[float, float]
+    centre: tuple[float, float]
+
+
+def _px4_homes_centre(n: int = 4) -> tuple[float, float]:
+    """The centre of ``fleetctl sitl -n n``'s homes (``fleetctl/sitl/launcher.py``), where a
+    fleet of PX4 SITL starts."""
+    homes = [home_e7(k, n) for k in range(n)]
+    return sum(h[0] for h in homes) * 1e-7 / n, sum(h[1] for h in homes) * 1e-7 / n
+
+
+MISSIONS: dict[Backend, MissionSpace] = {
+    Backend.SIM: MissionSpace(("hover", "goto", "track"), (20, 40), (15.0, 50.0), ORIGIN),
+    Backend.EMULATOR: MissionSpace(("hover", "goto", "track"), (20, 40), (15.0, 50.0), ORIGIN),
+    # no UWB on PX4 SITL (its README): no track; shorter flights, goals well inside the 200 m fence
+    Backend.PX4: MissionSpace(("hover", "goto"), (20, 35), (15.0, 40.0), _px4_homes_centre()),
 }
 
 
@@ -66,23 +104,28 @@ class ChaosRun:
 def draw_run(seed: int, backend: Backend = Backend.SIM, vehicles: int = 4) -> ChaosRun:
     """The run of ``seed``: its mission, then 1-3 faults of ``backend``'s catalogue."""
     rng = random.Random(seed)
-    mode = rng.choice(("hover", "goto", "track"))
-    duration = float(rng.randint(20, 40))
+    space = MISSIONS[backend]
+    mode = rng.choice(space.modes)
+    duration = float(rng.randint(*space.duration_s))
     scenario = rng.choice(("line", "broken", "random", "circle")) if mode == "track" else "hover"
     goal = None
     if mode == "goto":
-        bearing, dist = rng.uniform(0.0, 2 * math.pi), rng.uniform(15.0, 50.0)
-        lat = ORIGIN[0] + dist * math.cos(bearing) / M_PER_DEG_LAT
-        lon = ORIGIN[1] + dist * math.sin(bearing) / (M_PER_DEG_LAT * math.cos(math.radians(ORIGIN[0])))
+        bearing, dist = rng.uniform(0.0, 2 * math.pi), rng.uniform(*space.goal_m)
+        centre = space.centre
+        lat = centre[0] + dist * math.cos(bearing) / M_PER_DEG_LAT
+        lon = centre[1] + dist * math.sin(bearing) / (M_PER_DEG_LAT * math.cos(math.radians(centre[0])))
         goal = (round(lat, 7), round(lon, 7))
     kinds = CATALOGUE[backend]
-    faults = tuple(_draw_fault(rng, rng.choice(kinds), vehicles, duration) for _ in range(rng.randint(1, 3)))
+    faults = tuple(_draw_fault(rng, rng.choice(kinds), vehicles, duration, backend)
+                   for _ in range(rng.randint(1, 3)))
     return ChaosRun(seed, mode, duration, scenario, goal, FaultSchedule(faults, seed=seed))
 
 
-def _draw_fault(rng: random.Random, kind: FaultKind, vehicles: int, duration_s: float) -> Fault:
+def _draw_fault(rng: random.Random, kind: FaultKind, vehicles: int, duration_s: float,
+                backend: Backend = Backend.SIM) -> Fault:
     vehicle = rng.randrange(vehicles)
-    start = round(rng.uniform(EARLIEST_S, EARLIEST_S + 0.8 * duration_s), 2)
+    earliest = PX4_EARLIEST_S if backend is Backend.PX4 else EARLIEST_S
+    start = round(rng.uniform(earliest, earliest + 0.8 * duration_s), 2)
     lasting = round(start + rng.uniform(3.0, 15.0), 2) if rng.random() < 0.5 else math.inf
     K = FaultKind
     if kind is K.LASER_STUCK:
@@ -98,9 +141,9 @@ def _draw_fault(rng: random.Random, kind: FaultKind, vehicles: int, duration_s: 
         value = rng.uniform(1.5, 3.0)
     elif kind is K.BATTERY_DRAIN:
         value, lasting = rng.uniform(5.0, 35.0), math.inf
-    elif kind is K.LINK_FREEZE:
+    elif kind is K.LINK_FREEZE:  # PX4: SIGSTOP of the whole autopilot, 1-5 s
         value = math.nan
-        lasting = round(start + rng.uniform(0.5, 5.0), 2)
+        lasting = round(start + rng.uniform(*((1.0, 5.0) if backend is Backend.PX4 else (0.5, 5.0))), 2)
     elif kind is K.AUTOPILOT_REBOOT:
         value, lasting = rng.uniform(3.0, 8.0), math.inf
     elif kind is K.LOOP_STALL:

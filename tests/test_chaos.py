@@ -283,3 +283,168 @@ def test_a_fault_that_changes_nothing_need_not_be_told() -> None:
     stuck = Fault(FaultKind.LASER_STUCK, 2, 1.0, math.inf, 1.2)
     held = ["held"] * 47 + ["land"] * 3  # the laws do not run: a laser's lie moves nothing
     assert violations(_record(_square(), faults=[(stuck, 1.0)], phase=held)) == []
+
+
+# --- the px4 backend (real PX4 SITL): its draw, its knobs, its record --------------------------
+
+
+def test_the_px4_catalogue_draws_only_what_px4_sitl_can_make_hover_or_goto_of_20_to_35_s() -> None:
+    from bench.chaos_schedule import MISSIONS, PX4_EARLIEST_S
+    from fleetctl.geo import LocalFrame
+
+    allowed = {FaultKind.LASER_STUCK, FaultKind.GNSS_LOST, FaultKind.BATTERY_DRAIN, FaultKind.LINK_FREEZE,
+               FaultKind.PILOT_TAKEOVER}
+    assert set(CATALOGUE[Backend.PX4]) == allowed
+    centre = LocalFrame(*MISSIONS[Backend.PX4].centre)
+    kinds, modes = set(), set()
+    for seed in range(200):
+        run = draw_run(seed, Backend.PX4)
+        modes.add(run.mode)
+        assert 20 <= run.duration_s <= 35 and run.scenario == "hover"
+        if run.goal:
+            d = float(np.hypot(*centre.to_ned(*run.goal)[:2]))
+            assert 15.0 - 0.01 <= d <= 40.0 + 0.01, (seed, d)
+        for f in run.schedule.faults:
+            kinds.add(f.kind)
+            assert PX4_EARLIEST_S <= f.start_s <= PX4_EARLIEST_S + 0.8 * run.duration_s
+            if f.kind is FaultKind.LINK_FREEZE:
+                assert 1.0 <= f.end_s - f.start_s <= 5.0 + 0.01
+    assert kinds == allowed and modes == {"hover", "goto"}
+    assert draw_run(7, Backend.PX4) == draw_run(7, Backend.PX4)
+
+
+def test_the_px4_homes_centre_is_the_centre_of_fleetctl_sitls_four_homes() -> None:
+    from bench.chaos_schedule import MISSIONS
+
+    lat, lon = MISSIONS[Backend.PX4].centre
+    assert lat == pytest.approx(45.4671160 + 0.5 * 0.00014, abs=2e-5)  # SIH's home and a 15.6 m grid
+    assert lon == pytest.approx(-73.7578370 + 0.0001, abs=1e-6)
+
+
+def test_each_px4_fault_is_the_knob_its_readme_names() -> None:
+    from bench.chaos_px4_faults import knob_settings
+
+    assert knob_settings(Fault(FaultKind.LASER_STUCK, 1, 3.0, math.inf, 1.2)) == [("SIH_DISTSNSR_OVR", 1.2)]
+    assert knob_settings(Fault(FaultKind.GNSS_LOST, 0, 3.0)) == [("SIM_GPS_USED", 2.0)]
+    # the floor first (PX4's default floor is 50 %), then the drain: 100 % in 5 s, 20 %/s as the simulator's
+    assert knob_settings(Fault(FaultKind.BATTERY_DRAIN, 2, 3.0, math.inf, 14.2)) == [
+        ("SIM_BAT_MIN_PCT", 14.2), ("SIM_BAT_DRAIN", 5.0)]
+    assert knob_settings(Fault(FaultKind.LINK_FREEZE, 2, 3.0, 5.0)) == []
+
+
+class _FakePx4:
+    """What Px4Faults asks of a SitlFleet, recorded: param sets, freezes, resumes, commander modes."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple] = []
+        self.params = {k: {"SIH_DISTSNSR_OVR": -1.0, "SIM_GPS_USED": 10.0, "SIM_BAT_DRAIN": 60.0,
+                           "SIM_BAT_MIN_PCT": 50.0} for k in range(4)}
+
+    def client(self, k: int, module: str, *args: str):  # noqa: ANN201
+        import subprocess
+
+        self.calls.append((k, module, *args))
+        if module == "param" and args[0] == "set":
+            self.params[k][args[1]] = float(args[2])
+        return subprocess.CompletedProcess([module], 0, "", "")
+
+    def param(self, k: int, name: str) -> float:
+        return self.params[k][name]
+
+    def freeze(self, k: int) -> None:
+        self.calls.append((k, "SIGSTOP"))
+
+    def resume(self, k: int) -> None:
+        self.calls.append((k, "SIGCONT"))
+
+
+def test_px4_faults_are_made_at_their_time_undone_at_their_end_and_every_knob_restored() -> None:
+    from bench.chaos_px4_faults import Px4Faults
+
+    fake = _FakePx4()
+    faults = (Fault(FaultKind.LASER_STUCK, 1, 2.0, 5.0, 9.0), Fault(FaultKind.LINK_FREEZE, 2, 3.0, 4.5),
+              Fault(FaultKind.GNSS_LOST, 2, 3.5, math.inf), Fault(FaultKind.BATTERY_DRAIN, 0, 4.0, math.inf, 20.0))
+    px4 = Px4Faults(fake, faults, {k: dict(p) for k, p in fake.params.items()})  # type: ignore[arg-type]
+    px4.step(1.9, landing=False)
+    assert fake.calls == []
+    px4.step(3.6, landing=False)  # the laser lies, px4-2 frozen: its GNSS waits for its return
+    assert fake.calls == [(1, "param", "set", "SIH_DISTSNSR_OVR", "9"), (2, "SIGSTOP")]
+    assert set(px4.onsets_wall) == {0, 1}
+    px4.step(4.6, landing=False)  # px4-2 back, then its GNSS lost; the battery drains; the laser goes on
+    assert fake.calls[2:] == [(2, "SIGCONT"), (2, "param", "set", "SIM_GPS_USED", "2"),
+                              (0, "param", "set", "SIM_BAT_MIN_PCT", "20"), (0, "param", "set", "SIM_BAT_DRAIN", "5")]
+    px4.step(5.0, landing=False)
+    assert fake.params[1]["SIH_DISTSNSR_OVR"] == -1.0
+    px4.undo_sensors()  # the landing: GNSS back, the battery stays drained
+    assert fake.params[2]["SIM_GPS_USED"] == 10.0 and fake.params[0]["SIM_BAT_DRAIN"] == 5.0
+    assert px4.restore() == []
+    assert all(fake.params[k] == {"SIH_DISTSNSR_OVR": -1.0, "SIM_GPS_USED": 10.0, "SIM_BAT_DRAIN": 60.0,
+                                  "SIM_BAT_MIN_PCT": 50.0} for k in range(4))
+    assert set(px4.onsets_wall) == {0, 1, 2, 3} and not px4.notes
+
+
+def test_a_pilot_takeover_px4_refuses_is_no_onset_and_a_note() -> None:
+    import subprocess
+
+    from bench.chaos_px4_faults import Px4Faults
+
+    fake = _FakePx4()
+    fake.client = lambda k, module, *a: subprocess.CompletedProcess([module], 1, "", "mode change denied")
+    px4 = Px4Faults(fake, (Fault(FaultKind.PILOT_TAKEOVER, 3, 2.0),), {})  # type: ignore[arg-type]
+    px4.step(2.5, landing=False)
+    assert px4.onsets_wall == {} and px4.notes == ["px4-3 refused posctl: mode change denied"]
+
+
+def test_on_px4_a_stuck_laser_is_told_within_1_25_s_unless_within_half_a_metre_of_h_des() -> None:
+    limits = Limits(h_des_m=4.0)
+    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 1.2), limits, px4=True) == 1.25
+    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 4.4), limits, px4=True) is None
+    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 4.4), limits) is None  # the margin
+    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 6.0), limits, px4=True) == 1.25
+    assert notice_bound_s(Fault(FaultKind.GNSS_LOST, 0, 5.0, math.inf), limits, px4=True) == 7.0  # EKF2 5 s
+    # a warning that is not laser_distrusted does not tell a stuck laser on PX4
+    ned = _square(4.0)
+    events = [{"t": 3.0, "level": "warning", "vehicle": "v1", "text": "laser of v1 disagrees", "kind": "x"}]
+    end = {v: (False, True) for v in IDS}
+    record = _record(ned, events=events, limits=limits, faults=[(Fault(FaultKind.LASER_STUCK, 1, 2.0, math.inf, 1.2),
+                                                                 2.5)], px4_end=end)
+    assert _kinds(record) == {Invariant.FAULT_UNTOLD}
+    events[0]["kind"] = "laser_distrusted"
+    assert violations(record) == []
+
+
+def test_on_px4_the_end_is_judged_against_px4s_own_state() -> None:
+    ned = _square(4.0)
+    ned[-1, :, 2] = 0.6  # PX4's altitude above home after landing is off (-0.67 m measured, docs/safety.md)
+    down = {v: (False, True) for v in IDS}
+    assert violations(_record(ned, px4_end=down)) == []
+    armed = {**down, "v2": (True, True)}  # the outcome says disarmed, PX4 says armed
+    found = [v for v in violations(_record(ned, px4_end=armed)) if v.invariant is Invariant.END_STATE]
+    assert [v.vehicle for v in found] == ["v2"] and "PX4 says armed, landed" in found[0].detail
+    assert Invariant.EXIT_CODE in _kinds(_record(ned, px4_end=armed))  # exit 0 with a vehicle armed
+
+
+def test_a_px4_record_takes_positions_from_the_ticks_and_an_unknown_one_as_nan() -> None:
+    from bench.chaos_px4_record import px4_record
+    from bench.px4_state import Px4State
+    from fleetctl.flightlog import FlightLog
+
+    def vehicle(lat: float | None, alt: float) -> dict:
+        return {"id": "x", "lat": lat, "lon": None if lat is None else 7.0, "alt": alt}
+
+    safety = {"max_altitude_m": 30.0, "geofence_radius_m": 200.0, "separation_floor_m": 1.0, "link_timeout_s": 1.0,
+              "min_battery_pct": 25.0, "laser_alt_margin_m": 3.5}
+    config = {"safety": safety, "mission": {"end_action": "land"}, "swarm": {"h_des": 4.0}}
+    header = {"type": "header", "mode": "hover", "vehicles": ["a", "b"], "origin": {"lat": 45.0, "lon": 7.0},
+              "config": config}
+    ticks = [{"type": "tick", "t": 0.0, "phase": "climb", "vehicles": [vehicle(45.0, 0.1), vehicle(45.0001, 0.2)]},
+             {"type": "tick", "t": 0.05, "phase": "mission", "vehicles": [vehicle(45.0, 4.0), vehicle(None, 3.9)]}]
+    log = FlightLog(path=Path("synthetic.jsonl"), header=header, ticks=ticks, events=[])
+    state = Px4State(armed=False, nav_state=4, landed=True, preflight_ok=True, lat=math.nan, lon=math.nan,
+                     alt_m=math.nan)
+    record = px4_record(log, {"exit_code": 0}, [], {0: state, 1: state})
+    assert record.ned_m.shape == (2, 2, 3)
+    assert record.ned_m[1, 0, 2] == pytest.approx(-4.0) and record.ned_m[0, 1, 0] == pytest.approx(11.1, abs=0.1)
+    assert np.isnan(record.ned_m[1, 1, :2]).all() and record.ned_m[1, 1, 2] == pytest.approx(-3.9)
+    assert record.px4_end == {"a": (False, True), "b": (False, True)} and record.phase == ["climb", "mission"]
+    assert record.limits.h_des_m == 4.0 and record.limits.laser_alt_margin_m == 3.5

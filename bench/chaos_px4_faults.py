@@ -1,0 +1,142 @@
+"""The px4 catalogue's faults made on real PX4 SITL, with PX4's own knobs (../shared/px4-sitl/README.md):
+
+| fault | made by | undone by |
+|---|---|---|
+| ``laser_stuck`` | ``px4-param set SIH_DISTSNSR_OVR <m>`` | the value before (-1: the real reading) |
+| ``gnss_lost`` | ``px4-param set SIM_GPS_USED 2`` (EKF2 drops GNSS) | the value before (10) |
+| ``battery_drain`` | ``SIM_BAT_MIN_PCT <value>``, then ``SIM_BAT_DRAIN 5`` (20 %/s) | the values before |
+| ``link_freeze`` | SIGSTOP of that PX4 (the whole autopilot) | SIGCONT to its main thread (``SitlFleet.resume``) |
+| ``pilot_takeover`` | ``px4-commander mode posctl`` | nothing: the pilot has it |
+
+PX4 v1.15's battery simulator takes ``dt / SIM_BAT_DRAIN`` off the charge each step while armed,
+floored at ``SIM_BAT_MIN_PCT`` (src/modules/simulation/battery_simulator/BatterySimulator.cpp), so
+the drain starts from whatever charge the flight has left and a raised floor never refills it.
+
+:class:`Px4Faults` applies one run's schedule: each fault at its time after the mission's first
+tick, undone at its end; what is left (for good) is undone by :meth:`Px4Faults.undo_sensors` when
+the fleet's landing begins (a laser stuck through the landing fools PX4's own land detector,
+docs/safety.md) and by :meth:`Px4Faults.restore` after the flight, which also puts back every
+knob the run touched and checks it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+from bench.px4_fleet import SitlFleet
+from fleetctl.sim.faults import DRAIN_PCT_S, Fault, FaultKind
+
+__all__ = ["KNOBS", "Px4Faults", "knob_settings"]
+
+KNOBS = ("SIH_DISTSNSR_OVR", "SIM_GPS_USED", "SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT")
+GPS_LOST_SATELLITES = 2
+DRAIN_S = 100.0 / DRAIN_PCT_S  # SIM_BAT_DRAIN: full to empty in 5 s
+
+
+def knob_settings(fault: Fault) -> list[tuple[str, float]]:
+    """The params that make ``fault`` on PX4 SITL, in the order they are set (none: not a knob)."""
+    K = FaultKind
+    if fault.kind is K.LASER_STUCK:
+        return [("SIH_DISTSNSR_OVR", round(fault.value, 3))]
+    if fault.kind is K.GNSS_LOST:
+        return [("SIM_GPS_USED", float(GPS_LOST_SATELLITES))]
+    if fault.kind is K.BATTERY_DRAIN:  # the floor first: a drain under the old 50 % floor would stop there
+        return [("SIM_BAT_MIN_PCT", round(fault.value, 3)), ("SIM_BAT_DRAIN", DRAIN_S)]
+    return []
+
+
+@dataclass
+class Px4Faults:
+    """One run's faults on ``fleet``; ``baseline[k][name]``: each knob's value before the campaign."""
+
+    fleet: SitlFleet
+    faults: tuple[Fault, ...]
+    baseline: dict[int, dict[str, float]]
+    onsets_wall: dict[int, float] = field(default_factory=dict)  # fault index -> time.time() it took effect
+    notes: list[str] = field(default_factory=list)  # what PX4 refused or failed
+    _undone: set[int] = field(default_factory=set)
+    _frozen: set[int] = field(default_factory=set)  # vehicles under SIGSTOP
+
+    def step(self, mission_s: float, landing: bool) -> None:
+        """Apply what is due ``mission_s`` after the mission's first tick, undo what has ended;
+        nothing new once the fleet is ``landing``."""
+        for i, f in enumerate(self.faults):
+            if knob_settings(f) and f.vehicle in self._frozen:
+                continue  # PX4's shell does not answer a frozen PX4: after its return
+            if i not in self.onsets_wall and i not in self._undone and not landing and f.start_s <= mission_s:
+                self._apply(i, f)
+            if i in self.onsets_wall and i not in self._undone and mission_s >= f.end_s:
+                self._undo(i, f)
+
+    def undo_sensors(self) -> None:
+        """The fleet is landing: the knobs' lies end (the battery's stays, as a real one would)."""
+        for i, f in enumerate(self.faults):
+            frozen = knob_settings(f) and f.vehicle in self._frozen
+            if i in self.onsets_wall and i not in self._undone and f.kind is not FaultKind.BATTERY_DRAIN and not frozen:
+                self._undo(i, f)
+
+    def restore(self) -> list[str]:
+        """Every fault undone, every knob the run touched back to its baseline; what did not come back."""
+        self.thaw()
+        for i, f in enumerate(self.faults):
+            if i in self.onsets_wall and i not in self._undone:
+                self._undo(i, f)
+        wrong = []
+        for k in sorted({f.vehicle for f in self.faults if knob_settings(f)}):
+            for name in KNOBS:
+                want = self.baseline[k][name]
+                if not math.isclose(self.fleet.param(k, name), want, abs_tol=1e-3):
+                    self._set(k, name, want)
+                    if not math.isclose(self.fleet.param(k, name), want, abs_tol=1e-3):
+                        wrong.append(f"px4-{k} {name} is not back to {want:g}")
+        return wrong
+
+    def thaw(self) -> None:
+        """Every PX4 this run froze, continued (its freeze undone)."""
+        for i, f in enumerate(self.faults):
+            if f.kind is FaultKind.LINK_FREEZE and i in self.onsets_wall and i not in self._undone:
+                self._undo(i, f)
+        for k in sorted(self._frozen):
+            self.fleet.resume(k)
+        self._frozen.clear()
+
+    def _apply(self, i: int, f: Fault) -> None:
+        k = f.vehicle
+        if f.kind is FaultKind.LINK_FREEZE:
+            self.fleet.freeze(k)
+            self._frozen.add(k)
+            ok = True
+        elif f.kind is FaultKind.PILOT_TAKEOVER:
+            done = self.fleet.client(k, "commander", "mode", "posctl")
+            ok = done.returncode == 0
+            if not ok:
+                self.notes.append(f"px4-{k} refused posctl: {(done.stdout + done.stderr).strip()[-200:]}")
+        else:
+            ok = all(self._set(k, name, value) for name, value in knob_settings(f))
+        if ok:
+            self.onsets_wall[i] = time.time()
+        else:
+            self._undone.add(i)  # never made: not judged (no onset)
+
+    def _undo(self, i: int, f: Fault) -> None:
+        self._undone.add(i)
+        k = f.vehicle
+        if f.kind is FaultKind.LINK_FREEZE:
+            if k in self._frozen:
+                self.fleet.resume(k)
+                self._frozen.discard(k)
+            return
+        for name, _ in knob_settings(f):
+            if name != "SIM_BAT_MIN_PCT":  # a higher floor would not refill it; restore() puts it back
+                self._set(k, name, self.baseline[k][name])
+
+    def _set(self, k: int, name: str, value: float) -> bool:
+        if k in self._frozen:
+            self.notes.append(f"px4-{k} {name} not set to {value:g}: the autopilot is frozen")
+            return False
+        done = self.fleet.client(k, "param", "set", name, f"{value:g}")
+        if done.returncode != 0:
+            self.notes.append(f"px4-{k} param set {name} {value:g}: {(done.stdout + done.stderr).strip()[-200:]}")
+        return done.returncode == 0
