@@ -124,6 +124,7 @@ def revision() -> str:
 def section(results: list[RunResult], backend: Backend, command: str, elapsed_s: float,
             notes: Sequence[str] = ()) -> Section:
     faults = Counter(str(f.kind) for r in results for f in r.run.schedule.faults)
+    faults.update("second_hover" for r in results if r.run.second_hover_s is not None)
     by_inv: dict[str, list[int]] = {}
     for r in results:
         for v in r.violations:

@@ -51,6 +51,7 @@ class Invariant(StrEnum):
     END_STATE = "end state not landed, held or named"
     EXIT_CODE = "exit code does not match the end"
     FAULT_UNTOLD = "fault not an event in time"
+    SECOND_FLEETCTL = "a second fleetctl not refused"
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,6 +102,7 @@ class RunRecord:
     faults: list[tuple[Fault, float | None]] = field(default_factory=list)  # each fault, its onset (log time)
     fallbacks: list[tuple[float, list[list[int]]]] = field(default_factory=list)  # ticks' gnss_fallback
     px4_end: dict[str, tuple[bool, bool]] | None = None  # PX4 SITL: (armed, landed) by PX4, after the flight
+    second_fleetctl: tuple[int, str] | None = None  # a second fleetctl on the fleet file: its exit code, stderr
 
 
 def notice_bound_s(fault: Fault, limits: Limits, px4: bool = False) -> float | None:
@@ -147,7 +149,19 @@ def violations(run: RunRecord) -> list[Violation]:
     found += _separation(run)
     found += _end_state(run)
     found += _faults_told(run)
+    found += _second_refused(run)
     return found
+
+
+def _second_refused(run: RunRecord) -> list[Violation]:
+    """A second fleetctl on a fleet in flight must be refused before it connects: exit 1, saying why."""
+    if run.second_fleetctl is None:
+        return []
+    code, stderr = run.second_fleetctl
+    if code == 1 and "one fleetctl per fleet" in stderr:
+        return []
+    last = (stderr.strip().splitlines() or ["no output"])[-1][:160]
+    return [Violation(Invariant.SECOND_FLEETCTL, math.nan, None, f"exit {code}: {last}", "second_hover")]
 
 
 def _first(mask: NDArray[np.bool_], t_s: NDArray[np.float64]) -> float:

@@ -37,7 +37,7 @@ from bench.px4_fleet import SitlFleet, not_armable_at_preflight
 from bench.realpath import LogTail
 from fleetctl.flightlog import read_flight_log
 
-__all__ = ["BASE_INSTANCE", "SECTIONS", "Px4Campaign", "flight_argv"]
+__all__ = ["BASE_INSTANCE", "SECTIONS", "Px4Campaign", "SecondFleetctl", "flight_argv"]
 
 BASE_INSTANCE = 4
 # the PX4 tests' fault rows (tests/px4/test_px4_flights.py): a busy machine must not trip the
@@ -50,6 +50,7 @@ GOTO_TRACK = {"k_p": 0.2}  # goto: 40 m in about 20 s, not 80 (as the PX4 goto t
 MISSION_WAIT_S = 90.0  # connect, arm and climb
 SLACK_S = 150.0  # the climb, the held timeout, the landing beyond --duration
 POLL_S = 0.05
+SECOND_TIMEOUT_S = 20.0  # a second fleetctl is refused before it connects: seconds, not a flight
 
 
 def flight_argv(run: ChaosRun, fleet_toml: Path, log_path: Path) -> list[str]:
@@ -124,9 +125,10 @@ class Px4Campaign:
         name = f"chaos-px4-{run.seed}"
         process = fleet.popen(*flight_argv(run, config, log_path), name=name)
         faults = Px4Faults(fleet, run.schedule.faults, self.baseline)
+        second = SecondFleetctl(fleet, config, log_path.with_suffix(".second.jsonl"), run.second_hover_s)
         px4_end = {}
         try:
-            hung = _fly_faults(process, faults, LogTail(log_path), run.duration_s)
+            hung = _fly_faults(process, faults, second, LogTail(log_path), run.duration_s)
             faults.thaw()  # a frozen PX4's state cannot be read: back first
             try:
                 px4_end = fleet.states(where=False) if not hung else {}
@@ -135,6 +137,7 @@ class Px4Campaign:
         finally:
             if process.poll() is None:  # hung: two Ctrl-Cs land it, then it is killed
                 _interrupt(process)
+            second_end = second.finish()
             wrong = faults.restore()
         self.notes += [f"seed {run.seed}: {n}" for n in faults.notes + wrong]
         out, err = fleet.output(name)
@@ -156,6 +159,7 @@ class Px4Campaign:
         onsets = [(f, faults.onsets_wall[i] - started if i in faults.onsets_wall else None)
                   for i, f in enumerate(run.schedule.faults)]
         record = px4_record(log, outcome, onsets, px4_end)
+        record.second_fleetctl = second_end
         return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record))), False
 
 
@@ -163,7 +167,38 @@ def _started_wall(header: dict[str, Any]) -> float:
     return datetime.fromisoformat(header["started"]).timestamp()
 
 
-def _fly_faults(process: subprocess.Popen[str], faults: Px4Faults, tail: LogTail, duration_s: float) -> bool:
+@dataclass
+class SecondFleetctl:
+    """A second ``fleetctl hover`` on the fleet file while the first flies (``at_s`` after the
+    mission began; None: none), as an operator who forgot the first would start it."""
+
+    fleet: SitlFleet
+    config: Path
+    log_path: Path
+    at_s: float | None
+    process: subprocess.Popen[str] | None = None
+
+    def step(self, mission_s: float, landing: bool) -> None:
+        if self.at_s is None or self.process is not None or landing or mission_s < self.at_s:
+            return
+        self.log_path.unlink(missing_ok=True)
+        argv = ["hover", "--config", str(self.config), "--yes", "--json", "--no-status", "--skip-preflight",
+                "--duration", "5", "--log", str(self.log_path)]
+        self.process = self.fleet.popen(*argv, name=self.log_path.stem)
+
+    def finish(self) -> tuple[int, str] | None:
+        """Its exit code and stderr (None: never started); stopped by its handle if still running."""
+        if self.process is None:
+            return None
+        try:
+            self.process.wait(timeout=SECOND_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            _interrupt(self.process)
+        return self.process.returncode, self.fleet.output(self.log_path.stem)[1]
+
+
+def _fly_faults(process: subprocess.Popen[str], faults: Px4Faults, second: SecondFleetctl, tail: LogTail,
+                duration_s: float) -> bool:
     """Apply the run's faults until fleetctl exits; True if it ran past its time (hung)."""
     t0 = time.monotonic()
     landing = False
@@ -177,6 +212,7 @@ def _fly_faults(process: subprocess.Popen[str], faults: Px4Faults, tail: LogTail
                 landing = True
                 faults.undo_sensors()
             faults.step(now - tail.mission_first_s, landing)
+            second.step(now - tail.mission_first_s, landing)
         elif now - t0 > MISSION_WAIT_S + duration_s:
             return True
         time.sleep(POLL_S)

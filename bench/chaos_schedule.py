@@ -14,8 +14,9 @@ stall of the control loop 0.5-3 s.
 
 The px4 backend (real PX4 SITL, ``bench/chaos_px4.py``) draws from its own, smaller catalogue and
 mission space: hover or goto (no UWB on SIH, so no track), 20-35 s, a goal 15-40 m from the centre
-of ``fleetctl sitl``'s homes; a frozen autopilot 1-5 s; and its times count from the mission's
-first tick (:data:`PX4_EARLIEST_S` on), since only the flight log says when the mission began.
+of ``fleetctl sitl``'s homes; a frozen autopilot 1-5 s; in about a third of the runs a second
+``fleetctl hover`` on the same fleet file; and its times count from the mission's first tick
+(:data:`PX4_EARLIEST_S` on), since only the flight log says when the mission began.
 The simulator's and the emulator's draws are unchanged by it: the same random calls in the same order.
 """
 
@@ -34,6 +35,7 @@ __all__ = ["CATALOGUE", "EARLIEST_S", "MISSIONS", "Backend", "ChaosRun", "Missio
 
 EARLIEST_S = 6.0  # the climb's usual length: faults begin in the mission
 PX4_EARLIEST_S = 2.0  # PX4: times count from the mission's first tick, the climb is behind it
+SECOND_HOVER_P = 0.3  # px4: how often a run also starts a second fleetctl on its fleet file
 ORIGIN = (45.0628, 7.6621)  # the simulator's origin ([sim] origin_lat, origin_lon)
 M_PER_DEG_LAT = 111_132.0
 
@@ -91,14 +93,19 @@ class ChaosRun:
     scenario: str  # the body's motion (track), else "hover"
     goal: tuple[float, float] | None  # goto: lat, lon
     schedule: FaultSchedule = field(default_factory=FaultSchedule)
+    # px4: a second ``fleetctl hover`` on the same fleet file this long after the mission began
+    # (it must be refused, exit 1, the first flying on); None: none
+    second_hover_s: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        return {"seed": self.seed, "mode": self.mode, "duration_s": self.duration_s, "scenario": self.scenario,
-                "goal": list(self.goal) if self.goal else None, "schedule": self.schedule.as_dict()}
+        d = {"seed": self.seed, "mode": self.mode, "duration_s": self.duration_s, "scenario": self.scenario,
+             "goal": list(self.goal) if self.goal else None, "schedule": self.schedule.as_dict()}
+        return d if self.second_hover_s is None else {**d, "second_hover_s": self.second_hover_s}
 
     def describe(self) -> str:
         faults = ", ".join(f"{f.kind}@v{f.vehicle} {f.start_s:.1f}s" for f in self.schedule.faults)
-        return f"{self.mode} {self.duration_s:.0f}s: {faults}"
+        second = "" if self.second_hover_s is None else f", second hover {self.second_hover_s:.1f}s"
+        return f"{self.mode} {self.duration_s:.0f}s: {faults}{second}"
 
 
 def draw_run(seed: int, backend: Backend = Backend.SIM, vehicles: int = 4) -> ChaosRun:
@@ -118,7 +125,10 @@ def draw_run(seed: int, backend: Backend = Backend.SIM, vehicles: int = 4) -> Ch
     kinds = CATALOGUE[backend]
     faults = tuple(_draw_fault(rng, rng.choice(kinds), vehicles, duration, backend)
                    for _ in range(rng.randint(1, 3)))
-    return ChaosRun(seed, mode, duration, scenario, goal, FaultSchedule(faults, seed=seed))
+    second = None
+    if backend is Backend.PX4 and rng.random() < SECOND_HOVER_P:  # drawn last: the faults' draws stay as they were
+        second = round(rng.uniform(PX4_EARLIEST_S, PX4_EARLIEST_S + 0.8 * duration), 2)
+    return ChaosRun(seed, mode, duration, scenario, goal, FaultSchedule(faults, seed=seed), second)
 
 
 def _draw_fault(rng: random.Random, kind: FaultKind, vehicles: int, duration_s: float,

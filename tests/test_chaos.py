@@ -448,3 +448,14 @@ def test_a_px4_record_takes_positions_from_the_ticks_and_an_unknown_one_as_nan()
     assert np.isnan(record.ned_m[1, 1, :2]).all() and record.ned_m[1, 1, 2] == pytest.approx(-3.9)
     assert record.px4_end == {"a": (False, True), "b": (False, True)} and record.phase == ["climb", "mission"]
     assert record.limits.h_des_m == 4.0 and record.limits.laser_alt_margin_m == 3.5
+
+
+def test_a_second_fleetctl_is_drawn_on_px4_only_and_must_be_refused_naming_why() -> None:
+    assert all(draw_run(s, b).second_hover_s is None for s in range(100) for b in (Backend.SIM, Backend.EMULATOR))
+    drawn = [r for r in (draw_run(s, Backend.PX4) for s in range(100)) if r.second_hover_s is not None]
+    assert 15 <= len(drawn) <= 45 and all(2.0 <= r.second_hover_s <= 2.0 + 0.8 * r.duration_s for r in drawn)
+    refused = "error: px4-1: its link udpin://127.0.0.1:14545 is held by fleetctl hover (pid 7); one fleetctl per fleet"
+    assert violations(_record(_square(), second_fleetctl=(1, refused))) == []
+    found = violations(_record(_square(), second_fleetctl=(0, "every vehicle landed and disarmed")))
+    assert [(v.invariant, v.fault) for v in found] == [(Invariant.SECOND_FLEETCTL, "second_hover")]
+    assert "exit 0: every vehicle landed" in found[0].detail
