@@ -247,7 +247,7 @@ def _end_state(run: RunRecord) -> list[Violation]:
             armed, landed = run.px4_end[vid]
             truth_down, truth_says = landed and not armed, f"PX4 says {'armed' if armed else 'disarmed'}, " \
                                                            f"{'landed' if landed else 'in the air'}"
-            if s is not None and (s["armed"], s["in_air"]) != (armed, not landed):
+            if s is not None and s["linked"] and (s["armed"], s["in_air"]) != (armed, not landed):
                 out.append(Violation(Invariant.END_STATE, math.nan, vid, f"the outcome says armed={s['armed']} "
                                      f"in_air={s['in_air']}, {truth_says}"))
                 good = False
@@ -272,6 +272,12 @@ def _end_state(run: RunRecord) -> list[Violation]:
     if (oc.get("exit_code") == 0) != planned:
         out.append(Violation(Invariant.EXIT_CODE, math.nan, None,
                              f"exit {oc.get('exit_code')} after {reason!r} (as planned: {planned})"))
+    elif run.px4_end is not None and not hold and oc.get("exit_code") in (1, 3):
+        # fleetctl/flight/exit_codes.py: 3 when a vehicle is left in the air, armed or unknown, by PX4's account
+        up = [vid for vid in run.ids if vid not in run.px4_end or run.px4_end[vid] != (False, True)]
+        if (oc["exit_code"] == 3) != bool(up):
+            out.append(Violation(Invariant.EXIT_CODE, math.nan, None, f"exit {oc['exit_code']} after {reason!r}, "
+                                 f"not down by PX4's account: {', '.join(up) or 'none'}"))
     return out
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import shutil
 import signal
 import subprocess
 import time
@@ -50,6 +51,7 @@ GOTO_TRACK = {"k_p": 0.2}  # goto: 40 m in about 20 s, not 80 (as the PX4 goto t
 MISSION_WAIT_S = 90.0  # connect, arm and climb
 SLACK_S = 150.0  # the climb, the held timeout, the landing beyond --duration
 POLL_S = 0.05
+READY_TIMEOUT_S = 60.0  # after GNSS comes back EKF2 wants its checks passing for a while before arming
 SECOND_TIMEOUT_S = 20.0  # a second fleetctl is refused before it connects: seconds, not a flight
 
 
@@ -83,7 +85,9 @@ class Px4Campaign:
         if self.fleet is not None:
             self.fleet.stop()
         self.boots += 1
-        fleet = self.fleet = SitlFleet(self.directory / f"fleet-{self.boots}", base_instance=BASE_INSTANCE, uwb=False)
+        directory = self.directory / f"fleet-{self.boots}"
+        shutil.rmtree(directory, ignore_errors=True)  # a fleet file left by an earlier campaign is not this fleet's
+        fleet = self.fleet = SitlFleet(directory, base_instance=BASE_INSTANCE, uwb=False)
         fleet.start()
         applied = fleet.fleetctl("params", "apply", "-c", str(fleet.config), "--yes", timeout_s=120)
         if applied.returncode != 0:
@@ -100,7 +104,7 @@ class Px4Campaign:
                 self.tidied += 1
         except RuntimeError as exc:  # a PX4 whose shell stopped answering (docs/sitl.md)
             untidy = f"{untidy}; tidying failed: {exc}"
-        if why := fleet.not_ready():
+        if why := fleet.not_ready(READY_TIMEOUT_S):
             self.notes.append(f"booted again: {why} (before tidying: {untidy or 'tidy'})")
             self._boot()
             if why := self.fleet.not_ready(60):  # type: ignore[union-attr]
@@ -144,14 +148,14 @@ class Px4Campaign:
         if hung:
             why = f"fleetctl ran past --duration + {SLACK_S:g} s"
             return RunResult(run, log_path, -1, "hung", (), error=why), False
+        if not faults.onsets_wall and not_armable_at_preflight(process.returncode, err):
+            return RunResult(run, log_path, process.returncode, "arm denied", ()), True
         try:
             outcome = json.loads(out.strip().splitlines()[-1])
         except (json.JSONDecodeError, IndexError):
             tail = err.strip().splitlines()[-1:] or ["no output"]
             return RunResult(run, log_path, process.returncode, "crashed", (),
                              error=f"exit {process.returncode}: {tail[0]}"), False
-        if not faults.onsets_wall and not_armable_at_preflight(process.returncode, err):
-            return RunResult(run, log_path, process.returncode, "arm denied", ()), True
         if not log_path.exists():
             return RunResult(run, log_path, process.returncode, outcome.get("end_reason", ""), ()), False
         log = read_flight_log(log_path)

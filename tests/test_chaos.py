@@ -459,3 +459,19 @@ def test_a_second_fleetctl_is_drawn_on_px4_only_and_must_be_refused_naming_why()
     found = violations(_record(_square(), second_fleetctl=(0, "every vehicle landed and disarmed")))
     assert [(v.invariant, v.fault) for v in found] == [(Invariant.SECOND_FLEETCTL, "second_hover")]
     assert "exit 0: every vehicle landed" in found[0].detail
+
+
+def test_on_px4_exit_3_is_said_exactly_when_px4_has_a_vehicle_armed_or_in_the_air() -> None:
+    ned = _square(4.0)
+    down = {v: (False, True) for v in IDS}
+    up = {**down, "v1": (True, False)}
+    outcome_up = _outcome(exit_code=3, reason="duration")
+    outcome_up["vehicles"][1].update(armed=True, in_air=True)
+    assert violations(_record(ned, px4_end=up, outcome=outcome_up, events=[
+        {"t": 4.8, "level": "error", "vehicle": "v1", "text": "v1 still in the air"}])) == []
+    outcome_1 = _outcome(exit_code=1, reason="failsafe: low battery")
+    outcome_1["vehicles"][1].update(armed=True, in_air=True)
+    found = [v for v in violations(_record(ned, px4_end=up, outcome=outcome_1)) if v.invariant is Invariant.EXIT_CODE]
+    assert len(found) == 1 and "not down by PX4's account: v1" in found[0].detail
+    found = violations(_record(ned, px4_end=down, outcome=_outcome(exit_code=3, reason="failsafe: x")))
+    assert [v.invariant for v in found] == [Invariant.EXIT_CODE] and "account: none" in found[0].detail
