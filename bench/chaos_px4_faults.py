@@ -6,7 +6,7 @@
 | ``gnss_lost`` | ``px4-param set SIM_GPS_USED 2`` (EKF2 drops GNSS) | the value before (10) |
 | ``battery_drain`` | ``SIM_BAT_MIN_PCT <value>``, then ``SIM_BAT_DRAIN 5`` (20 %/s) | the values before |
 | ``link_freeze`` | SIGSTOP of that PX4 (the whole autopilot) | SIGCONT to its main thread (``SitlFleet.resume``) |
-| ``pilot_takeover`` | ``px4-commander mode posctl`` | nothing: the pilot has it |
+| ``pilot_takeover`` | ``px4-commander mode posctl`` (``auto:loiter`` if PX4 stays in Offboard) | nothing |
 
 PX4 v1.15's battery simulator takes ``dt / SIM_BAT_DRAIN`` off the charge each step while armed,
 floored at ``SIM_BAT_MIN_PCT`` (src/modules/simulation/battery_simulator/BatterySimulator.cpp), so
@@ -25,7 +25,8 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from bench.px4_fleet import SitlFleet
+from bench.px4_fleet import SitlFleet, wait_for
+from bench.px4_state import NAV_OFFBOARD
 from fleetctl.sim.faults import DRAIN_PCT_S, Fault, FaultKind
 
 __all__ = ["KNOBS", "Px4Faults", "knob_settings"]
@@ -33,6 +34,7 @@ __all__ = ["KNOBS", "Px4Faults", "knob_settings"]
 KNOBS = ("SIH_DISTSNSR_OVR", "SIM_GPS_USED", "SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT")
 GPS_LOST_SATELLITES = 2
 DRAIN_S = 100.0 / DRAIN_PCT_S  # SIM_BAT_DRAIN: full to empty in 5 s
+TAKEOVER_MODES = ("posctl", "auto:loiter")  # px4-commander's names: Position, else Hold
 
 
 def knob_settings(fault: Fault) -> list[tuple[str, float]]:
@@ -103,22 +105,39 @@ class Px4Faults:
         self._frozen.clear()
 
     def _apply(self, i: int, f: Fault) -> None:
+        """Make fault ``i``; its onset is the moment before the command that made it (strict)."""
         k = f.vehicle
+        at: float | None = time.time()
         if f.kind is FaultKind.LINK_FREEZE:
             self.fleet.freeze(k)
             self._frozen.add(k)
-            ok = True
         elif f.kind is FaultKind.PILOT_TAKEOVER:
-            done = self.fleet.client(k, "commander", "mode", "posctl")
-            ok = done.returncode == 0
-            if not ok:
-                self.notes.append(f"px4-{k} refused posctl: {(done.stdout + done.stderr).strip()[-200:]}")
-        else:
-            ok = all(self._set(k, name, value) for name, value in knob_settings(f))
-        if ok:
-            self.onsets_wall[i] = time.time()
+            at = self._take_over(k)
+        elif not all(self._set(k, name, value) for name, value in knob_settings(f)):
+            at = None
+        if at is not None:
+            self.onsets_wall[i] = at
         else:
             self._undone.add(i)  # never made: not judged (no onset)
+
+    def _take_over(self, k: int) -> float | None:
+        """A pilot's switch out of Offboard: Position mode, or Hold where PX4 refuses Position
+        (it needs manual control, and SITL has no stick); the time of the switch PX4 followed
+        (it says it left Offboard within a second), None if it followed none."""
+        for mode in TAKEOVER_MODES:
+            at = time.time()
+            done = self.fleet.client(k, "commander", "mode", mode)
+            try:
+                left = done.returncode == 0 and wait_for(
+                    lambda: self.fleet.state(k, where=False).nav_state != NAV_OFFBOARD, 1.0, 0.1)
+            except RuntimeError as exc:  # the shell did not answer: as good as not taken
+                self.notes.append(f"px4-{k} after mode {mode}: {exc}")
+                return None
+            if left:
+                return at
+            said = (done.stdout + done.stderr).strip()[-160:]
+            self.notes.append(f"px4-{k} stayed in Offboard after mode {mode}: {said}")
+        return None
 
     def _undo(self, i: int, f: Fault) -> None:
         self._undone.add(i)

@@ -383,16 +383,31 @@ def test_px4_faults_are_made_at_their_time_undone_at_their_end_and_every_knob_re
     assert set(px4.onsets_wall) == {0, 1, 2, 3} and not px4.notes
 
 
-def test_a_pilot_takeover_px4_refuses_is_no_onset_and_a_note() -> None:
+def test_a_pilot_takeover_is_made_when_px4_leaves_offboard_and_else_is_no_onset_and_a_note() -> None:
     import subprocess
 
     from bench.chaos_px4_faults import Px4Faults
+    from bench.px4_state import Px4State
 
     fake = _FakePx4()
-    fake.client = lambda k, module, *a: subprocess.CompletedProcess([module], 1, "", "mode change denied")
+    nav = {"posctl": 14, "auto:loiter": 4}  # PX4 stays in Offboard (14) after posctl, Hold (4) after auto:loiter
+    fake.now = 14
+
+    def client(k, module, *args):  # noqa: ANN001, ANN202
+        fake.calls.append((k, module, *args))
+        fake.now = nav[args[1]]
+        return subprocess.CompletedProcess([module], 0, "", "")
+
+    fake.client = client
+    fake.state = lambda k, where=True: Px4State(True, fake.now, False, True, math.nan, math.nan, math.nan)
     px4 = Px4Faults(fake, (Fault(FaultKind.PILOT_TAKEOVER, 3, 2.0),), {})  # type: ignore[arg-type]
     px4.step(2.5, landing=False)
-    assert px4.onsets_wall == {} and px4.notes == ["px4-3 refused posctl: mode change denied"]
+    assert fake.calls == [(3, "commander", "mode", "posctl"), (3, "commander", "mode", "auto:loiter")]
+    assert set(px4.onsets_wall) == {0} and px4.notes == ["px4-3 stayed in Offboard after mode posctl: "]
+    nav["auto:loiter"] = 14
+    px4 = Px4Faults(fake, (Fault(FaultKind.PILOT_TAKEOVER, 3, 2.0),), {})  # type: ignore[arg-type]
+    px4.step(2.5, landing=False)
+    assert px4.onsets_wall == {} and len(px4.notes) == 2
 
 
 def test_on_px4_a_stuck_laser_is_told_within_1_25_s_unless_within_half_a_metre_of_h_des() -> None:
