@@ -125,8 +125,8 @@ def notice_bound_s(fault: Fault, limits: Limits, px4: bool = False) -> float | N
         K.DENY_ARM: math.inf, K.DENY_OFFBOARD: math.inf,
     }.get(fault.kind)
     if fault.kind is K.BATTERY_DRAIN:
-        if fault.value >= limits.min_battery_pct:
-            return None
+        if round(fault.value) >= limits.min_battery_pct:  # MAVLink's battery_remaining is whole percent:
+            return None  # drained to 24.8 %, PX4 (and the emulator) say 25, not below 25
         return (100.0 - limits.min_battery_pct) / DRAIN_PCT_S + 2.0
     if fault.kind is K.LOOP_STALL:
         return fault.value + 1.0

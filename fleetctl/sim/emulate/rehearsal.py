@@ -79,7 +79,7 @@ def run_emulate_command(
     def started(toml: str) -> None:
         if write_config is not None:
             write_config.write_text(toml + "\n")
-        out.print(toml, markup=False)
+        out.print(toml, markup=False, soft_wrap=True)  # never wrapped: a pasted copy must be the TOML
         Console(stderr=True).print(
             f"emulating {vehicles} vehicles; fly them with `fleetctl hover --config FILE --yes`. Ctrl-C stops.",
             markup=False,
