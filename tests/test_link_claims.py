@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -148,7 +149,10 @@ def test_claims_are_reentrant_in_one_process_and_released_by_the_last_holder(run
 
 
 def test_two_vehicles_on_one_port_are_a_fleet_file_error(runtime: Path) -> None:
-    shared = fleet("udpin://0.0.0.0:14541", "udpin://127.0.0.1:14541")
+    with pytest.raises(ConfigError, match="px4-1: url 'udpin://127.0.0.1:14541' is px4-0's url too"):
+        fleet("udpin://0.0.0.0:14541", "udpin://127.0.0.1:14541")  # the loader refuses the file
+    one = fleet("udpin://0.0.0.0:14541", "udpin://0.0.0.0:14542")  # and the claims a config made otherwise
+    shared = replace(one, vehicles=(one.vehicles[0], replace(one.vehicles[1], url="udpin://127.0.0.1:14541")))
     refused = pytest.raises(ConfigError, match="fleet.toml: vehicles px4-0 and px4-1 share the link udp 14541")
     with refused, claim_links(shared, "fleetctl hover"):
         pytest.fail("claimed one port for two vehicles")

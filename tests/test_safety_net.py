@@ -36,7 +36,9 @@ def test_a_laser_apart_from_px4s_altitude_is_distrusted_after_its_persistence_an
     found = []
     t = 0.0
     while t < DISAGREE_PERSIST_S - DT / 2:
-        found += check.update(t, laser, laser, px4(5.0)).distrusted_now
+        heights = check.update(t, laser, laser, px4(5.0))
+        found += heights.distrusted_now
+        assert heights.laws_m[1] == 5.0  # not flown by while it disagrees, before it is distrusted
         t += DT
     assert found == []  # a stray reading is not enough
     heights = check.update(t, laser, laser, px4(5.0))

@@ -26,6 +26,10 @@ is distrusted, for the rest of the flight, when
   by more than :data:`NOISE_M` on a running average (a TeraRanger Evo's noise is a few centimetres,
   SENSORS.md; one step off a kerb or a person's head moves the average by a fifth of the step).
 
+While a laser disagrees beyond the margin, before it is distrusted, the laws already take PX4's
+altitude: a laser stuck at 9 m at 4 m was flown down at 2 m/s for the 0.25 s before, and PX4's
+velocity lag took the vehicle 1.5 m under ``h_des``.
+
 The tests run only above :data:`CHECKED_ABOVE_M` by PX4's altitude: nearer the ground a laser reads
 "too close", and there the floor and the ground-contact failsafes watch. Once distrusted, the laws
 take PX4's altitude for that vehicle. The ceiling reads the higher and the floor the lower of PX4's
@@ -131,11 +135,12 @@ class HeightCrossCheck:
         for d in found:
             self.distrusted[d.vehicle] = True
         trusted = np.isfinite(laser_m) & ~self.distrusted
+        flown = trusted & ~apart  # a reading past the margin is not flown by, not even before it is distrusted
         return Heights(
-            laws_m=np.where(trusted, laser_m, alt_m),
+            laws_m=np.where(flown, laser_m, alt_m),
             highest_m=np.fmax(alt_m, laser_m),
             lowest_m=np.fmin(alt_m, laser_m),
-            laser_used=trusted,
+            laser_used=flown,
             distrusted_now=tuple(found),
         )
 
