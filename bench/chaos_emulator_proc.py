@@ -21,8 +21,8 @@ import threading
 import time
 from pathlib import Path
 
+from bench.emulator_proc import serve_sensors
 from fleetctl.sim.emulate.emulator import Emulator, StartupModel
-from fleetctl.sim.emulate.sensor_emulator import SensorEmulator
 from fleetctl.sim.faults import FaultSchedule
 
 TRUTH_HZ = 20.0
@@ -41,7 +41,7 @@ def main(argv: list[str]) -> int:
     recorder = threading.Thread(target=_record, args=(emulator, Path(spec["truth"]), stop), daemon=True)
     recorder.start()
     try:
-        return asyncio.run(_serve(emulator, spec, stop))
+        return asyncio.run(serve_sensors(emulator, spec["base_port"], Path(spec["fleet_toml"]), stop))
     finally:
         stop.set()
         recorder.join(2.0)
@@ -57,20 +57,6 @@ def _record(emulator: Emulator, path: Path, stop: threading.Event) -> None:
             truth = emulator.truth()
             ned = [[round(float(x), 3) for x in p] for p in truth.pos_ned_m]
             f.write(json.dumps({"wall": time.time(), "ned": ned, "armed": list(truth.armed)}) + "\n")
-
-
-async def _serve(emulator: Emulator, spec: dict, stop: threading.Event) -> int:
-    serving = SensorEmulator(emulator.fleet.sensors, laser_base_port=0, lock=emulator.lock)
-    async with serving:
-        Path(spec["fleet_toml"]).write_text(serving.fleet_toml(spec["base_port"]) + "\n", encoding="utf-8")
-        print("ready", flush=True)
-        while not stop.is_set():
-            if not emulator.running:
-                print(f"emulator thread stopped: {emulator.error!r}", file=sys.stderr)
-                return 1
-            serving.check()
-            await asyncio.sleep(0.2)
-    return 0
 
 
 if __name__ == "__main__":

@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     offset["s"] = time.monotonic() - emulator.now_s()  # emulator time -> monotonic
     try:
         if args.sensors is not None:
-            return asyncio.run(_serve_sensors(emulator, args.base_port, args.sensors, stop))
+            return asyncio.run(serve_sensors(emulator, args.base_port, args.sensors, stop))
         print("ready", flush=True)
         while not stop.wait(0.2):
             if not emulator.running:
@@ -96,10 +96,12 @@ def main(argv: list[str] | None = None) -> int:
         np.savez(args.out, **data)  # type: ignore[arg-type]  # numpy's stub reads **kwds as allow_pickle
 
 
-async def _serve_sensors(emulator: Emulator, base_port: int, fleet_toml: Path, stop: threading.Event) -> int:
+async def serve_sensors(emulator: Emulator, base_port: int, fleet_toml: Path, stop: threading.Event) -> int:
+    """Serve the emulator's sensors' bytes, write the fleet file, say "ready", and watch the emulator
+    thread until ``stop``; 1 if that thread stopped on an error."""
     serving = SensorEmulator(emulator.fleet.sensors, laser_base_port=0, lock=emulator.lock)
     async with serving:
-        fleet_toml.write_text(serving.fleet_toml(base_port) + "\n")
+        fleet_toml.write_text(serving.fleet_toml(base_port) + "\n", encoding="utf-8")
         print("ready", flush=True)
         while not stop.is_set():
             if not emulator.running:
