@@ -83,6 +83,8 @@ def _progress(k: int, n: int, result: RunResult) -> None:
         mark += f" ({result.error})"
     print(f"[{k}/{n}] seed {result.run.seed}: {result.end_reason} exit {result.exit_code}: {mark}",
           file=sys.stderr, flush=True)
+    for v in result.violations:
+        print(f"    {v}", file=sys.stderr, flush=True)
 
 
 def _fly_task(task: tuple[int, Backend, Path]) -> RunResult:

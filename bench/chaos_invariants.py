@@ -41,6 +41,9 @@ PX4_LASER_UNTOLD_M = 0.5  # ... within this of h_des the law's command moves it 
 # PX4 v1.15 EKF2 dead-reckons EKF2_NOAID_TOUT (5 s) after its GNSS goes before it calls its
 # position invalid (src/modules/ekf2/module.yaml); then fleetctl's link_timeout_s, and 1 s
 PX4_NOAID_S = 5.0
+# PX4 SITL: a battery's onset is PX4's own charge read under min_battery_pct (read every 0.5 s,
+# bench/chaos_px4_faults.py); then fleetctl's telemetry and its failsafe's next tick
+PX4_BATTERY_TOLD_S = 2.5
 
 
 class Invariant(StrEnum):
@@ -103,6 +106,9 @@ class RunRecord:
     fallbacks: list[tuple[float, list[list[int]]]] = field(default_factory=list)  # ticks' gnss_fallback
     px4_end: dict[str, tuple[bool, bool]] | None = None  # PX4 SITL: (armed, landed) by PX4, after the flight
     second_fleetctl: tuple[int, str] | None = None  # a second fleetctl on the fleet file: its exit code, stderr
+    # PX4 SITL: each sample's vertical velocity (K, N) by PX4 itself; its altitude above home is reset
+    # at takeoff (0.24 m to 0.00 m in a tick), which differences of it would read as a fall
+    vd_m_s: NDArray[np.float64] | None = None
 
 
 def notice_bound_s(fault: Fault, limits: Limits, px4: bool = False) -> float | None:
@@ -113,6 +119,8 @@ def notice_bound_s(fault: Fault, limits: Limits, px4: bool = False) -> float | N
     if px4 and fault.kind is K.LASER_STUCK:
         told = abs(fault.value - limits.h_des_m) > PX4_LASER_UNTOLD_M and length >= PX4_LASER_TOLD_S
         return PX4_LASER_TOLD_S if told else None
+    if px4 and fault.kind is K.BATTERY_DRAIN:  # its onset: PX4's own charge read under the minimum
+        return PX4_BATTERY_TOLD_S if fault.value < limits.min_battery_pct else None
     if px4 and fault.kind is K.GNSS_LOST:
         bound = PX4_NOAID_S + limits.link_timeout_s + 1.0
         return bound if length >= bound else None
@@ -195,6 +203,8 @@ def _hard_landings(run: RunRecord) -> list[Violation]:
     out = []
     dt = np.diff(run.t_s)
     vd = np.diff(run.ned_m[:, :, 2], axis=0) / np.maximum(dt, 1e-6)[:, None]  # down speed over each step
+    if run.vd_m_s is not None:
+        vd = run.vd_m_s[1:]
     low = -run.ned_m[1:, :, 2] < GROUND_M
     landing = np.array([p == "land" for p in run.phase[1:]])
     reboots = [(f.vehicle, t) for f, t in run.faults if f.kind is FaultKind.AUTOPILOT_REBOOT and t is not None]

@@ -36,6 +36,7 @@ from bench.chaos_schedule import ChaosRun
 from bench.chaos_sim import RunResult
 from bench.px4_fleet import SitlFleet, not_armable_at_preflight
 from bench.realpath import LogTail
+from fleetctl.config import load_config
 from fleetctl.flightlog import read_flight_log
 
 __all__ = ["BASE_INSTANCE", "SECTIONS", "Px4Campaign", "SecondFleetctl", "flight_argv"]
@@ -128,7 +129,7 @@ class Px4Campaign:
         config = fleet.fleet_file(f"chaos-px4-{run.seed}", **sections)
         name = f"chaos-px4-{run.seed}"
         process = fleet.popen(*flight_argv(run, config, log_path), name=name)
-        faults = Px4Faults(fleet, run.schedule.faults, self.baseline)
+        faults = Px4Faults(fleet, run.schedule.faults, self.baseline, load_config(config).safety.min_battery_pct)
         second = SecondFleetctl(fleet, config, log_path.with_suffix(".second.jsonl"), run.second_hover_s)
         px4_end = {}
         try:
@@ -159,10 +160,7 @@ class Px4Campaign:
         if not log_path.exists():
             return RunResult(run, log_path, process.returncode, outcome.get("end_reason", ""), ()), False
         log = read_flight_log(log_path)
-        started = _started_wall(log.header)
-        onsets = [(f, faults.onsets_wall[i] - started if i in faults.onsets_wall else None)
-                  for i, f in enumerate(run.schedule.faults)]
-        record = px4_record(log, outcome, onsets, px4_end)
+        record = px4_record(log, outcome, faults.as_flown(_started_wall(log.header)), px4_end)
         record.second_fleetctl = second_end
         return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record))), False
 

@@ -23,10 +23,10 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from bench.px4_fleet import SitlFleet, wait_for
-from bench.px4_state import NAV_OFFBOARD
+from bench.px4_state import NAV_LOITER, NAV_OFFBOARD, NAV_POSCTL, listener_fields
 from fleetctl.sim.faults import DRAIN_PCT_S, Fault, FaultKind
 
 __all__ = ["KNOBS", "Px4Faults", "knob_settings"]
@@ -34,7 +34,9 @@ __all__ = ["KNOBS", "Px4Faults", "knob_settings"]
 KNOBS = ("SIH_DISTSNSR_OVR", "SIM_GPS_USED", "SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT")
 GPS_LOST_SATELLITES = 2
 DRAIN_S = 100.0 / DRAIN_PCT_S  # SIM_BAT_DRAIN: full to empty in 5 s
-TAKEOVER_MODES = ("posctl", "auto:loiter")  # px4-commander's names: Position, else Hold
+# px4-commander's names and the vehicle_status.nav_state each gives: Position, else Hold
+TAKEOVER_MODES = (("posctl", NAV_POSCTL), ("auto:loiter", NAV_LOITER))
+BATTERY_READ_S = 0.5  # how often PX4's charge of a drained vehicle is read
 
 
 def knob_settings(fault: Fault) -> list[tuple[str, float]]:
@@ -56,7 +58,12 @@ class Px4Faults:
     fleet: SitlFleet
     faults: tuple[Fault, ...]
     baseline: dict[int, dict[str, float]]
+    min_battery_pct: float = 25.0  # [safety]: a drain is under way from the knobs, low from PX4's own report
     onsets_wall: dict[int, float] = field(default_factory=dict)  # fault index -> time.time() it took effect
+    # a drain's index -> when PX4's own battery_status.remaining first read under min_battery_pct
+    low_wall: dict[int, float] = field(default_factory=dict)
+    ends_wall: dict[int, float] = field(default_factory=dict)  # fault index -> time.time() it was undone
+    _battery_read: float = 0.0
     notes: list[str] = field(default_factory=list)  # what PX4 refused or failed
     _undone: set[int] = field(default_factory=set)
     _frozen: set[int] = field(default_factory=set)  # vehicles under SIGSTOP
@@ -71,6 +78,50 @@ class Px4Faults:
                 self._apply(i, f)
             if i in self.onsets_wall and i not in self._undone and mission_s >= f.end_s:
                 self._undo(i, f)
+        if not landing:  # a charge read low in the landing asks nothing more of fleetctl
+            self._watch_batteries()
+
+    def _watch_batteries(self) -> None:
+        """Every :data:`BATTERY_READ_S`, PX4's own charge of each drained vehicle until it reads low.
+
+        PX4 does not report SIH's simulated charge: its battery library filters the voltage and
+        adds back a load drop in proportion to the throttle (BAT1_V_LOAD_DROP, src/lib/battery/
+        battery.cpp), so in flight it reads the charge high and falls slowly to it (measured here:
+        a drain to 14 % at 20 %/s read low by PX4 24 s later, after the landing). What fleetctl
+        can be asked to tell is PX4's own reading."""
+        now = time.time()
+        due = [i for i, f in enumerate(self.faults) if f.kind is FaultKind.BATTERY_DRAIN and i in self.onsets_wall
+               and i not in self.low_wall and f.vehicle not in self._frozen]
+        if not due or now - self._battery_read < BATTERY_READ_S:
+            return
+        self._battery_read = now
+        for i in due:
+            k = self.faults[i].vehicle
+            fields = listener_fields(self.fleet.client(k, "listener", "battery_status", "-n", "1").stdout)
+            if "remaining" in fields and float(fields["remaining"]) * 100.0 < self.min_battery_pct:
+                self.low_wall[i] = now
+
+    def onset_wall(self, i: int) -> float | None:
+        """When fault ``i`` began as fleetctl can see it: a drain once PX4 reads the charge low."""
+        if self.faults[i].kind is FaultKind.BATTERY_DRAIN:
+            return self.low_wall.get(i)
+        return self.onsets_wall.get(i)
+
+    def as_flown(self, started_wall: float) -> list[tuple[Fault, float | None]]:
+        """Each fault as it was flown, in a flight log's seconds (``t = wall - started_wall``):
+        from its onset to its undoing (inf: it lasted past the flight), with that onset (None:
+        never made, or a drain PX4 never read low)."""
+        flown: list[tuple[Fault, float | None]] = []
+        for i, f in enumerate(self.faults):
+            onset = self.onset_wall(i)
+            if onset is None:
+                flown.append((f, None))
+                continue
+            end = self.ends_wall.get(i)
+            start_s = onset - started_wall
+            end_s = math.inf if end is None or f.kind is FaultKind.BATTERY_DRAIN else max(end - started_wall, start_s)
+            flown.append((replace(f, start_s=start_s, end_s=end_s), start_s))
+        return flown
 
     def undo_sensors(self) -> None:
         """The fleet is landing: the knobs' lies end (the battery's stays, as a real one would)."""
@@ -123,24 +174,27 @@ class Px4Faults:
     def _take_over(self, k: int) -> float | None:
         """A pilot's switch out of Offboard: Position mode, or Hold where PX4 refuses Position
         (it needs manual control, and SITL has no stick); the time of the switch PX4 followed
-        (it says it left Offboard within a second), None if it followed none."""
-        for mode in TAKEOVER_MODES:
-            at = time.time()
-            done = self.fleet.client(k, "commander", "mode", mode)
-            try:
-                left = done.returncode == 0 and wait_for(
-                    lambda: self.fleet.state(k, where=False).nav_state != NAV_OFFBOARD, 1.0, 0.1)
-            except RuntimeError as exc:  # the shell did not answer: as good as not taken
-                self.notes.append(f"px4-{k} after mode {mode}: {exc}")
+        (its nav_state is that mode within a second), None if it followed none or the vehicle
+        was not in Offboard (held or landing already: no takeover of fleetctl's)."""
+        try:
+            if self.fleet.state(k, where=False).nav_state != NAV_OFFBOARD:
+                self.notes.append(f"px4-{k} not in Offboard at the takeover's time: not made")
                 return None
-            if left:
-                return at
-            said = (done.stdout + done.stderr).strip()[-160:]
-            self.notes.append(f"px4-{k} stayed in Offboard after mode {mode}: {said}")
+            for mode, nav in TAKEOVER_MODES:
+                at = time.time()
+                done = self.fleet.client(k, "commander", "mode", mode)
+                if done.returncode == 0 and wait_for(lambda n=nav: self.fleet.state(k, where=False).nav_state == n,
+                                                     1.0, 0.1):
+                    return at
+                said = (done.stdout + done.stderr).strip()[-160:]
+                self.notes.append(f"px4-{k} did not follow mode {mode}: {said}".rstrip(": "))
+        except RuntimeError as exc:  # the shell did not answer: as good as not taken
+            self.notes.append(f"px4-{k} at the takeover: {exc}")
         return None
 
     def _undo(self, i: int, f: Fault) -> None:
         self._undone.add(i)
+        self.ends_wall[i] = time.time()
         k = f.vehicle
         if f.kind is FaultKind.LINK_FREEZE:
             if k in self._frozen:

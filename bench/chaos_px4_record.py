@@ -2,7 +2,8 @@
 
 PX4 SITL has no truth to read: the positions are PX4's own, each tick's ``lat``, ``lon`` and
 ``alt`` (above home) put in metres north, east, down from the log's origin, and the end's truth is
-PX4's own armed and landed state read with ``px4-listener`` after fleetctl exits. A vehicle whose
+PX4's own armed and landed state read with ``px4-listener`` after fleetctl exits; a descent's
+speed is PX4's own ``vd`` (its altitude above home is reset at takeoff). A vehicle whose
 position is unknown in a tick (``null``: no link, GNSS lost) is NaN there, which no invariant
 counts as broken.
 """
@@ -61,4 +62,6 @@ def px4_record(log: FlightLog, outcome: dict[str, Any], faults: list[tuple[Fault
         faults=faults,
         fallbacks=[(t["t"], t.get("gnss_fallback") or []) for t in log.ticks],
         px4_end={ids[k]: (s.armed, s.landed) for k, s in px4_end.items()},
+        vd_m_s=np.array([[_number(v.get("vd")) for v in t["vehicles"]] for t in log.ticks], float).reshape(
+            len(log.ticks), len(ids)),
     )

@@ -8,9 +8,9 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-__all__ = ["NAV_LAND", "NAV_LOITER", "NAV_NAMES", "NAV_OFFBOARD", "Px4State", "listener_fields"]
+__all__ = ["NAV_LAND", "NAV_LOITER", "NAV_NAMES", "NAV_OFFBOARD", "NAV_POSCTL", "Px4State", "listener_fields"]
 
-NAV_LOITER, NAV_OFFBOARD, NAV_LAND = 4, 14, 18  # PX4 vehicle_status.nav_state
+NAV_POSCTL, NAV_LOITER, NAV_OFFBOARD, NAV_LAND = 2, 4, 14, 18  # PX4 vehicle_status.nav_state
 NAV_NAMES = {0: "manual", 1: "altctl", 2: "posctl", 4: "loiter (Hold)", 5: "rtl", 12: "descend", 14: "offboard",
              17: "takeoff", 18: "land"}
 

@@ -340,13 +340,25 @@ class _FakePx4:
         self.params = {k: {"SIH_DISTSNSR_OVR": -1.0, "SIM_GPS_USED": 10.0, "SIM_BAT_DRAIN": 60.0,
                            "SIM_BAT_MIN_PCT": 50.0} for k in range(4)}
 
+    remaining = 0.6  # battery_status.remaining, as px4-listener prints it
+    nav_state = 14  # Offboard
+
     def client(self, k: int, module: str, *args: str):  # noqa: ANN201
         import subprocess
 
+        if module == "listener":
+            return subprocess.CompletedProcess([module], 0, f"    remaining: {self.remaining}\n", "")
         self.calls.append((k, module, *args))
         if module == "param" and args[0] == "set":
             self.params[k][args[1]] = float(args[2])
+        if module == "commander":
+            self.nav_state = {"posctl": self.nav_state, "auto:loiter": 4}[args[1]]  # no stick: posctl refused
         return subprocess.CompletedProcess([module], 0, "", "")
+
+    def state(self, k: int, where: bool = True):  # noqa: ANN201
+        from bench.px4_state import Px4State
+
+        return Px4State(True, self.nav_state, False, True, math.nan, math.nan, math.nan)
 
     def param(self, k: int, name: str) -> float:
         return self.params[k][name]
@@ -383,31 +395,36 @@ def test_px4_faults_are_made_at_their_time_undone_at_their_end_and_every_knob_re
     assert set(px4.onsets_wall) == {0, 1, 2, 3} and not px4.notes
 
 
-def test_a_pilot_takeover_is_made_when_px4_leaves_offboard_and_else_is_no_onset_and_a_note() -> None:
-    import subprocess
-
+def test_a_pilot_takeover_is_the_mode_px4_follows_and_none_of_a_vehicle_not_in_offboard() -> None:
     from bench.chaos_px4_faults import Px4Faults
-    from bench.px4_state import Px4State
 
     fake = _FakePx4()
-    nav = {"posctl": 14, "auto:loiter": 4}  # PX4 stays in Offboard (14) after posctl, Hold (4) after auto:loiter
-    fake.now = 14
-
-    def client(k, module, *args):  # noqa: ANN001, ANN202
-        fake.calls.append((k, module, *args))
-        fake.now = nav[args[1]]
-        return subprocess.CompletedProcess([module], 0, "", "")
-
-    fake.client = client
-    fake.state = lambda k, where=True: Px4State(True, fake.now, False, True, math.nan, math.nan, math.nan)
     px4 = Px4Faults(fake, (Fault(FaultKind.PILOT_TAKEOVER, 3, 2.0),), {})  # type: ignore[arg-type]
-    px4.step(2.5, landing=False)
+    px4.step(2.5, landing=False)  # PX4 refuses Position without a stick: Hold, as a pilot's switch
     assert fake.calls == [(3, "commander", "mode", "posctl"), (3, "commander", "mode", "auto:loiter")]
-    assert set(px4.onsets_wall) == {0} and px4.notes == ["px4-3 stayed in Offboard after mode posctl: "]
-    nav["auto:loiter"] = 14
+    assert set(px4.onsets_wall) == {0} and px4.notes == ["px4-3 did not follow mode posctl"]
+    fake.calls.clear()
     px4 = Px4Faults(fake, (Fault(FaultKind.PILOT_TAKEOVER, 3, 2.0),), {})  # type: ignore[arg-type]
-    px4.step(2.5, landing=False)
-    assert px4.onsets_wall == {} and len(px4.notes) == 2
+    px4.step(2.5, landing=False)  # in Hold already (the fleet holds): no takeover of fleetctl's to tell
+    assert fake.calls == [] and px4.onsets_wall == {}
+    assert px4.notes == ["px4-3 not in Offboard at the takeover's time: not made"]
+
+
+def test_a_drain_begins_for_the_invariants_when_px4_reads_the_charge_under_the_minimum() -> None:
+    from bench.chaos_px4_faults import Px4Faults
+
+    fake = _FakePx4()
+    drain = Fault(FaultKind.BATTERY_DRAIN, 1, 2.0, math.inf, 10.0)
+    px4 = Px4Faults(fake, (drain,), {k: dict(p) for k, p in fake.params.items()}, 25.0)  # type: ignore[arg-type]
+    px4.step(2.1, landing=False)
+    assert 0 in px4.onsets_wall and px4.onset_wall(0) is None  # the knobs set, PX4 reads 60 %
+    fake.remaining = 0.2
+    px4._battery_read = 0.0  # the next reading is due
+    px4.step(3.0, landing=False)
+    assert px4.onset_wall(0) == px4.low_wall[0] >= px4.onsets_wall[0]
+    (flown, onset), = px4.as_flown(px4.onsets_wall[0] - 10.0)
+    assert flown.start_s == onset == pytest.approx(px4.low_wall[0] - px4.onsets_wall[0] + 10.0)
+    assert flown.end_s == math.inf and flown.value == 10.0
 
 
 def test_on_px4_a_stuck_laser_is_told_within_1_25_s_unless_within_half_a_metre_of_h_des() -> None:
