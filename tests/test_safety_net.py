@@ -16,7 +16,7 @@ from fleetctl.flight.exit_codes import ExitCode, flight_exit_code
 from fleetctl.flight.height_check import DISAGREE_PERSIST_S, HeightCrossCheck, VerticalMotion
 from fleetctl.flight.plan import FleetHandle, FlightPlan
 from fleetctl.flight.run import Screen, run_mission
-from fleetctl.flight.uwb_check import UwbCrossCheck
+from fleetctl.flight.uwb_check import PairRanges, UwbCrossCheck
 from fleetctl.flightlog import read_flight_log
 from fleetctl.sim.faults import Fault, FaultKind, FaultSchedule, WorldFaults
 from fleetctl.vehicle import Severity, StatusText
@@ -93,15 +93,16 @@ def test_a_uwb_module_that_lies_on_every_pair_is_distrusted_and_one_nlos_pair_is
     uwb = gnss.copy()
     np.fill_diagonal(uwb, np.nan)
     uwb[0, 1] = uwb[1, 0] = gnss[0, 1] + 1.4  # one pair non-line-of-sight
-    assert all(check.update(uwb, gnss, np.full(4, 5.0)) == [] for _ in range(40))
+    none = np.zeros((4, 4), bool)
+    assert all(check.update(PairRanges(uwb, none), gnss, np.full(4, 5.0)) == [] for _ in range(40))
     uwb[2, :] = uwb[:, 2] = 3.0  # vehicle 2's module stuck at 3 m
     np.fill_diagonal(uwb, np.nan)
     found, ticks = [], 0
     while not found and ticks < 20:
-        found += check.update(uwb, gnss, np.full(4, 5.0))
+        found += check.update(PairRanges(uwb, none), gnss, np.full(4, 5.0))
         ticks += 1
-    assert [d.vehicle for d in found] == [2] and "3 of its 3 pairs" in found[0].reason
-    assert 6 <= ticks <= 9  # about seven ticks in a row: a third of a second at 20 Hz
+    assert [d.vehicle for d in found] == [2] and "on 3 of its 3 pairs (e.g. 3.00 m against 14.14 m)" in found[0].reason
+    assert ticks == 4  # four ticks in a row: a fifth of a second at 20 Hz
     assert check.distrusted.tolist() == [False, False, True, False]
 
 
@@ -236,3 +237,21 @@ def test_a_laser_stuck_far_long_does_not_make_its_pairs_zero_metres_apart(tmp_pa
     kinds = [e.get("kind") for e in flight.events]
     assert "separation_floor" not in kinds and "laser_distrusted" in kinds, [e["text"] for e in flight.events]
     assert code == 0, outcome
+
+
+def test_a_uwb_module_whose_ranges_the_gate_keeps_rejecting_is_distrusted():
+    """Chaos seed 30: a module gone noisy (sigma 1.6 m) had most readings gated out, so few were
+    fresh to compare with GNSS; the gate's rejections count against it."""
+    check = UwbCrossCheck(4, margin_m=1.0)
+    corners = np.array([[0, 0], [10, 0], [10, 10], [0, 10]], float)
+    gnss = np.linalg.norm(corners[:, None] - corners[None, :], axis=2)
+    uwb = gnss.copy()
+    np.fill_diagonal(uwb, np.nan)
+    uwb[1, :] = uwb[:, 1] = np.nan  # no reading of vehicle 1's pairs passed the gate
+    gated = np.zeros((4, 4), bool)
+    gated[1, [0, 2, 3]] = gated[[0, 2, 3], 1] = True
+    found, ticks = [], 0
+    while not found and ticks < 20:
+        found += check.update(PairRanges(uwb, gated), gnss, np.full(4, 5.0))
+        ticks += 1
+    assert [d.vehicle for d in found] == [1] and "rejected by the range gate, on 3 of its 3 pairs;" in found[0].reason

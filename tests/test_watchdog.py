@@ -10,6 +10,7 @@ from concurrent.futures import Future
 import numpy as np
 from emulator_support import free_base_port
 
+from fleetctl.clock import WallClock
 from fleetctl.config import FleetConfig, SimConfig, config_from_mapping
 from fleetctl.drivers.mavsdk.connect import connect_fleet
 from fleetctl.drivers.sim import build_sim_fleet
@@ -27,7 +28,7 @@ async def test_blocked_event_loop_stops_every_emulated_vehicle():
         vehicles = await connect_fleet(config, time.monotonic, timeout_s=10)
         try:
             assert (await arm_all(vehicles)).ok
-            assert (await start_offboard_all(vehicles)).ok
+            assert (await start_offboard_all(vehicles, WallClock())).ok
             trips = []
             with Watchdog(vehicles, timeout_s=0.3, on_trip=trips.append) as watchdog:
                 for _ in range(30):  # the mission loop: north at 2 m/s, a kick per tick

@@ -6,10 +6,15 @@ these. One rule per action for partial failure:
 
 - :func:`arm_all`: if any vehicle fails to arm, every vehicle that did arm is disarmed again;
   each of those results says which vehicle failed and why.
-- :func:`start_offboard_all`: each vehicle first gets a zero-velocity setpoint at its current
-  heading (PX4 refuses offboard without a setpoint stream), then offboard is started; if any
-  vehicle fails, every vehicle is sent to Hold (in the air that stops it where it is), and every
-  vehicle still on the ground is then disarmed (no spinning propellers left beside the operator).
+- :func:`start_offboard_all`: zero-velocity setpoints at each vehicle's heading stream for
+  :data:`OFFBOARD_STREAM_S` at 20 Hz, then offboard is started; a vehicle whose switch PX4 refused
+  gets another stretch of the stream and another try, :data:`OFFBOARD_TRIES` in all (a field link
+  loses and reorders datagrams: one lost setpoint, or one overtaken by the mode command, and PX4
+  refuses). PX4 v1.15 takes Offboard only while a setpoint came within ``COM_OF_LOSS_T`` as its
+  last health check saw it (commander's ``offboardCheck.cpp``); its docs ask for the stream to run
+  before the switch. If a vehicle still fails, every vehicle is sent to Hold (in the air that
+  stops it where it is), and every vehicle still on the ground is then disarmed (no spinning
+  propellers left beside the operator).
 - :func:`connect_all`, :func:`hold_all`, :func:`land_all`, :func:`disarm_all`,
   :func:`close_all`: no undo, a result per vehicle.
 
@@ -25,7 +30,8 @@ import math
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass
 
-from fleetctl.vehicle import CommandTimeout, Vehicle, VehicleError
+from fleetctl.clock import Clock
+from fleetctl.vehicle import CommandRejected, CommandTimeout, Vehicle, VehicleError
 
 __all__ = [
     "FleetResult",
@@ -38,7 +44,12 @@ __all__ = [
     "hold_all",
     "land_all",
     "start_offboard_all",
+    "stream_zero_setpoints",
 ]
+
+OFFBOARD_STREAM_S = 0.3  # of setpoints before each switch: six at 20 Hz, and several of PX4's health checks
+OFFBOARD_TRIES = 3
+STREAM_PERIOD_S = 0.05  # 20 Hz, the loop's rate
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,16 +140,32 @@ async def arm_all(vehicles: Sequence[Vehicle], timeout_s: float | None = None) -
     return FleetResult("arm", tuple(out), "every vehicle disarmed")
 
 
-async def start_offboard_all(vehicles: Sequence[Vehicle], timeout_s: float | None = None) -> FleetResult:
-    """Zero setpoint then offboard for every vehicle; if one fails, Hold for all, and those on
-    the ground disarmed."""
+async def stream_zero_setpoints(vehicles: Sequence[Vehicle], clock: Clock, duration_s: float) -> None:
+    """Zero-velocity setpoints at each vehicle's heading, every :data:`STREAM_PERIOD_S` for ``duration_s``."""
+    end = clock.now() + duration_s
+    while True:
+        for v in vehicles:
+            heading = v.telemetry().heading_deg
+            await v.set_velocity_ned(0.0, 0.0, 0.0, heading if math.isfinite(heading) else 0.0)
+        if clock.now() >= end - 1e-9:
+            return
+        await clock.sleep_until(clock.now() + STREAM_PERIOD_S)
 
-    async def start(v: Vehicle) -> None:
-        heading = v.telemetry().heading_deg
-        await v.set_velocity_ned(0.0, 0.0, 0.0, heading if math.isfinite(heading) else 0.0)
-        await v.start_offboard()
 
-    started = await fan_out(vehicles, "start offboard", start, timeout_s)
+async def start_offboard_all(vehicles: Sequence[Vehicle], clock: Clock, timeout_s: float | None = None) -> FleetResult:
+    """The setpoint stream, then offboard for every vehicle, a refused one tried again after more
+    of the stream; if one still fails, Hold for all, and those on the ground disarmed."""
+    results: dict[str, VehicleResult] = {}
+    pending = list(vehicles)
+    for _ in range(OFFBOARD_TRIES):
+        await stream_zero_setpoints(pending, clock, OFFBOARD_STREAM_S)
+        tried = await fan_out(pending, "start offboard", lambda v: v.start_offboard(), timeout_s)
+        results.update((r.vehicle_id, r) for r in tried.results)
+        refused = {r.vehicle_id for r in tried.failed if isinstance(r.error, CommandRejected)}
+        pending = [v for v in pending if v.id in refused]
+        if not pending:
+            break
+    started = FleetResult("start offboard", tuple(results[v.id] for v in vehicles))
     if started.ok:
         return started
     why = f"{', '.join(r.vehicle_id for r in started.failed)} did not enter offboard ({started.blame()})"

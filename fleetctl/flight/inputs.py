@@ -34,7 +34,7 @@ from fleetctl.estimation.localization import LocalizerParams, LocalizerState, Ta
 from fleetctl.estimation.multilateration import load_gate_limits
 from fleetctl.estimation.ranging import RangeGate, fused_pair_ranges
 from fleetctl.flight.height_check import HeightCrossCheck, Heights, VerticalMotion
-from fleetctl.flight.uwb_check import UwbCrossCheck, UwbDistrust
+from fleetctl.flight.uwb_check import GATED_IN_A_ROW, PairRanges, UwbCrossCheck, UwbDistrust
 from fleetctl.geo import LocalFrame
 from fleetctl.sensors.base import SensorSource
 from fleetctl.vehicle import Telemetry, Vehicle
@@ -161,7 +161,8 @@ class FleetInputs:
         n = len(gnss_m)
         fresh = self.gate.fresh(now, self.safety.sensor_timeout_s)
         pairs_m = fused_pair_ranges(fresh[:, :n])
-        found = tuple(self.uwb.update(pairs_m, gnss_m, np.nan_to_num(height_m)))
+        gated = self.gate.rejections[:, :n] >= GATED_IN_A_ROW
+        found = tuple(self.uwb.update(PairRanges(pairs_m, gated | gated.T), gnss_m, np.nan_to_num(height_m)))
         out = self.uwb.distrusted
         if out.any():
             pairs_m = np.where(out[:, None] | out[None, :], np.nan, pairs_m)

@@ -66,7 +66,7 @@ class Launch:
         return LawState.initial(np.array([t.heading_deg for t in tel])), LocalFrame(*mean_position_deg(tel))
 
     async def start_offboard(self) -> None:
-        await self._abort_unless_ok(await fanout.start_offboard_all(self.vehicles), "offboard refused")
+        await self._abort_unless_ok(await fanout.start_offboard_all(self.vehicles, self.fleet.clock), "offboard refused")
         self._events("info", "armed and in offboard; climbing")
 
     def _check_goal_inside_geofence(self) -> None:
