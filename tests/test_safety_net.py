@@ -65,8 +65,8 @@ def test_a_laser_that_does_not_move_while_px4_climbs_as_commanded_is_stuck_even_
         found = list(check.update(t, np.array([4.2]), np.array([4.2]), px4(alt, vd=-0.8, n=1)).distrusted_now)
         t += DT
     assert found and "unchanged" in found[0].reason and "climbed" in found[0].reason
-    assert 0.28 <= t <= 0.4  # 0.3 s unchanged, 0.15 m climbed
-    assert alt - 5.0 < 0.35  # caught long before the margin would have
+    assert 0.45 <= t <= 0.6  # half a second unchanged, 0.3 m climbed
+    assert alt - 5.0 < 0.5  # caught long before the margin would have
 
 
 @pytest.mark.parametrize("commanded", [0.0, 0.27])

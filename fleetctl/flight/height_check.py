@@ -55,8 +55,8 @@ __all__ = [
 
 DISAGREE_PERSIST_S = 0.25  # five ticks at 20 Hz, a reading and a half of PX4's 5 Hz DISTANCE_SENSOR
 STUCK_TOLERANCE_M = 0.01  # PX4's DISTANCE_SENSOR is in whole centimetres (MAVLink common.xml)
-STUCK_AFTER_S = 0.3  # two of PX4's 5 Hz readings at least, six of a serial Evo's at 20 Hz
-STUCK_CLIMB_M = 0.15  # PX4's velocity bias covers as much in 0.5 s: the command's average is the guard
+STUCK_AFTER_S = 0.5  # two or three of PX4's 5 Hz readings, ten of a serial Evo's at 20 Hz
+STUCK_CLIMB_M = 0.3  # 0.3 s and 0.15 m judged a healthy SIH laser stuck right after the climb (docs/safety.md)
 STUCK_COMMAND_M_S = 0.5  # above PX4 SITL's vertical velocity bias (0.3 m/s), measured (docs/safety.md)
 CHECKED_ABOVE_M = 1.0
 NOISE_M = 0.4  # the running mean of a reading's unexplained jump that makes a laser noisy
