@@ -33,9 +33,9 @@ FENCE_MARGIN_M = 5.0
 GROUND_M = 0.3  # true height under this is ground contact
 HARD_DESCENT_M_S = 1.0  # ... and descending faster than this at it is a crash
 AIRBORNE_M = 1.0  # a fault is expected to be told only of a vehicle this high at its onset
-# PX4 SITL: a laser stuck more than 0.5 m off h_des is named laser_distrusted after 0.3 s of
-# readings within 1 cm while PX4 climbs 0.15 m (docs/safety.md: 0.75 s measured); 1 s, and a
-# quarter second for SIH's 5 Hz laser and the px4-param set that makes the fault
+# PX4 SITL: a laser stuck more than 0.5 m off h_des is named laser_distrusted by the margin
+# (0.25 s) or as stuck, after 0.5 s of readings within 1 cm while PX4 climbs 0.3 m (docs/safety.md:
+# 0.8 s measured; chaos px4 seed 7: 0.9 s); 1 s, and a quarter second for SIH's 5 Hz laser
 PX4_LASER_TOLD_S = 1.25
 PX4_LASER_UNTOLD_M = 0.5  # ... within this of h_des the law's command moves it too slowly to tell
 # PX4 v1.15 EKF2 dead-reckons EKF2_NOAID_TOUT (5 s) after its GNSS goes before it calls its
