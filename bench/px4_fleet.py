@@ -62,7 +62,7 @@ def append_sections(toml: str, sections: Mapping[str, Mapping[str, Any]]) -> str
 
 
 def without_uwb(toml: str) -> str:
-    """The fleet file with no UWB module: lasers via PX4, distances from GNSS (the issue's hover)."""
+    """The fleet file with no UWB module: lasers via PX4, distances from GNSS."""
     lines, skip = [], False
     for line in toml.splitlines():
         if line.startswith("["):
