@@ -440,10 +440,10 @@ def test_when_fleetctl_is_killed_px4_leaves_offboard_on_its_own_and_acts_on_com_
 
 
 def test_lying_lasers_are_distrusted_and_a_lost_gnss_is_no_position_not_a_lost_link(px4, tmp_path):
-    """The faults of the 70.6 m finding at its height (5 m): px4-1's distance sensor stuck short (1.2 m) and px4-2's
-    stuck long (9 m), 8 s into the mission; px4-3's GNSS lost (SIM_GPS_USED 2) at 22 s. Before the
-    cross-check the short one climbed to 70.6 m through a 30 m ceiling and the long one was flown into
-    the ground."""
+    """The faults of the 70.6 m finding, at its height (5 m): px4-1's distance sensor stuck short
+    (1.2 m) and px4-2's stuck long (9 m), 8 s into the mission; px4-3's GNSS lost (SIM_GPS_USED 2)
+    at 22 s. Before the cross-check the short one climbed to 70.6 m through a 30 m ceiling and the
+    long one was flown into the ground."""
     log = tmp_path / "liars.jsonl"
     h_des = 5.0
     config = px4.fleet_file("liars", **{**FAULT, "swarm": {"h_des": h_des}})
