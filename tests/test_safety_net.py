@@ -54,7 +54,7 @@ def test_the_ceiling_reads_the_higher_and_the_floor_the_lower_of_the_two_heights
     heights = check.update(0.0, np.array([5.6, math.nan]), np.array([5.6, math.nan]), VerticalMotion(
         np.array([5.0, 4.0]), np.zeros(2), np.zeros(2)))
     assert heights.highest_m.tolist() == [5.6, 4.0] and heights.lowest_m.tolist() == [5.0, 4.0]
-    assert heights.laser_used.tolist() == [True, False]
+    assert heights.laws_m.tolist() == [5.6, 4.0]  # vehicle 0 flies its laser, vehicle 1 (none) PX4's altitude
 
 
 def test_a_laser_that_does_not_move_while_px4_climbs_as_commanded_is_stuck_even_inside_the_margin():

@@ -87,12 +87,11 @@ class VerticalMotion:
 class Heights:
     """One tick's heights (m above the ground or home): ``laws_m`` what the altitude law flies by;
     ``highest_m`` and ``lowest_m`` the worse of the two sources for the ceiling and the floor (NaN
-    where neither has a value); ``laser_used`` where ``laws_m`` is the laser's."""
+    where neither has a value)."""
 
     laws_m: NDArray[np.float64]
     highest_m: NDArray[np.float64]
     lowest_m: NDArray[np.float64]
-    laser_used: NDArray[np.bool_]
     distrusted_now: tuple[LaserDistrust, ...]
 
 
@@ -140,7 +139,6 @@ class HeightCrossCheck:
             laws_m=np.where(flown, laser_m, alt_m),
             highest_m=np.fmax(alt_m, laser_m),
             lowest_m=np.fmin(alt_m, laser_m),
-            laser_used=flown,
             distrusted_now=tuple(found),
         )
 
