@@ -148,3 +148,18 @@ async def test_a_px4_laser_height_follows_the_climb_since_its_reading():
     for down_m_s, height_m in ((-2.0, 5.2), (1.0, 4.9)):
         fleet.vehicles[0].telemetry = lambda d=down_m_s: replace(read, vel_ned_m_s=(0.0, 0.0, d))
         assert inputs.gather(now, np.zeros(1, bool), np.zeros(1)).state.height_m[0] == pytest.approx(height_m)
+
+
+async def test_a_distrusted_uwb_module_leaves_the_laws_but_not_the_separation_guard():
+    """Were a vehicle's GNSS the liar, its module would be the one distrusted: the guard must still
+    hold that GNSS against UWB (the smaller of the two), so it keeps the module's ranges."""
+    config = default_config()
+    fleet = build_sim_fleet(config, "hover", "square", seed=3)
+    for v in fleet.vehicles:
+        await v.connect(1.0)
+    inputs = FleetInputs(fleet.vehicles, fleet.sensors, config)
+    inputs.uwb.distrusted[1] = True
+    gathered = inputs.gather(fleet.clock.now(), np.zeros(4, bool), np.zeros(4))
+    assert np.isnan(gathered.state.pair_range_m[0, 1]) and np.isnan(gathered.state.target_range_m[1])
+    assert gathered.guard_pair_range_m is not None and np.isfinite(gathered.guard_pair_range_m[0, 1])
+    assert np.isfinite(gathered.state.pair_range_m[0, 2])

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.config import FleetConfig
-from fleetctl.control.geometry import gnss_distance_matrix_m
+from fleetctl.control.geometry import gnss_distance_matrix_m, horizontal_distance_m
 from fleetctl.control.step import BodyEstimate, FleetState
 from fleetctl.estimation.localization import LocalizerParams, LocalizerState, TargetEstimate, estimate_target
 from fleetctl.estimation.multilateration import load_gate_limits
@@ -67,6 +67,16 @@ class TickInputs:
     target_estimate: TargetEstimate | None = None  # track: the body's estimate, in origin_frame
     origin_frame: LocalFrame | None = None  # the log's origin, once known
     uwb_distrusted_now: tuple[UwbDistrust, ...] = ()  # modules the check against GNSS distrusted this tick
+    # the fused pair ranges with distrusted modules kept: the separation guard reads the smaller of
+    # these and GNSS, so a lying GNSS that got a module distrusted still has UWB to be held against
+    guard_pair_range_m: NDArray[np.float64] | None = None
+
+    @property
+    def guard_distance_m(self) -> NDArray[np.float64]:
+        """The separation guard's horizontal UWB distances (eq. 4.4), distrusted modules kept."""
+        pairs = self.state.pair_range_m if self.guard_pair_range_m is None else self.guard_pair_range_m
+        h = self.state.height_m
+        return horizontal_distance_m(pairs, h[:, None], h[None, :])
 
     @property
     def unresolved(self) -> NDArray[np.bool_]:
@@ -134,7 +144,7 @@ class FleetInputs:
         lat = np.array([t.lat_deg for t in tel])
         lon = np.array([t.lon_deg for t in tel])
         gnss_m = gnss_distance_matrix_m(lat, lon)
-        pairs_m, target_m, uwb_distrusted = self._uwb_ranges(now, gnss_m, heights.laws_m)
+        all_pairs_m, pairs_m, target_m, uwb_distrusted = self._uwb_ranges(now, gnss_m, heights.laws_m)
         state = FleetState(
             lat_deg=lat,
             lon_deg=lon,
@@ -150,23 +160,23 @@ class FleetInputs:
             state = replace(state, target_estimate=self._body_estimate(estimate, state.active))
         return TickInputs(
             state, tel, linked, positioned, heard & ~positioned, heights, fallback & ~link_quiet, estimate,
-            self.origin_frame, uwb_distrusted,
+            self.origin_frame, uwb_distrusted, all_pairs_m,
         )
 
     def _uwb_ranges(
         self, now: float, gnss_m: NDArray[np.float64], height_m: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], tuple[UwbDistrust, ...]]:
-        """The gated, fused pair ranges and the target ranges, without the modules the check against
-        GNSS distrusts (``uwb_check.py``), and the ones distrusted this tick."""
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], tuple[UwbDistrust, ...]]:
+        """The gated, fused pair ranges (all, for the guard; and without the modules the check
+        against GNSS distrusts, ``uwb_check.py``, for the laws), the target ranges for the laws, and
+        the modules distrusted this tick."""
         n = len(gnss_m)
         fresh = self.gate.fresh(now, self.safety.sensor_timeout_s)
         pairs_m = fused_pair_ranges(fresh[:, :n])
         gated = self.gate.rejections[:, :n] >= GATED_IN_A_ROW
         found = tuple(self.uwb.update(PairRanges(pairs_m, gated | gated.T), gnss_m, np.nan_to_num(height_m)))
         out = self.uwb.distrusted
-        if out.any():
-            pairs_m = np.where(out[:, None] | out[None, :], np.nan, pairs_m)
-        return pairs_m, np.where(out, np.nan, fresh[:, n]), found
+        laws_m = np.where(out[:, None] | out[None, :], np.nan, pairs_m) if out.any() else pairs_m
+        return pairs_m, laws_m, np.where(out, np.nan, fresh[:, n]), found
 
     def _estimate_target(self, now: float, state: FleetState) -> TargetEstimate | None:
         """The body's position and velocity from the UWB ranges of the vehicles taking part."""

@@ -66,7 +66,8 @@ class Launch:
         return LawState.initial(np.array([t.heading_deg for t in tel])), LocalFrame(*mean_position_deg(tel))
 
     async def start_offboard(self) -> None:
-        await self._abort_unless_ok(await fanout.start_offboard_all(self.vehicles, self.fleet.clock), "offboard refused")
+        started = await fanout.start_offboard_all(self.vehicles, self.fleet.clock)
+        await self._abort_unless_ok(started, "offboard refused")
         self._events("info", "armed and in offboard; climbing")
 
     def _check_goal_inside_geofence(self) -> None:

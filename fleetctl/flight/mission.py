@@ -181,7 +181,7 @@ class Mission:
         state = inputs.state
         if self.phase is Phase.CLIMB:
             climb, self._laws = climb_step(state, self._laws, self._params, self._period_s)
-            if not await self._apply_failsafes(now, inputs, climb.uwb_distance_m, None):
+            if not await self._apply_failsafes(now, inputs, None):
                 await self._orders.send(climb.command_ned_m_s, climb.yaw_deg, state.active)
                 await self._orders.stop_where(inputs.unresolved)
             return None
@@ -191,7 +191,7 @@ class Mission:
             return None
         output, self._laws = control_step(state, self._laws, self._params, self.plan.goal, self._period_s)
         tracking = output.tracking_ranges_ok if self.plan.goal.mode == "track" else None
-        if not await self._apply_failsafes(now, inputs, output.uwb_distance_m, tracking):
+        if not await self._apply_failsafes(now, inputs, tracking):
             await self._orders.send(output.command_ned_m_s, output.yaw_deg, state.active)
             await self._orders.stop_where(inputs.unresolved)
         self._narrator.pair_fallbacks(output.gnss_fallback)
@@ -255,7 +255,6 @@ class Mission:
         self,
         now: float,
         inputs: TickInputs,
-        uwb_distance_m: np.ndarray,
         tracking_ok: bool | None,
     ) -> bool:
         """Carry out this tick's failsafe decisions; True if the fleet now holds or lands."""
@@ -263,7 +262,7 @@ class Mission:
         state = inputs.state
         ned = self._start_frame.to_ned(state.lat_deg, state.lon_deg)
         view = SafetyInputs(
-            now, inputs, self._orders.released, np.hypot(ned[:, 0], ned[:, 1]), uwb_distance_m, tracking_ok,
+            now, inputs, self._orders.released, np.hypot(ned[:, 0], ned[:, 1]), inputs.guard_distance_m, tracking_ok,
             in_mission=self.phase is Phase.MISSION,
             px4_fence=self._narrator.px4_fence_breaches(now),
         )
