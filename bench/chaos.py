@@ -137,8 +137,10 @@ def section(results: list[RunResult], backend: Backend, command: str, elapsed_s:
     body = [f"{len(results)} runs on `{backend}` in {elapsed_s:.0f} s, {clean} without a violation "
             f"(fleetctl at {revision()}).", *notes, ""]
     untold = Counter(v.fault for r in results for v in r.violations if v.fault)
-    kinds = [[k, str(n), str(untold.get(k, 0))] for k, n in sorted(faults.items())]
-    body.append(markdown_table(["fault", "drawn", "not told in time"], kinds, left=1))
+    # runs, not faults: a run with two faults of a kind judged counts once
+    judged = Counter(k for r in results for k in set(r.judged))
+    kinds = [[k, str(n), str(judged.get(k, 0)), str(untold.get(k, 0))] for k, n in sorted(faults.items())]
+    body.append(markdown_table(["fault", "drawn", "judged in runs", "not told in time"], kinds, left=1))
     body.append("")
     rows = [[inv, str(len(seeds)), " ".join(str(s) for s in sorted(set(seeds)))]
             for inv, seeds in sorted(by_inv.items())]

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.chaos_invariants import Limits, RunRecord, violations
+from bench.chaos_invariants import Limits, RunRecord, judged_kinds, violations
 from bench.chaos_schedule import ChaosRun
 from bench.chaos_sim import RunResult
 from fleetctl.flightlog import FlightLog, read_flight_log
@@ -72,12 +72,24 @@ def fly_emulated_run(run: ChaosRun, log_dir: Path) -> RunResult:
     if not log_path.exists():
         return RunResult(run, log_path, flight.returncode, outcome.get("end_reason", ""), ())
     record = _record(run, read_flight_log(log_path), outcome, truth_path)
-    return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)))
+    return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)),
+                     judged=tuple(judged_kinds(record)))
+
+
+def world_down_speed_m_s(ned_m: np.ndarray, world_s: np.ndarray) -> np.ndarray:
+    """(K, N) down speeds of the truth samples over the World's own clock (0 for the first): the
+    wall stamps jitter by tens of milliseconds against it, which read a 0.7 m/s landing as 1.1 m/s
+    (chaos emulator seed 22)."""
+    vd = np.zeros(ned_m.shape[:2])
+    if len(world_s) > 1:
+        vd[1:] = np.diff(ned_m[:, :, 2], axis=0) / np.maximum(np.diff(world_s), 1e-6)[:, None]
+    return vd
 
 
 def _record(run: ChaosRun, log: FlightLog, outcome: dict[str, Any], truth_path: Path) -> RunRecord:
     """The emulator's truth on the log's clock: ``t = wall - started``; each sample's phase is
-    that of the last tick before it (``connect`` before the first)."""
+    that of the last tick before it (``connect`` before the first). The flight ended with the log
+    (its last tick or event): the truth runs on until the bench stops the emulator."""
     started = datetime.fromisoformat(log.header["started"]).timestamp()
     lines = [json.loads(line) for line in truth_path.read_text(encoding="utf-8").splitlines() if line.strip()]
     samples = [x for x in lines if "wall" in x]
@@ -90,9 +102,13 @@ def _record(run: ChaosRun, log: FlightLog, outcome: dict[str, Any], truth_path: 
     phase = [phases[j] if j >= 0 else "connect" for j in k]
     keep = t >= (tick_t[0] - 1.0 if len(tick_t) else 0.0)  # from the climb on: before it the fleet sits on the ground
     faults = [(f, onsets[str(i)] - started if str(i) in onsets else None) for i, f in enumerate(run.schedule.faults)]
+    vd = world_down_speed_m_s(ned, np.array([x["world"] for x in samples], float)) if samples and all(
+        "world" in x for x in samples) else None
+    log_end = max([tk["t"] for tk in log.ticks[-1:]] + [e["t"] for e in log.events], default=None)
     return RunRecord(
         ids=list(log.header["vehicles"]), mode=log.header["mode"], t_s=t[keep], ned_m=ned[keep],
         phase=[p for p, kept in zip(phase, keep, strict=True) if kept], events=log.events, outcome=outcome,
         limits=Limits.from_config(log.header["config"]), faults=faults,
         fallbacks=[(tk["t"], tk.get("gnss_fallback") or []) for tk in log.ticks],
+        vd_m_s=None if vd is None else vd[keep], log_end_s=log_end,
     )

@@ -6,9 +6,9 @@ and their lasers and UWB modules on loopback, flying the run's fault schedule, t
 SPEC_JSON: ``{"vehicles", "base_port", "scenario", "seed", "schedule", "fleet_toml", "truth"}``.
 Writes the fleet file that flies it to ``fleet_toml``, then prints ``ready``. Until SIGTERM it
 appends the World's truth to ``truth`` at 20 Hz, a JSON line each: ``wall`` (``time.time()``),
-``ned`` (per vehicle, metres from the simulator's origin), ``armed`` (per vehicle, as its
-autopilot model has it); on SIGTERM a last line ``onsets``:
-each fault's index and the ``wall`` time it began.
+``world`` (the World's own time of the sample, s: the wall stamp jitters against it), ``ned``
+(per vehicle, metres from the simulator's origin), ``armed`` (per vehicle, as its autopilot model
+has it); on SIGTERM a last line ``onsets``: each fault's index and the ``wall`` time it began.
 """
 
 from __future__ import annotations
@@ -56,7 +56,8 @@ def _record(emulator: Emulator, path: Path, stop: threading.Event) -> None:
         while not stop.wait(1.0 / TRUTH_HZ):
             truth = emulator.truth()
             ned = [[round(float(x), 3) for x in p] for p in truth.pos_ned_m]
-            f.write(json.dumps({"wall": time.time(), "ned": ned, "armed": list(truth.armed)}) + "\n")
+            f.write(json.dumps({"wall": time.time(), "world": round(truth.t_s, 4), "ned": ned,
+                                "armed": list(truth.armed)}) + "\n")
 
 
 if __name__ == "__main__":

@@ -24,9 +24,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from fleetctl.flight.height_check import STUCK_DRIFT_M
 from fleetctl.sim.faults import DRAIN_PCT_S, Fault, FaultKind
 
-__all__ = ["Invariant", "Limits", "RunRecord", "Violation", "count_by", "notice_bound_s", "violations"]
+__all__ = ["Invariant", "Limits", "RunRecord", "Violation", "count_by", "judged_kinds", "notice_bound_s", "violations"]
 
 ALT_MARGIN_M = 2.0
 FENCE_MARGIN_M = 5.0
@@ -38,6 +39,15 @@ AIRBORNE_M = 1.0  # a fault is expected to be told only of a vehicle this high a
 # 0.8 s measured; chaos px4 seed 7: 0.9 s); 1 s, and a quarter second for SIH's 5 Hz laser
 PX4_LASER_TOLD_S = 1.25
 PX4_LASER_UNTOLD_M = 0.5  # ... within this of h_des the law's command moves it too slowly to tell
+# the simulator and the emulator: a laser stuck this far or more from h_des is named within 2 s
+# (the margin, or a climb commanded and followed); nearer, once PX4's altitude moved STUCK_DRIFT_M
+# under the law's k_h * off m/s (docs/safety.md), and a second for PX4's lag; under STUCK_JUDGED_M
+# that takes longer than any mission
+STUCK_COMMANDED_M = 0.6
+STUCK_JUDGED_M = 0.1
+# a GNSS offset is told through the UWB check: judged when more than half of its vehicle's pairs,
+# by the truth at the onset, change by more than the margin and this (GNSS's own noise, the gate)
+OFFSET_TELLABLE_M = 0.5
 # PX4 v1.15 EKF2 dead-reckons EKF2_NOAID_TOUT (5 s) after its GNSS goes before it calls its
 # position invalid (src/modules/ekf2/module.yaml); then fleetctl's link_timeout_s, and 1 s
 PX4_NOAID_S = 5.0
@@ -54,6 +64,7 @@ class Invariant(StrEnum):
     END_STATE = "end state not landed, held or named"
     EXIT_CODE = "exit code does not match the end"
     FAULT_UNTOLD = "fault not an event in time"
+    WRONG_MODULE = "a UWB module distrusted for another's GNSS"
     SECOND_FLEETCTL = "a second fleetctl not refused"
 
 
@@ -81,13 +92,16 @@ class Limits:
     end_action: str = "land"
     laser_alt_margin_m: float = 2.5  # [safety]: laser and PX4's altitude apart by more, the laser is distrusted
     h_des_m: float = 5.0
+    uwb_gnss_margin_m: float = 1.0  # [safety]: a UWB pair and GNSS apart by more disagree
+    k_h: float = 1.0  # [swarm]: the altitude law's gain (eq. 4.7)
 
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> Limits:
         """From a flight log header's ``config``."""
         s, m = config["safety"], config["mission"]
         return cls(s["max_altitude_m"], s["geofence_radius_m"], s["separation_floor_m"], s["link_timeout_s"],
-                   s["min_battery_pct"], m["end_action"], s.get("laser_alt_margin_m", 2.5), config["swarm"]["h_des"])
+                   s["min_battery_pct"], m["end_action"], s.get("laser_alt_margin_m", 2.5), config["swarm"]["h_des"],
+                   s.get("uwb_gnss_margin_m", 1.0), config["swarm"].get("k_h", 1.0))
 
 
 @dataclass
@@ -106,9 +120,13 @@ class RunRecord:
     fallbacks: list[tuple[float, list[list[int]]]] = field(default_factory=list)  # ticks' gnss_fallback
     px4_end: dict[str, tuple[bool, bool]] | None = None  # PX4 SITL: (armed, landed) by PX4, after the flight
     second_fleetctl: tuple[int, str] | None = None  # a second fleetctl on the fleet file: its exit code, stderr
-    # PX4 SITL: each sample's vertical velocity (K, N) by PX4 itself; its altitude above home is reset
-    # at takeoff (0.24 m to 0.00 m in a tick), which differences of it would read as a fall
+    # each sample's down speed (K, N): on PX4 SITL PX4's own (its altitude above home is reset at
+    # takeoff, 0.24 m to 0.00 m in a tick, which differences of it would read as a fall); on the
+    # emulator over the World's clock (bench/chaos_emulated.py)
     vd_m_s: NDArray[np.float64] | None = None
+    # the emulator: the log's last tick or event (its truth runs on until the bench stops it, and the
+    # end report must be within a second of the flight's end, not of the emulator's)
+    log_end_s: float | None = None
 
 
 def notice_bound_s(fault: Fault, limits: Limits, px4: bool = False) -> float | None:
@@ -126,7 +144,7 @@ def notice_bound_s(fault: Fault, limits: Limits, px4: bool = False) -> float | N
         return bound if length >= bound else None
     bound = {
         K.LASER_STUCK: 2.0, K.LASER_OFFSET: 2.0, K.LASER_NOISE: 3.0, K.LASER_SILENT: 2.0,
-        K.UWB_STUCK: 3.0, K.UWB_OFFSET: 3.0, K.UWB_NOISE: 3.0, K.UWB_SILENT: 3.0,
+        K.UWB_STUCK: 3.0, K.UWB_OFFSET: 3.0, K.UWB_NOISE: 3.0, K.UWB_SILENT: 3.0, K.GNSS_OFFSET: 3.0,
         # a link's loss: its timeout, and the heartbeat period after it that fleetctl waits, and 0.5 s
         K.GNSS_LOST: 2.0, K.PILOT_TAKEOVER: 2.0, K.LINK_LOST: limits.link_timeout_s + 1.5,
         K.LINK_FREEZE: limits.link_timeout_s + 1.5, K.AUTOPILOT_REBOOT: limits.link_timeout_s + 1.5,
@@ -142,9 +160,13 @@ def notice_bound_s(fault: Fault, limits: Limits, px4: bool = False) -> float | N
     # of sigma half the margin is past it once in 20 readings)
     margin = limits.laser_alt_margin_m
     if (fault.kind is K.LASER_OFFSET and abs(fault.value) <= margin) or (
-        fault.kind is K.LASER_STUCK and abs(fault.value - limits.h_des_m) <= margin) or (
             fault.kind is K.LASER_NOISE and fault.value < margin / 2):
         return None
+    if fault.kind is K.LASER_STUCK:
+        off = abs(fault.value - limits.h_des_m)
+        bound = 2.0 if off >= STUCK_COMMANDED_M else STUCK_DRIFT_M / (limits.k_h * off) + 1.0
+        if off < STUCK_JUDGED_M:
+            return None
     if bound is None or (math.isfinite(bound) and length < bound):
         return None
     return bound
@@ -157,8 +179,16 @@ def violations(run: RunRecord) -> list[Violation]:
     found += _separation(run)
     found += _end_state(run)
     found += _faults_told(run)
+    found += _wrong_module(run)
     found += _second_refused(run)
     return found
+
+
+def judged_kinds(run: RunRecord) -> list[str]:
+    """The kinds of the run's faults whose invariant was checked (early and long enough, of a
+    vehicle in the air, something new to tell); ``second_hover`` for a second fleetctl."""
+    kinds = [str(f.kind) for f, onset in run.faults if _notice_bound(run, f, onset) is not None]
+    return kinds + (["second_hover"] if run.second_fleetctl is not None else [])
 
 
 def _second_refused(run: RunRecord) -> list[Violation]:
@@ -247,6 +277,7 @@ def _end_state(run: RunRecord) -> list[Violation]:
     oc = run.outcome
     states = {s["id"]: s for s in oc.get("vehicles", [])}
     end_t = float(run.t_s[-1]) if len(run.t_s) else 0.0
+    end_t = end_t if run.log_end_s is None else min(end_t, run.log_end_s)
     hold = run.limits.end_action == "hold"
     good = True
     for i, vid in enumerate(run.ids):
@@ -293,22 +324,13 @@ def _end_state(run: RunRecord) -> list[Violation]:
 
 def _faults_told(run: RunRecord) -> list[Violation]:
     out = []
-    last_t = float(run.t_s[-1]) if len(run.t_s) else -math.inf
     px4 = run.px4_end is not None
     for fault, onset in run.faults:
-        bound = notice_bound_s(fault, run.limits, px4)
+        bound = _notice_bound(run, fault, onset)
+        if bound is None:
+            continue
         deny = fault.kind in (FaultKind.DENY_ARM, FaultKind.DENY_OFFBOARD)
-        if bound is None or (onset is None and not deny):
-            continue
-        if fault.kind is FaultKind.DENY_OFFBOARD and str(run.outcome.get("message", "")).startswith("arming failed"):
-            continue  # the flight ended before offboard was asked for
         start = 0.0 if deny else float(onset)  # type: ignore[arg-type]
-        if not deny and not _airborne_at(run, fault.vehicle, start):
-            continue
-        if not deny and start + bound > last_t:  # the flight was over before the bound: nothing to say
-            continue
-        if not deny and _nothing_new(run, fault, start):
-            continue
         vid = run.ids[fault.vehicle]
         stall = fault.kind is FaultKind.LOOP_STALL
         kind = "laser_distrusted" if px4 and fault.kind is FaultKind.LASER_STUCK else None
@@ -316,6 +338,68 @@ def _faults_told(run: RunRecord) -> list[Violation]:
             detail = f"{fault.kind} (value {fault.value:g}): no event within {bound:.1f} s"
             out.append(Violation(Invariant.FAULT_UNTOLD, start, vid, detail, str(fault.kind)))
     return out
+
+
+def _notice_bound(run: RunRecord, fault: Fault, onset: float | None) -> float | None:
+    """The fault's bound if this run judges it: it began, early and long enough, of a vehicle in
+    the air, and changed something fleetctl could tell; else None."""
+    bound = notice_bound_s(fault, run.limits, run.px4_end is not None)
+    deny = fault.kind in (FaultKind.DENY_ARM, FaultKind.DENY_OFFBOARD)
+    if bound is None or (onset is None and not deny):
+        return None
+    if deny:
+        # the flight ended before offboard was asked for
+        refused_arm = str(run.outcome.get("message", "")).startswith("arming failed")
+        return None if fault.kind is FaultKind.DENY_OFFBOARD and refused_arm else bound
+    last_t = float(run.t_s[-1]) if len(run.t_s) else -math.inf
+    start = float(onset)  # type: ignore[arg-type]
+    if not _airborne_at(run, fault.vehicle, start) or start + bound > last_t or _nothing_new(run, fault, start):
+        return None
+    if fault.kind is FaultKind.GNSS_OFFSET and not _offset_tellable(run, fault, start):
+        return None
+    return bound
+
+
+def _offset_tellable(run: RunRecord, fault: Fault, onset_s: float) -> bool:
+    """A GNSS offset that moves more than half of its vehicle's pair distances, by the truth at the
+    onset, past the UWB check's margin (a vehicle's module is distrusted on most of its pairs), of
+    a vehicle whose own module has no fault then."""
+    if any(other.vehicle == fault.vehicle and other.kind.is_uwb and other.start_s <= fault.start_s < other.end_s
+           for other, _ in run.faults):
+        return False  # its own module lies or is silent: the check has nothing true to hold GNSS against
+    k = min(int(np.searchsorted(run.t_s, onset_s)), len(run.t_s) - 1)
+    p, i = run.ned_m[k], fault.vehicle
+    others = [j for j in range(len(run.ids)) if j != i]
+    before = np.linalg.norm(p[others] - p[i], axis=1)
+    after = np.linalg.norm(p[others] - (p[i] + fault.offset_ned_m), axis=1)
+    moved = int(np.sum(np.abs(after - before) > run.limits.uwb_gnss_margin_m + OFFSET_TELLABLE_M))
+    return 2 * moved > len(others)
+
+
+def _wrong_module(run: RunRecord) -> list[Violation]:
+    """While one vehicle's GNSS is offset, the UWB check may distrust its module (its pairs all
+    disagree with GNSS), never another's that has no fault of its own."""
+    out = []
+    for fault, onset in run.faults:
+        if fault.kind is not FaultKind.GNSS_OFFSET or onset is None:
+            continue
+        end = onset + (fault.end_s - fault.start_s)
+        for e in run.events:
+            if e.get("kind") != "uwb_distrusted" or not onset <= e["t"] < end or e.get("vehicle") not in run.ids:
+                continue
+            j = run.ids.index(e["vehicle"])
+            if j != fault.vehicle and not _own_fault(run, j, e["t"]):
+                out.append(Violation(Invariant.WRONG_MODULE, e["t"], e["vehicle"],
+                                     f"distrusted while {run.ids[fault.vehicle]}'s GNSS was offset "
+                                     f"{fault.value:g} m: {e['text'][:120]}", str(fault.kind)))
+    return out
+
+
+def _own_fault(run: RunRecord, vehicle: int, t_s: float) -> bool:
+    """A UWB, GNSS or laser fault (its height enters the pairs' 3-D GNSS distance) of the vehicle's
+    own had begun by log time ``t_s``."""
+    return any(f.vehicle == vehicle and (f.kind.is_uwb or f.kind.is_laser or f.kind.value.startswith("gnss_"))
+               and onset is not None and onset <= t_s for f, onset in run.faults)
 
 
 def _nothing_new(run: RunRecord, fault: Fault, onset_s: float) -> bool:
@@ -331,7 +415,8 @@ def _nothing_new(run: RunRecord, fault: Fault, onset_s: float) -> bool:
         silent_until = other.start_s + _or(other.value, 5.0) if reboot else other.end_s
         if other.kind in _SILENCING and other.start_s <= fault.start_s < silent_until:
             return True  # its link is silent: nothing of it can be seen
-    if not (fault.kind.is_laser or fault.kind.is_uwb):
+    offset = fault.kind is FaultKind.GNSS_OFFSET  # told by the UWB check, which runs with the laws
+    if not (fault.kind.is_laser or fault.kind.is_uwb or offset):
         return False
     k = min(int(np.searchsorted(run.t_s, onset_s)), len(run.t_s) - 1)
     if run.phase[k] not in ("climb", "mission"):
@@ -355,7 +440,7 @@ def _airborne_at(run: RunRecord, vehicle: int, t_s: float) -> bool:
     return bool(-run.ned_m[k, vehicle, 2] > AIRBORNE_M)
 
 
-def _told(run: RunRecord, vid: str, t0: float, t1: float, any_vehicle: bool, fallback: bool,
+def _told(run: RunRecord, vid: str, t0: float, t1: float, *, any_vehicle: bool, fallback: bool,
           kind: str | None = None) -> bool:
     """An event of fleetctl's own (of ``kind``, if given) naming ``vid`` in [t0, t1]."""
     index = run.ids.index(vid)

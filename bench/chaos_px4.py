@@ -29,7 +29,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from bench.chaos_invariants import violations
+from bench.chaos_invariants import judged_kinds, violations
 from bench.chaos_px4_faults import KNOBS, Px4Faults
 from bench.chaos_px4_record import px4_record
 from bench.chaos_schedule import ChaosRun
@@ -162,7 +162,8 @@ class Px4Campaign:
         log = read_flight_log(log_path)
         record = px4_record(log, outcome, faults.as_flown(_started_wall(log.header)), px4_end)
         record.second_fleetctl = second_end
-        return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record))), False
+        return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)),
+                         judged=tuple(judged_kinds(record))), False
 
 
 def _started_wall(header: dict[str, Any]) -> float:

@@ -10,7 +10,13 @@ are drawn where a fault can be told from the truth: a stuck laser reads 0.6-2.5 
 8-25 m (long), an offset is 1.5-4 m either way, noise 0.5-2 m; UWB stuck 1-6 m or 16-40 m (away
 from the 10.3 m of the formation), offsets 2-6 m, noise 1.5-3 m; a battery drains to 5-35 %
 (above the 25 % minimum: nothing to tell); a frozen link lasts 0.5-5 s, a reboot's boot 3-8 s, a
-stall of the control loop 0.5-3 s.
+stall of the control loop 0.5-3 s; a GNSS offset 1.5-6 m horizontally, any bearing.
+
+Kinds added to the catalogue after its first campaigns (:data:`ADDED_KINDS`) are drawn from a
+stream of their own, ``random.Random(f"added:{seed}")``, each with the chance of any other kind
+(:func:`_added_chance`), as one more fault: every earlier seed keeps the mission and the faults it drew
+(the recorded campaigns and the seeds of ``tests/test_chaos.py`` stay the runs they were), and a
+run has 1-3 faults of the first catalogue and at most one of each added kind.
 
 The px4 backend (real PX4 SITL, ``bench/chaos_px4.py``) draws from its own, smaller catalogue and
 mission space: hover or goto (no UWB on SIH, so no track), 20-35 s, a goal 15-40 m from the centre
@@ -46,6 +52,7 @@ class Backend(StrEnum):
     PX4 = "px4"
 
 
+ADDED_KINDS = (FaultKind.GNSS_OFFSET,)
 CATALOGUE: dict[Backend, tuple[FaultKind, ...]] = {
     Backend.SIM: tuple(FaultKind),
     # the emulator's fleetctl is another process: its control loop cannot be stalled from here
@@ -122,13 +129,22 @@ def draw_run(seed: int, backend: Backend = Backend.SIM, vehicles: int = 4) -> Ch
         lat = centre[0] + dist * math.cos(bearing) / M_PER_DEG_LAT
         lon = centre[1] + dist * math.sin(bearing) / (M_PER_DEG_LAT * math.cos(math.radians(centre[0])))
         goal = (round(lat, 7), round(lon, 7))
-    kinds = CATALOGUE[backend]
+    kinds = tuple(k for k in CATALOGUE[backend] if k not in ADDED_KINDS)
     faults = tuple(_draw_fault(rng, rng.choice(kinds), vehicles, duration, backend)
                    for _ in range(rng.randint(1, 3)))
+    added = random.Random(f"added:{seed}")
+    for kind in (k for k in CATALOGUE[backend] if k in ADDED_KINDS):
+        if added.random() < _added_chance(len(kinds)):
+            faults += (_draw_fault(added, kind, vehicles, duration, backend),)
     second = None
     if backend is Backend.PX4 and rng.random() < SECOND_HOVER_P:  # drawn last: the faults' draws stay as they were
         second = round(rng.uniform(PX4_EARLIEST_S, PX4_EARLIEST_S + 0.8 * duration), 2)
     return ChaosRun(seed, mode, duration, scenario, goal, FaultSchedule(faults, seed=seed), second)
+
+
+def _added_chance(first_kinds: int) -> float:
+    """An added kind's chance in a run: that of one kind of the first catalogue (2 faults a run on average)."""
+    return 2.0 / first_kinds
 
 
 def _draw_fault(rng: random.Random, kind: FaultKind, vehicles: int, duration_s: float,
@@ -158,6 +174,9 @@ def _draw_fault(rng: random.Random, kind: FaultKind, vehicles: int, duration_s: 
         value, lasting = rng.uniform(3.0, 8.0), math.inf
     elif kind is K.LOOP_STALL:
         value, lasting = rng.uniform(0.5, 3.0), math.inf
+    elif kind is K.GNSS_OFFSET:
+        value = rng.uniform(1.5, 6.0)
+        return Fault(kind, vehicle, start, lasting, round(value, 3), round(rng.uniform(0.0, 360.0), 1))
     else:  # laser / UWB silent, GNSS lost, takeover, refusals, link lost: no value
         value = math.nan
         if kind in (K.LINK_LOST, K.PILOT_TAKEOVER, K.DENY_ARM, K.DENY_OFFBOARD):

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.chaos_invariants import Limits, RunRecord, Violation, violations
+from bench.chaos_invariants import Limits, RunRecord, Violation, judged_kinds, violations
 from bench.chaos_schedule import ChaosRun
 from fleetctl.config import default_config
 from fleetctl.control.step import Goal
@@ -35,6 +35,7 @@ class RunResult:
     end_reason: str
     violations: tuple[Violation, ...]
     error: str = ""  # fleetctl raised: the run's own violation, of the worst kind
+    judged: tuple[str, ...] = ()  # the kinds of its faults whose invariant was checked (chaos_invariants.judged_kinds)
 
 
 def record_from_log(log: FlightLog, outcome: dict[str, Any], faults: list[tuple[Fault, float | None]]) -> RunRecord:
@@ -67,7 +68,8 @@ def fly_sim_run(run: ChaosRun, log_dir: Path) -> RunResult:
         except Exception as exc:  # noqa: BLE001 - a crash of fleetctl is what this bench is for
             return RunResult(run, log_path, -1, "crashed", (), error=f"{type(exc).__name__}: {exc}")
     record = record_from_log(read_flight_log(log_path), outcome, faults)
-    return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)))
+    return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)),
+                     judged=tuple(judged_kinds(record)))
 
 
 async def _fly(run: ChaosRun, log_path: Path) -> tuple[dict[str, Any], list[tuple[Fault, float | None]]]:

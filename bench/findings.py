@@ -11,7 +11,7 @@ import math
 import os
 
 from bench.common import Section, fmt
-from bench.realpath import Flight, holds_20hz
+from bench.flight_result import Flight, holds_20hz
 
 
 def _by_title(sections: list[Section], word: str) -> Section | None:
@@ -62,8 +62,9 @@ def _why(f: Flight) -> str:
     return "; ".join(parts) if parts else "see the table"
 
 
-def _issue_12(mav: list[Flight], sensors_4: Flight | None, floor: dict[int, float]) -> list[str]:
-    """Issue 12's "what must hold" for the MAVLink-only flights, each rule with its verdict."""
+def _real_path_targets(mav: list[Flight], sensors_4: Flight | None, floor: dict[int, float]) -> list[str]:
+    """What must hold for the MAVLink-only flights (CPU per vehicle against the floor, lateness,
+    memory), each rule with its verdict."""
     def ratio(f: Flight) -> float:
         per = floor.get(f.n, math.nan)
         return f.cpu_per_vehicle_ms_s / per if per and per > 0 else math.nan
@@ -88,7 +89,7 @@ def _issue_12(mav: list[Flight], sensors_4: Flight | None, floor: dict[int, floa
             held = f.mission_ticks > 0 and f.missed_ticks == 0 and f.late_p99_ms < 10 and f.tick_rate_hz >= 19.9
             rules.append(f"N = {n}: 20 Hz with late p99 < 10 ms {ok(held)} ({f.missed_ticks} missed, late p99 "
                          f"{fmt(f.late_p99_ms)} ms), exit code {f.exit_code}")
-    return [f"- Issue 12's rules: {'; '.join(rules)}."] if rules else []
+    return [f"- The real path's targets: {'; '.join(rules)}."] if rules else []
 
 
 def _mavsdk_floor(mav: list[Flight], section: Section | None, floor: dict[int, float]) -> list[str]:
@@ -114,85 +115,109 @@ def _mavsdk_floor(mav: list[Flight], section: Section | None, floor: dict[int, f
 def findings(sections: list[Section]) -> str:
     lines = ["## Findings", ""]
     real = _by_title(sections, "Real path")
-    floor = _by_title(sections, "Floor")
-    control = _by_title(sections, "Control")
-    sim = _by_title(sections, "Simulator")
     if real is not None:
-        flights: list[Flight] = real.data["flights"]
-        mav = [f for f in flights if not f.sensors and not math.isfinite(f.forwarded_per_s)]
-        forwarded = [f for f in flights if math.isfinite(f.forwarded_per_s)]
-        four = next((f for f in mav if f.n == 4), None)
-        if four is not None:
-            verdict = "holds" if holds_20hz(four) else "does **not** hold"
-            lines.append(
-                f"- **4 vehicles against the emulator: 20 Hz {verdict}**: {fmt(four.tick_rate_hz, 2)} Hz, late_ms "
-                f"p50 / p99 / max {fmt(four.late_p50_ms)} / {fmt(four.late_p99_ms)} / {fmt(four.late_max_ms)} ms, "
-                f"{four.missed_ticks} missed ticks; fleetctl used {fmt(four.cpu_per_s, 3)} CPU s per s of flight "
-                f"and peaked at {fmt(four.peak_rss_mb, 0)} MB RSS; changed setpoints reached each vehicle every "
-                f"{fmt(four.setpoints.changed_gap_p50_ms, 1) if four.setpoints else '-'} ms (p99 "
-                f"{fmt(four.setpoints.changed_gap_p99_ms, 1) if four.setpoints else '-'} ms).")
-        with_sensors = [f for f in flights if f.sensors]
-        for label, group in (("MAVLink only", mav), ("with lasers and UWB over TCP", with_sensors)):
-            if not group:
-                continue
-            held = [f.n for f in group if holds_20hz(f)]
-            failed = [f for f in group if not holds_20hz(f)]
-            text = f"- {label}: 20 Hz held at N = {', '.join(map(str, held)) or 'none'}"
-            for k, f in enumerate(failed[:3]):
-                text += f"; **not held at N = {f.n}**: {_why(f)}" if k == 0 else f"; N = {f.n}: {_why(f)}"
-            text += "."
-            lines.append(text)
-        per_vehicle = floor.data["per_vehicle_ms_s"] if floor is not None else {}
-        ratios = [f"N = {f.n}: {fmt(f.cpu_per_vehicle_ms_s, 1)} vs {fmt(per_vehicle[f.n], 2)} ms/s "
-                  f"(x{f.cpu_per_vehicle_ms_s / per_vehicle[f.n]:.0f})"
-                  for f in mav
-                  if f.n in per_vehicle and math.isfinite(f.cpu_per_vehicle_ms_s) and per_vehicle[f.n] > 0
-                  and f.mission_ticks >= 100]
-        if ratios:
-            lines.append("- CPU per vehicle, fleetctl vs the pymavlink floor (MAVLink only, per second of flight): "
-                         + "; ".join(ratios) + ".")
-        prof = real.data.get("profile") or {}
-        if prof.get("threads"):
-            total = prof["total"]
-            parts = [f"{name} {cpu:.3f} ({100 * cpu / total:.0f}%)" for name, _, cpu in prof["threads"][:4]]
-            lines.append(
-                f"- Where fleetctl's CPU goes at N = {prof['n']} ({total:.3f} CPU s/s): " + "; ".join(parts)
-                + ". The fleet shares one `Mavsdk` (docs/mavsdk-fleet.md): its C++ threads (a receiver per "
-                "connection) parse every message, and every message of a subscribed stream is a ctypes callback "
-                "into Python on its one callback thread, which writes the telemetry cache; the streams the laws "
-                "read (position with velocity and heading, the distance sensor) come at the loop's 20 Hz.")
-        lines += _issue_12(mav, next((f for f in with_sensors if f.n == 4), None), per_vehicle)
-        lines += _mavsdk_floor(mav, _by_title(sections, "MAVSDK floor"), per_vehicle)
-        costs = []
-        for f in forwarded:
-            plain = next((m for m in mav if m.n == f.n), None)
-            if plain is not None and math.isfinite(plain.cpu_per_s) and math.isfinite(f.cpu_per_s):
-                costs.append(f"N = {f.n}: {fmt(f.cpu_per_s, 3)} vs {fmt(plain.cpu_per_s, 3)} CPU s/s without "
-                             f"({f.forwarded_per_s:.0f} datagrams/s forwarded, 20 Hz held: {holds_20hz(f)})")
-        if costs:
-            lines.append("- `--forward` to a ground station (every vehicle's MAVLink, one way): " + "; ".join(costs)
-                         + ".")
-    repeated = _by_title(sections, "Repeated")
-    if repeated is not None:
-        d = repeated.data
-        lines.append(f"- **Repeated flights, N = {d['n']}: {d['passed']} of {len(d['flights'])} passed, "
-                     f"{d['crashes']} crashed** (exit 0, 20 Hz, late p99 < 10 ms; `python -m bench repeat`).")
-    if control is not None:
-        d = control.data["sizes"]
-        ns = sorted(d)
-        lo, hi = ns[0], ns[-1]
-        slowest = max(ns, key=lambda n: d[n]["localize"]["p50"])
-        busiest = max(ns, key=lambda n: d[n]["total"]["p99"])
-        lines.append(
-            "- Control computation per tick (laws + ranging + localization): median "
-            f"{fmt(d[lo]['total']['p50'], 2)} ms "
-            f"at N = {lo}, {fmt(d[hi]['total']['p50'], 2)} ms at N = {hi} (p99 {fmt(d[hi]['total']['p99'], 1)} ms); "
-            f"localization is slowest at N = {slowest} (median {fmt(d[slowest]['localize']['p50'], 2)} ms: ranges "
-            "gated as long, one solve each above 8 ranges, docs/localization.md); the most a tick took, p99 "
-            f"{fmt(d[busiest]['total']['p99'], 1)} ms at N = {busiest}, is {d[busiest]['total']['p99'] / 50.0:.0%} "
-            "of the 50 ms tick.")
+        lines += _real_path(real, sections)
+    lines += _repeated(_by_title(sections, "Repeated"))
+    lines += _control(_by_title(sections, "Control"))
+    sim = _by_title(sections, "Simulator")
     if sim is not None:
         speeds = ", ".join(f"{k.replace('-', ' ')}: {v['speed']:.1f}x" for k, v in sim.data.items())
         lines.append(f"- Simulator (lockstep) speed, simulated s per wall s: {speeds}. At N = 64 the flight log is "
                      "a large part of the wall time (2016 pair ranges a tick in the log).")
     return "\n".join(lines) + "\n"
+
+
+def _real_path(real: Section, sections: list[Section]) -> list[str]:
+    """The real path's findings: N = 4, where 20 Hz held, CPU against the floor, the profile, the
+    targets, the MAVSDK floor, and what ``--forward`` costs."""
+    flights: list[Flight] = real.data["flights"]
+    mav = [f for f in flights if not f.sensors and not math.isfinite(f.forwarded_per_s)]
+    with_sensors = [f for f in flights if f.sensors]
+    floor = _by_title(sections, "Floor")
+    per_vehicle = floor.data["per_vehicle_ms_s"] if floor is not None else {}
+    lines = _four_vehicles(next((f for f in mav if f.n == 4), None))
+    for label, group in (("MAVLink only", mav), ("with lasers and UWB over TCP", with_sensors)):
+        if not group:
+            continue
+        held = [f.n for f in group if holds_20hz(f)]
+        failed = [f for f in group if not holds_20hz(f)]
+        text = f"- {label}: 20 Hz held at N = {', '.join(map(str, held)) or 'none'}"
+        for k, f in enumerate(failed[:3]):
+            text += f"; **not held at N = {f.n}**: {_why(f)}" if k == 0 else f"; N = {f.n}: {_why(f)}"
+        lines.append(text + ".")
+    ratios = [f"N = {f.n}: {fmt(f.cpu_per_vehicle_ms_s, 1)} vs {fmt(per_vehicle[f.n], 2)} ms/s "
+              f"(x{f.cpu_per_vehicle_ms_s / per_vehicle[f.n]:.0f})"
+              for f in mav
+              if f.n in per_vehicle and math.isfinite(f.cpu_per_vehicle_ms_s) and per_vehicle[f.n] > 0
+              and f.mission_ticks >= 100]
+    if ratios:
+        lines.append("- CPU per vehicle, fleetctl vs the pymavlink floor (MAVLink only, per second of flight): "
+                     + "; ".join(ratios) + ".")
+    lines += _profile(real.data.get("profile") or {})
+    lines += _real_path_targets(mav, next((f for f in with_sensors if f.n == 4), None), per_vehicle)
+    lines += _mavsdk_floor(mav, _by_title(sections, "MAVSDK floor"), per_vehicle)
+    return lines + _forwarding([f for f in flights if math.isfinite(f.forwarded_per_s)], mav)
+
+
+def _four_vehicles(four: Flight | None) -> list[str]:
+    if four is None:
+        return []
+    verdict = "holds" if holds_20hz(four) else "does **not** hold"
+    return [
+        f"- **4 vehicles against the emulator: 20 Hz {verdict}**: {fmt(four.tick_rate_hz, 2)} Hz, late_ms "
+        f"p50 / p99 / max {fmt(four.late_p50_ms)} / {fmt(four.late_p99_ms)} / {fmt(four.late_max_ms)} ms, "
+        f"{four.missed_ticks} missed ticks; fleetctl used {fmt(four.cpu_per_s, 3)} CPU s per s of flight "
+        f"and peaked at {fmt(four.peak_rss_mb, 0)} MB RSS; changed setpoints reached each vehicle every "
+        f"{fmt(four.setpoints.changed_gap_p50_ms, 1) if four.setpoints else '-'} ms (p99 "
+        f"{fmt(four.setpoints.changed_gap_p99_ms, 1) if four.setpoints else '-'} ms)."]
+
+
+def _profile(prof: dict) -> list[str]:
+    if not prof.get("threads"):
+        return []
+    total = prof["total"]
+    parts = [f"{name} {cpu:.3f} ({100 * cpu / total:.0f}%)" for name, _, cpu in prof["threads"][:4]]
+    return [
+        f"- Where fleetctl's CPU goes at N = {prof['n']} ({total:.3f} CPU s/s): " + "; ".join(parts)
+        + ". The fleet shares one `Mavsdk` (docs/mavsdk-fleet.md): its C++ threads (a receiver per "
+        "connection) parse every message, and every message of a subscribed stream is a ctypes callback "
+        "into Python on its one callback thread, which writes the telemetry cache; the streams the laws "
+        "read (position with velocity and heading, the distance sensor) come at the loop's 20 Hz."]
+
+
+def _forwarding(forwarded: list[Flight], mav: list[Flight]) -> list[str]:
+    costs = []
+    for f in forwarded:
+        plain = next((m for m in mav if m.n == f.n), None)
+        if plain is not None and math.isfinite(plain.cpu_per_s) and math.isfinite(f.cpu_per_s):
+            costs.append(f"N = {f.n}: {fmt(f.cpu_per_s, 3)} vs {fmt(plain.cpu_per_s, 3)} CPU s/s without "
+                         f"({f.forwarded_per_s:.0f} datagrams/s forwarded, 20 Hz held: {holds_20hz(f)})")
+    if not costs:
+        return []
+    return ["- `--forward` to a ground station (every vehicle's MAVLink, one way): " + "; ".join(costs) + "."]
+
+
+def _repeated(repeated: Section | None) -> list[str]:
+    if repeated is None:
+        return []
+    d = repeated.data
+    return [f"- **Repeated flights, N = {d['n']}: {d['passed']} of {len(d['flights'])} passed, "
+            f"{d['crashes']} crashed** (exit 0, 20 Hz, late p99 < 10 ms; `python -m bench repeat`)."]
+
+
+def _control(control: Section | None) -> list[str]:
+    if control is None:
+        return []
+    d = control.data["sizes"]
+    ns = sorted(d)
+    lo, hi = ns[0], ns[-1]
+    slowest = max(ns, key=lambda n: d[n]["localize"]["p50"])
+    busiest = max(ns, key=lambda n: d[n]["total"]["p99"])
+    return [
+        "- Control computation per tick (laws + ranging + localization): median "
+        f"{fmt(d[lo]['total']['p50'], 2)} ms "
+        f"at N = {lo}, {fmt(d[hi]['total']['p50'], 2)} ms at N = {hi} (p99 {fmt(d[hi]['total']['p99'], 1)} ms); "
+        f"localization is slowest at N = {slowest} (median {fmt(d[slowest]['localize']['p50'], 2)} ms: ranges "
+        "gated as long, one solve each above 8 ranges, docs/localization.md); the most a tick took, p99 "
+        f"{fmt(d[busiest]['total']['p99'], 1)} ms at N = {busiest}, is {d[busiest]['total']['p99'] / 50.0:.0%} "
+        "of the 50 ms tick."]

@@ -77,31 +77,40 @@ class _Link:
         self.sock.sendto(buf, self.peer)
 
 
-def client(base_port: int, n: int, duration_s: float) -> dict:
-    """Connect to N vehicles, set the streams, then fly the measured window; the numbers as a dict."""
-    links = [_Link(base_port + i) for i in range(n)]
+def _receive(by_fd: dict[int, _Link], timeout_s: float) -> None:
+    """What arrives on any link within ``timeout_s``."""
+    readable, _, _ = select.select(list(by_fd), [], [], timeout_s)
+    for fd in readable:
+        by_fd[fd].receive()
+
+
+def _connect(links: list[_Link], heartbeat: mavlink.MAVLink_message) -> None:
+    """Wait for every vehicle's position, set its streams, and let them run for a second."""
     by_fd = {link.sock.fileno(): link for link in links}
-    heartbeat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
     deadline = time.monotonic() + 30.0
     while not all(link.position is not None for link in links):  # positions flow once the estimator settled
         if time.monotonic() > deadline:
             raise RuntimeError("floor: not every vehicle sent a position within 30 s")
-        readable, _, _ = select.select(list(by_fd), [], [], 0.05)
-        for fd in readable:
-            by_fd[fd].receive()
+        _receive(by_fd, 0.05)
     for link in links:
         link.send(heartbeat)
         for mid, hz in STREAMS_HZ.items():
             link.send(mavlink.MAVLink_command_long_message(
                 link.sys_id, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mid, 1e6 / hz, 0, 0, 0, 0, 0))
-    period = 1.0 / RATE_HZ
     warm_until = time.monotonic() + 1.0
     while time.monotonic() < warm_until:
-        readable, _, _ = select.select(list(by_fd), [], [], 0.05)
-        for fd in readable:
-            by_fd[fd].receive()
+        _receive(by_fd, 0.05)
     for link in links:
         link.positions = 0
+
+
+def client(base_port: int, n: int, duration_s: float) -> dict:
+    """Connect to N vehicles, set the streams, then fly the measured window; the numbers as a dict."""
+    links = [_Link(base_port + i) for i in range(n)]
+    by_fd = {link.sock.fileno(): link for link in links}
+    heartbeat = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+    _connect(links, heartbeat)
+    period = 1.0 / RATE_HZ
     cpu0, t0 = time.process_time(), time.monotonic()
     late_ms: list[float] = []
     k = 0
@@ -130,9 +139,7 @@ def client(base_port: int, n: int, duration_s: float) -> dict:
             if t0 + k * period > t0 + duration_s:
                 break
             continue
-        readable, _, _ = select.select(list(by_fd), [], [], max(0.0, scheduled - time.monotonic()))
-        for fd in readable:
-            by_fd[fd].receive()
+        _receive(by_fd, max(0.0, scheduled - time.monotonic()))
     wall = time.monotonic() - t0
     cpu = time.process_time() - cpu0
     for link in links:

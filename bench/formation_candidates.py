@@ -35,10 +35,10 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize
 
 import fleetctl.control.step as step
-from bench.formations import FormationMetrics, fly, formation_metrics, many_config
+from bench.formation_flights import FormationMetrics, SimFlight, fly, formation_metrics, many_config, markdown
 from fleetctl.config import config_from_mapping
+from fleetctl.control.goal import Goal, Mode
 from fleetctl.control.lattice import LatticeGains, LatticeState, lattice_velocity_ne
-from fleetctl.control.step import Goal
 from fleetctl.control.swarm import swarm_velocity_horizontal
 from fleetctl.geo import LocalFrame
 
@@ -74,7 +74,7 @@ def scaled_range_m2(n: int, spacing_m: float, a: float = 0.1, b: float = 1.5) ->
 def potential_scaled(n: int, spacing_m: float) -> Law:
     a_n, c_n = 0.1 * 3.0 / max(n - 1, 1), scaled_range_m2(n, spacing_m)
 
-    def law(dist, unit, lat, lon, active, gains, state, *_):
+    def law(dist, unit, lat, lon, active, *, gains, state, max_speed_m_s=math.inf):
         return swarm_velocity_horizontal(dist, unit, a_n, 1.5, c_n, active), state
 
     return law
@@ -95,7 +95,7 @@ def alpha_lattice(n: int, spacing_m: float) -> Law:
     slope = 0.5 * (1 + ratio) * (1 + c * c) ** -1.5  # phi'(0) with a = 1, b = ratio
     scale = stiffness / (slope * d * d / (1 + eps * d * d))  # bond stiffness at d
 
-    def law(dist, unit, lat, lon, active, gains, state, *_):
+    def law(dist, unit, lat, lon, active, *, gains, state, max_speed_m_s=math.inf):
         z = _sigma(dist)
         y = z - d_alpha + c
         phi = 0.5 * ((1 + ratio) * y / np.sqrt(1 + y * y) + (1 - ratio))
@@ -113,8 +113,8 @@ def alpha_lattice(n: int, spacing_m: float) -> Law:
 
 
 def gnss_slots(n: int, spacing_m: float) -> Law:
-    def law(dist, unit, lat, lon, active, gains, state, *_):
-        _, state = lattice_velocity_ne(dist, unit, lat, lon, active, gains, state)  # the template and slots
+    def law(dist, unit, lat, lon, active, *, gains, state, max_speed_m_s=math.inf):
+        _, state = lattice_velocity_ne(dist, unit, lat, lon, active, gains=gains, state=state)  # the template and slots
         p = _positions(lat, lon, active)
         v = 0.4 * (p[active].mean(axis=0) + np.nan_to_num(state.slot_ne_m) - p)
         return np.where(active[:, None], v, 0.0), state
@@ -144,7 +144,8 @@ def fly_candidate(name: str, n: int, seed: int, duration_s: float, tmp: Path, **
     if name == "potential":  # the default law as it is: past the load-time check, which refuses it from N = 25
         config = replace(config, swarm=replace(config.swarm, law="potential"))
     with candidate(name, n, config.swarm.spacing_m):
-        log = fly(config, Goal("hover"), "hover", "far", seed, duration_s, tmp / f"{name}-{n}-{seed}.jsonl")
+        flight = SimFlight(Goal(Mode.HOVER), seed=seed, duration_s=duration_s)
+        log = fly(config, flight, tmp / f"{name}-{n}-{seed}.jsonl")
     (tmp / f"{name}-{n}-{seed}.jsonl").unlink()
     return formation_metrics(log, config.swarm.spacing_m)
 
@@ -165,14 +166,12 @@ def _row(name: str, n: int, runs: list[FormationMetrics]) -> list[str]:
 
 
 COLUMNS = ["law", "N", "min pair, whole flight m", "nearest neighbour, last 30 s m", "worst nn error %",
-           "within 10 % from s (worst)", "separation events", "issue 13 holds"]
+           "within 10 % from s (worst)", "separation events", "any-N criteria hold"]
 
 
 def compare(sizes: list[int], seeds: list[int], duration_s: float, laws: tuple[str, ...] = LAWS) -> str:
     """The markdown tables of docs/control.md: every law, size and seed from the far start (RTK
     GNSS), then the lattice and GNSS slots with standard GNSS (1 m, correlated over 30 s), N = 16."""
-    from bench.formations import markdown
-
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in laws:

@@ -1,4 +1,4 @@
-"""N vehicles of ``fleetctl emulate`` flown by ``fleetctl hover`` through the real MAVSDK path (issue 13).
+"""N vehicles of ``fleetctl emulate`` flown by ``fleetctl hover`` through the real MAVSDK path.
 
     python -m bench.formations --emulate 16 [--duration 60] [--out docs]
 
@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from bench.formations import FormationMetrics, formation_metrics
+from bench.formation_flights import FormationMetrics, formation_metrics
 from bench.procs import Started, started, stop
 from fleetctl.flightlog import FlightLog, read_flight_log
 from fleetctl.sim.emulate.ports import free_base_port
@@ -33,7 +33,7 @@ EMULATED_END = "<!-- /any-N-emulated -->"
 SPACING_M = 5.0  # configs/sim-many.toml's, which fleetctl emulate's fleet file flies for N > 7
 WINDOW_S = 30.0
 HEADER = ("| N | law | spacing_m | min pair, whole flight m | nearest neighbour, last 30 s m | worst nn error % "
-          "| within 10 % from s | separation events | issue 13 holds | end | wall s |\n"
+          "| within 10 % from s | separation events | target holds | end | wall s |\n"
           "|---:|---|---:|---:|---:|---:|---:|---:|---|---|---:|")
 
 

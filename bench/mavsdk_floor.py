@@ -2,7 +2,7 @@
 
     python -m bench mavsdk-floor [--duration 15] [--sizes 4,8,16,32,64]
 
-Issue 12 compares fleetctl's CPU with a bare pymavlink ground station (``bench/floor.py``). This
+The real path's targets compare fleetctl's CPU with a bare pymavlink ground station (``bench/floor.py``). This
 measures, against the same emulator, how much of fleetctl's CPU its MAVSDK backend spends with
 no laws, no log and no console, in three steps, each a process of its own
 (``python -m bench.mavsdk_floor --client``):
@@ -33,8 +33,8 @@ from pathlib import Path
 
 from bench import floor
 from bench.common import Section, fmt, free_udp_base_port, markdown_table, proc_sample
+from bench.emulated_hover import fleet_file
 from bench.procs import emulator, python_module, started, wait_for_line
-from bench.realpath import fleet_file
 from fleetctl.clock import WallClock
 from fleetctl.config import FleetConfig, load_config
 from fleetctl.drivers.mavsdk.connect import connect_fleet, distance_sensor_hz

@@ -12,8 +12,10 @@ loopback, on the ports of the PX4 instances this fleet holds.
 
 The machine is shared: PX4 runs its threads SCHED_FIFO when it may (as root), and the fleetctl
 processes get nice -5 (when allowed), so that a busy core delays neither the autopilots nor the
-ground station that talks to them. The class is over 300 lines because it is one handle: the
-fleet's lifecycle, the commands run inside its namespace, and PX4's own state read back.
+ground station that talks to them.
+
+Over 300 lines: the class is one handle, the fleet's lifecycle, the commands run inside its
+namespace and PX4's own state read back.
 """
 
 from __future__ import annotations

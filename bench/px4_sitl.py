@@ -9,7 +9,7 @@ failsafe profile, then
     fleetctl hover -c F --yes --duration 30 --log <log> --end-action hold
 
 is measured exactly as ``bench/realpath.py`` measures it against the emulator (the same
-:class:`~bench.realpath.Flight` and table): tick rate, ``late_ms``, missed ticks, ``compute_ms``,
+:class:`~bench.flight_result.Flight` and table): tick rate, ``late_ms``, missed ticks, ``compute_ms``,
 fleetctl's CPU from ``/proc``; the "emulator CPU" column holds the four PX4 processes' CPU here.
 There are no setpoint arrival records (PX4 keeps none we can read). Every process is stopped by its
 handle. The section replaces its own in ``bench/RESULTS.md`` (``python -m bench all`` includes it).
@@ -31,8 +31,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bench.common import ProcSample, Section, proc_sample
+from bench.emulated_hover import fleetctl_argv
+from bench.flight_result import Flight, FlightRun, flight_result, flights_table
+from bench.log_tail import POLL_S, LogTail, stuck_reason
 from bench.procs import python_module, started, stop
-from bench.realpath import POLL_S, Flight, LogTail, _result, _stuck, fleetctl_argv, flights_table
 from fleetctl.sitl.launcher import SitlError, find_px4_build
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
@@ -110,13 +112,13 @@ def fly_px4(duration_s: float, directory: Path, px4: Path) -> Flight:
                 fc.sample()
                 px4s.sample()
                 tail.poll()
-                if why := _stuck(tail, start, duration_s):
+                if why := stuck_reason(tail, start, duration_s):
                     break
                 time.sleep(POLL_S)
             code = stop(fc, signal.SIGINT, grace_s=5.0)
         wall = time.monotonic() - start
         tail.poll()
-    return _result(4, code, wall, why, fc, px4s, tail, log, directory / "no-arrivals.npz")  # type: ignore[arg-type]
+    return flight_result(FlightRun(4, code, wall, why, fc, px4s, tail, log, directory / "no-arrivals.npz"))  # type: ignore[arg-type]
 
 
 def section(flight: Flight, duration_s: float, floor: dict[int, float] | None) -> Section:

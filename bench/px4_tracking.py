@@ -1,4 +1,4 @@
-"""The two tracking laws on real PX4 (issue 14): ``docs/results.md``, between its px4-tracking markers.
+"""The two tracking laws on real PX4: ``docs/results.md``, between its px4-tracking markers.
 
     python -m bench.px4_tracking [--scenarios line,circle,broken] [--duration 60] [--px4 DIR] [--out docs]
 
@@ -84,7 +84,7 @@ def fly_track(fleet: SitlFleet, law: str, duration_s: float, directory: Path) ->
 
 def section(rows: list[str], duration_s: float) -> str:
     return f"""{BEGIN}
-## The two tracking laws on real PX4 (issue 14)
+## The two tracking laws on real PX4
 
 Regenerate with `python -m bench.px4_tracking`. Four PX4 v1.15.4 SITL (SIH) vehicles booted by
 `fleetctl sitl -n 4 --uwb --scenario S --seed 1`, `fleetctl params apply`, then `fleetctl track

@@ -28,7 +28,8 @@ import numpy as np
 
 from fleetctl.analysis.arrays import flight_arrays
 from fleetctl.analysis.formation_error import expected_pair_distances_m
-from fleetctl.analysis.metrics import summarize
+from fleetctl.analysis.logged_config import logged_config
+from fleetctl.analysis.metrics import SummaryWindows, summarize
 from fleetctl.config import default_config
 from fleetctl.control.step import Goal
 from fleetctl.drivers.sim import build_sim_fleet
@@ -84,7 +85,7 @@ def settled_after_s(log: FlightLog, threshold_m: float) -> float:
     i, j = np.triu_indices(len(keep), 1)
     ne = arr.pos_ned_m[:, keep, :2]
     dist = np.sort(np.linalg.norm(ne[:, i] - ne[:, j], axis=-1), axis=1)
-    worst = np.abs(dist - expected_pair_distances_m(len(keep), log.header["config"]["swarm"])).max(axis=1)
+    worst = np.abs(dist - expected_pair_distances_m(len(keep), logged_config(log).swarm)).max(axis=1)
     above = np.flatnonzero((worst > threshold_m) & (np.arange(len(worst)) >= out))
     return float(arr.t_s[above[-1]] - arr.t_s[out]) if len(above) else 0.0
 
@@ -97,9 +98,9 @@ def _as_before(log: FlightLog, window_s: float = 10.0) -> tuple[float, float]:
     n = arr.pos_ned_m.shape[1]
     i, j = np.triu_indices(n, 1)
     dist = np.sort(np.linalg.norm(arr.pos_ned_m[:, i, :2] - arr.pos_ned_m[:, j, :2], axis=-1), axis=1)
-    swarm = log.header["config"]["swarm"]
+    swarm = logged_config(log).swarm
     err = np.abs(dist - expected_pair_distances_m(n, swarm))[steady]
-    alt = np.abs(-arr.pos_ned_m[steady, :, 2] - swarm["h_des"])
+    alt = np.abs(-arr.pos_ned_m[steady, :, 2] - swarm.h_des)
     return float(err.max()), float(alt.max())
 
 
@@ -124,7 +125,7 @@ def main(argv: list[str] | None = None) -> None:
         log = fly_with_a_restart(Path(tmp) / "restart.jsonl")
         print("\n| v1's PX4 restarts | pair error worst | altitude max |\n|---|---|---|")
         for before_s in (0.0, None):
-            s = summarize(log, before_change_s=before_s)
+            s = summarize(log, SummaryWindows(before_change_s=before_s))
             print(f"| {s.before_change_s:g} s before the change not judged | {s.distance_error_max_m:.3f} m "
                   f"| {s.altitude_error_max_m:.3f} m |")
 

@@ -1,4 +1,4 @@
-"""The same flight again and again: does fleetctl ever crash? (issue 12: ten N = 32 runs in a row)
+"""The same flight again and again: does fleetctl ever crash? (ten N = 32 runs in a row)
 
     python -m bench repeat [--n 32] [--runs 10] [--duration 10]
 
@@ -17,7 +17,8 @@ import tempfile
 from pathlib import Path
 
 from bench.common import Section, fmt, markdown_table
-from bench.realpath import Flight, fly
+from bench.flight_result import Flight
+from bench.realpath import fly
 
 LATE_P99_LIMIT_MS = 10.0
 

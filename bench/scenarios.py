@@ -55,13 +55,6 @@ THESIS = {
 }
 
 
-THESIS_SHORT = {  # the same, in a table cell
-    "hover": "5.2.1: 10.31 / 14.59 m, stable",
-    "line": "5.2.2: error -> 0",
-    "broken": "5.2.3: error < 1 m",
-    "random": "5.2.4: error small vs 14.59 m",
-    "circle": "5.2.5: error bounded, not 0",
-}
 
 
 @dataclass(frozen=True)
@@ -136,7 +129,7 @@ def row(scenario: str, start: str, seed: int, r: FlightReport) -> list[str]:
         _f(s.heading_error_mean_deg, 1),
         _f(s.localization_error_p95_m), _f(s.localization_error_max_m), _f(s.localization_within_05_pct, 1),
         _f(s.late_ms_p99, 2), str(s.missed_ticks),
-        THESIS_SHORT[scenario], f"{'yes' if c.ok else '**no**'}: {c.text}",
+        THESIS[scenario], f"{'yes' if c.ok else '**no**'}: {c.text}",
     ]
 
 
@@ -158,7 +151,6 @@ def markdown_table(rows: list[list[str]]) -> str:
 
 def document(table: str, duration_s: float, seed: int, figures: dict[str, list[Path]], out: Path) -> str:
     cfg = default_config()
-    thesis = "\n".join(f"| {name} | {text} |" for name, text in THESIS.items())
     figure_lines = []
     for scenario, paths in figures.items():
         figure_lines.append(f"### {scenario} (start {FIGURE_START})\n")
@@ -172,18 +164,12 @@ simulator's default sensors (RTK-class GNSS sigma {cfg.sim.gnss_sigma_h} m horiz
 {cfg.sim.uwb_sigma_m} m with {cfg.sim.uwb_nlos_prob:.0%} non-line-of-sight readings, laser sigma
 {cfg.sim.laser_sigma_m} m). `hover` flies mode hover (no body); the others mode track.
 
-Columns, as `fleetctl report` defines them ("steady" = the last 10 s of the mission): side /
-diagonal mean = the mean distance of the pairs matched to the equilibrium side (10.314 m, eq. 4.10)
-and diagonal (14.586 m), and the worst |distance - equilibrium| among them, steady; min sep = the
-closest any pair came over the whole flight (climb included) and when; alt err max = steady
-|height - h_des|; track = horizontal distance from the swarm centre to the body (truth): steady mean
-and RMS, max after the first 15 s of the mission (as `fleetctl report` prints it), max after the
-first {APPROACH_S:g} s, the mission time from which it stays below 1 m, final; heading mean = steady mean |heading -
-direction of v_track| when |v_track| >= v_th; loc = the target localization error (the estimate of
-`fleetctl/estimation/localization.py` against the truth) after the first 20 s of the mission: p95, max, and the
-share of ticks within 0.5 m (a tick without an estimate counts as a miss), from the
-`target_estimate` the mission logged each tick; late = how late the tick started against its
-schedule (lockstep: 0); missed = ticks skipped to keep the schedule. Positions are the simulator's truth.
+Columns as [`fleetctl report`](report.md#the-metrics-table) defines them ("steady" = the last 10 s
+of the mission; positions the simulator's truth; min sep over the whole flight, climb included),
+and: track max {APPROACH_S:g} s+ = the tracking error's max after the first {APPROACH_S:g} s; track < 1 m from =
+the mission time from which it stays below 1 m; loc = the localization error after the first 20 s:
+p95, max and the share of ticks within 0.5 m (a tick without an estimate counts as a miss); late p99
+(lockstep: 0) and missed ticks.
 
 {table}
 
@@ -199,15 +185,6 @@ one start (it names the square for hovering, and "an advantageous configuration"
 The mean heading error is large on `random`: the body's velocity is redrawn every tick, so the
 direction of v_track changes from tick to tick faster than the yaw law (rho = 1 (deg/s)/deg) turns
 the vehicles; the thesis says only that the headings "swing around" the desired value there.
-
-## What the thesis reports (chapter 5.2)
-
-The thesis shows figures, not tables, and one start per scenario; its numbers are the equilibrium
-distances (10.31 m side, 14.59 m diagonal) and the 1 m bound on the broken line.
-
-| scenario | thesis |
-|---|---|
-{thesis}
 
 ## Figures (one run per scenario)
 

@@ -2,7 +2,8 @@
 
     python -m bench sensor-readers [--vehicles 4] [--duration 10] [--rate-hz 20]
 
-Issue 12 allows fleetctl 0.5x the pymavlink floor more with lasers and UWB over TCP than without.
+The real path's target allows fleetctl 0.5x the pymavlink floor more with lasers and UWB over TCP
+than without.
 Against the sensor emulator of ``python -m bench realpath`` (``bench/emulator_proc.py
 --sensors``: every vehicle's TeraRanger Evo and LinkTrack on TCP loopback, at ``--rate-hz``
 each, in a process of its own), this process reads every port for ``--duration`` seconds while a

@@ -1,4 +1,4 @@
-"""How far issue 14's tracking criteria are from what the loop can do: ``docs/results.md``, between
+"""How far the tracking criteria are from what the loop can do: ``docs/results.md``, between
 its tracking-bounds markers.
 
     python -m bench.tracking_bounds [--seeds 1,2,3] [--duration 60] [--out docs]
@@ -72,7 +72,7 @@ def fly_with_true_velocity(
 ) -> Errors:
     fleet = build_sim_fleet(config, scenario, "square", seed)
     with true_body_velocity(fleet.world, delay_s):
-        return fly_fleet(fleet, config, scenario, "square", seed, duration_s, path)
+        return fly_fleet(fleet, config, path, scenario=scenario, start="square", seed=seed, duration_s=duration_s)
 
 
 def trusting(config: FleetConfig) -> FleetConfig:
@@ -156,7 +156,7 @@ def best_idealised(limits: LoopLimits, seeds: list[int], rate_limited: bool) -> 
 def section(rows: list[str], late: list[str], ideal: list[str], seeds: list[int], duration_s: float) -> str:
     delays = " | ".join(f"{d:g} s late" for d in DELAYS_S)
     return f"""{BEGIN}
-## What the loop can do at best (issue 14's criteria against bounds)
+## What the loop can do at best
 
 Regenerate with `python -m bench.tracking_bounds`. Square start, seeds {", ".join(map(str, seeds))},
 {duration_s:g} s of mission, default sensors, table 5.1 parameters and the limits of eq. 2.19-2.21
@@ -165,7 +165,7 @@ the simulator's, the best any estimator could feed forward (on `random` it even 
 of the coming tick); "trusting": the same without the manoeuvre test. Errors as in the table
 above, after the first {AFTER_S:g} s.
 
-| scenario | seed | thesis law | feed-forward law (IMM) | true velocity | true velocity, trusting | issue 14 asks |
+| scenario | seed | thesis law | feed-forward law (IMM) | true velocity | true velocity, trusting | target |
 |---|---|---:|---:|---:|---:|---|
 {chr(10).join(rows)}
 

@@ -1,4 +1,4 @@
-"""The two tracking laws side by side (issue 14): ``docs/results.md``, between its tracking-laws markers.
+"""The two tracking laws side by side: ``docs/results.md``, between its tracking-laws markers.
 
     python -m bench.tracking_laws [--seeds 1,2,3] [--duration 60] [--out docs]
 
@@ -63,13 +63,14 @@ def config_for(law: str, sensors: dict[str, Any]) -> FleetConfig:
 
 def fly(config: FleetConfig, scenario: str, start: str, seed: int, duration_s: float, path: Path) -> Errors:
     """One lockstep flight; the tracking error (swarm centre to body, truth) from its log."""
-    return fly_fleet(build_sim_fleet(config, scenario, start, seed), config, scenario, start, seed, duration_s, path)
+    fleet = build_sim_fleet(config, scenario, start, seed)
+    return fly_fleet(fleet, config, path, scenario=scenario, start=start, seed=seed, duration_s=duration_s)
 
 
 def fly_fleet(
-    fleet: SimFleet, config: FleetConfig, scenario: str, start: str, seed: int, duration_s: float, path: Path
+    fleet: SimFleet, config: FleetConfig, path: Path, *, scenario: str, start: str, seed: int, duration_s: float
 ) -> Errors:
-    """:func:`fly` on a fleet already built from the same arguments."""
+    """:func:`fly` on a fleet already built from the same arguments (they go into the log's header)."""
     origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
     extra = {"sim": {"scenario": scenario, "start": start, "seed": seed, "realtime": False}}
     with FlightLogWriter(path) as log:
@@ -139,8 +140,8 @@ def row(case: tuple[str, str, str, int], th: Errors, ff: Errors) -> list[str]:
     ]
 
 
-def issue_checks(results: dict[tuple[str, str, str, int], dict[str, Errors]]) -> list[str]:
-    """Issue 14's criteria on the square start, every seed: one line each, held or not, with the worst case."""
+def criteria_checks(results: dict[tuple[str, str, str, int], dict[str, Errors]]) -> list[str]:
+    """The tracking criteria on the square start, every seed: one line each, held or not, with the worst case."""
 
     def by_seed(sensors: str, scenario: str) -> dict[int, dict[str, Errors]]:
         return {seed: r for (sn, s, st, seed), r in results.items() if (sn, s, st) == (sensors, scenario, "square")}
@@ -184,21 +185,18 @@ def section(rows: list[list[str]], checks: list[str], seeds: list[int], duration
     table = ["| " + " | ".join(COLUMNS) + " |", "|" + "|".join(["---"] * 4 + ["---:"] * (len(COLUMNS) - 4)) + "|"]
     table += ["| " + " | ".join(r) + " |" for r in rows]
     return f"""{BEGIN}
-## The two tracking laws side by side (issue 14)
+## The two tracking laws side by side
 
 Regenerate with `python -m bench.tracking_laws`. Every tracking scenario from every start, seeds
-{", ".join(map(str, seeds))}, {duration_s:g} s of mission after the climb, table 5.1 parameters, flown with
-`[track] law = "thesis"` (eq. 4.14-4.15) and `law = "feedforward"` (the body's velocity from the
-velocity IMM of [localization.md](localization.md#velocity-for-the-feed-forward-tracker-imm), fed
-forward on top of the thesis's PI with its noise band; [control.md](control.md#the-feed-forward-tracker));
-default sensors, then
-from the square start with `[sim] uwb_nlos_prob = 0.1` and with `uwb_dropout_prob = 0.2`.
-Tracking error = horizontal distance from the swarm centre to the body, from the simulator's truth:
-steady mean (the last {STEADY_S:g} s), RMS and max after the first {AFTER_S:g} s of the mission; "ff acted" = the
-share of mission ticks on which the feed-forward law acted (the rest: the thesis law, the estimate
-not trusted; the log's `track_law`).
+{", ".join(map(str, seeds))}, {duration_s:g} s of mission, table 5.1 parameters, default sensors,
+then from the square start with `[sim] uwb_nlos_prob = 0.1` and with `uwb_dropout_prob = 0.2`,
+flown with `[track] law = "thesis"` and `"feedforward"`
+([control.md](control.md#the-feed-forward-tracker)). Tracking error
+from the simulator's truth, as `fleetctl report`'s: steady mean (the last {STEADY_S:g} s), RMS and max
+after the first {AFTER_S:g} s; "ff acted" = the share of mission ticks on which the feed-forward law
+acted (the log's `track_law`).
 
-Issue 14's criteria (square start, every seed):
+The tracking targets (square start, every seed):
 
 {chr(10).join(checks)}
 
@@ -240,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
             }
             rows.append(row(case, results[case]["thesis"], results[case]["feedforward"]))
             print(" | ".join(rows[-1]), file=sys.stderr, flush=True)
-    text = section(rows, issue_checks(results), seeds, duration_s)
+    text = section(rows, criteria_checks(results), seeds, duration_s)
     publish(text, out, started)
     return 0
 

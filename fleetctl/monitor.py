@@ -1,4 +1,4 @@
-"""``fleetctl sensors``: the live readings of every laser and UWB link of a fleet file.
+"""The live readings of every laser and UWB link of a fleet file (``fleetctl sensors``, ``commands/sensors.py``).
 
 It reads the serial ports only (:class:`SerialSensors`) and connects to no vehicle: a
 ``laser = "mavlink"`` shows as "via PX4, not read here". A snapshot is one JSON-ready dict::
@@ -21,30 +21,26 @@ code 1); ``warnings`` the ports that are connected but silent, and ignored node 
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import json
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
-from rich.console import Console, Group
-from rich.live import Live
+from rich.console import Group
 from rich.table import Table
 from rich.text import Text
 
-from fleetctl.config import ConfigError, FleetConfig, default_config, load_config
+from fleetctl.config import FleetConfig
 from fleetctl.flightlog import rounded
 from fleetctl.sensors.fleet_sensors import MAVLINK_LASER, PortStatus, SerialSensors
 
 __all__ = [
     "MAVLINK_NOTE",
+    "JSON_LINES_PERIOD_S",
     "ONCE_LISTEN_S",
+    "REFRESH_PERIOD_S",
     "RANGE_SHOWN_FOR_S",
     "build_snapshot",
     "render_table",
-    "run_sensors_command",
-    "sensors_command",
     "sensor_snapshot",
     "watch_sensors",
 ]
@@ -220,62 +216,3 @@ async def watch_sensors(
         while True:
             await asyncio.sleep(period_s)
             on_snapshot(build_snapshot(config, sensors, time.monotonic() - start_s))
-
-
-def sensors_command(config_path: Path | None, once: bool, as_json: bool) -> int:
-    """``fleetctl sensors [--config F]``: a fleet file without ``[[vehicles]]`` (or none: the built-in
-    defaults) has no sensor to read, a :class:`ConfigError` (exit code 2); else :func:`run_sensors_command`."""
-    config = load_config(config_path) if config_path else default_config()
-    if not config.vehicles:
-        raise ConfigError(
-            f"{config.source}: no [[vehicles]], so no laser or UWB module to read; give a fleet file with "
-            "--config (`fleetctl emulate --write-config F` writes one to rehearse with)"
-        )
-    return run_sensors_command(config, once, as_json)
-
-
-def run_sensors_command(
-    config: FleetConfig,
-    once: bool,
-    as_json: bool,
-    *,
-    seconds: float = ONCE_LISTEN_S,
-    console: Console | None = None,
-) -> int:
-    """``fleetctl sensors``: the exit code, 0, or 1 if a port is unreachable (at the end, live).
-
-    ``once``: listen ``seconds``, then print one snapshot (JSON with ``as_json``, else the table).
-    Otherwise a live table refreshed about 4 Hz (with ``as_json``: one JSON snapshot a line each
-    second) until Ctrl-C. JSON goes to stdout, the table to ``console``.
-    """
-    # not a terminal: no width to fit, so no line broken mid-sentence (rich would wrap at 80)
-    console = console or (Console() if Console().is_terminal else Console(width=10_000))
-    if once:
-        snapshot = asyncio.run(sensor_snapshot(config, seconds))
-        if as_json:
-            print(json.dumps(snapshot), flush=True)
-        else:
-            console.print(render_table(snapshot))
-        return 1 if snapshot["errors"] else 0
-    latest: list[dict[str, Any]] = []  # the newest snapshot, for the exit code after Ctrl-C
-
-    async def live() -> None:
-        if as_json:
-
-            def print_line(snapshot: dict[str, Any]) -> None:
-                latest[:] = [snapshot]
-                print(json.dumps(snapshot), flush=True)
-
-            await watch_sensors(config, print_line, JSON_LINES_PERIOD_S)
-            return
-        with Live(Text("opening ports..."), console=console, refresh_per_second=1 / REFRESH_PERIOD_S) as view:
-
-            def show(snapshot: dict[str, Any]) -> None:
-                latest[:] = [snapshot]
-                view.update(render_table(snapshot))
-
-            await watch_sensors(config, show)
-
-    with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C ends the live view; the ports are closed
-        asyncio.run(live())
-    return 1 if latest and latest[0]["errors"] else 0

@@ -23,22 +23,11 @@ from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 from typing import Protocol, runtime_checkable
 
+from fleetctl.link_quality import LinkQuality
+
 __all__ = [
-    "RECENT_TEXTS_S",
-    "CommandRejected",
-    "CommandTimeout",
-    "ConnectError",
-    "FixType",
-    "FlightMode",
-    "GnssStatus",
-    "Health",
-    "LinkLost",
-    "Severity",
-    "StatusText",
-    "Telemetry",
-    "Vehicle",
-    "VehicleError",
-    "VehicleStatus",
+    "RECENT_TEXTS_S", "CommandRejected", "CommandTimeout", "ConnectError", "FixType", "FlightMode", "GnssStatus",
+    "Health", "LinkLost", "Severity", "StatusText", "Telemetry", "Vehicle", "VehicleError", "VehicleStatus",
     "Vibration",
 ]
 
@@ -224,6 +213,7 @@ class VehicleStatus:
     sensors: tuple[int, int, int] | None = None  # SYS_STATUS sensor bitmasks: present, enabled, healthy
     vibration: Vibration | None = None  # the latest VIBRATION; None (here and around): not reported
     remote_id: tuple[int, str] | None = None  # the transmitter's OPEN_DRONE_ID_ARM_STATUS: status, error text
+    link_quality: LinkQuality | None = None  # what the link carried lately (link_quality.py); None: not measured
 
 
 @runtime_checkable

@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.chaos_invariants import Invariant, Limits, RunRecord, notice_bound_s, violations
-from bench.chaos_schedule import CATALOGUE, EARLIEST_S, Backend, draw_run
-from bench.chaos_sim import fly_sim_run
+from bench.chaos import section
+from bench.chaos_invariants import Invariant, Limits, RunRecord, judged_kinds, notice_bound_s, violations
+from bench.chaos_schedule import ADDED_KINDS, CATALOGUE, EARLIEST_S, Backend, ChaosRun, draw_run
+from bench.chaos_sim import RunResult, fly_sim_run
 from fleetctl.config import default_config
 from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.sim.faults import Fault, FaultKind, FaultSchedule, WorldFaults
@@ -35,7 +36,9 @@ def test_a_run_has_one_to_three_faults_in_the_mission_and_a_mission_of_20_to_40_
     for seed in range(60):
         run = draw_run(seed)
         assert 20 <= run.duration_s <= 40 and run.mode in ("hover", "goto", "track")
-        assert 1 <= len(run.schedule.faults) <= 3
+        first = [f for f in run.schedule.faults if f.kind not in ADDED_KINDS]
+        assert 1 <= len(first) <= 3 and run.schedule.faults[:len(first)] == tuple(first)
+        assert len(run.schedule.faults) - len(first) <= len(ADDED_KINDS)
         for f in run.schedule.faults:
             assert 0 <= f.vehicle < 4
             if f.kind not in (FaultKind.DENY_ARM, FaultKind.DENY_OFFBOARD):
@@ -47,6 +50,18 @@ def test_the_emulator_catalogue_has_no_loop_stall_and_its_runs_draw_none() -> No
     assert FaultKind.LOOP_STALL not in CATALOGUE[Backend.EMULATOR]
     kinds = {f.kind for s in range(80) for f in draw_run(s, Backend.EMULATOR).schedule.faults}
     assert FaultKind.LOOP_STALL not in kinds and len(kinds) >= 10
+
+
+def test_an_added_kind_leaves_every_earlier_seed_its_run_and_is_drawn_as_often_as_another() -> None:
+    """Seed 30 as recorded (tests/test_safety_net.py: its laser stuck at 21.874 m from 6.6 s)."""
+    assert [(str(f.kind), f.vehicle, f.start_s) for f in draw_run(30).schedule.faults] == [
+        ("uwb_noise", 2, 7.12), ("laser_stuck", 1, 6.6), ("loop_stall", 3, 28.55)]
+    assert draw_run(30).schedule.faults[1].value == 21.874
+    offsets = [f for s in range(1, 401) for f in draw_run(s).schedule.faults if f.kind is FaultKind.GNSS_OFFSET]
+    assert 25 <= len(offsets) <= 70  # 2/17 of 400 runs: 47
+    assert all(1.5 <= f.value <= 6.0 and 0.0 <= f.bearing_deg <= 360.0 for f in offsets)
+    px4_kinds = {f.kind for s in range(100) for f in draw_run(s, Backend.PX4).schedule.faults}
+    assert FaultKind.GNSS_OFFSET not in px4_kinds
 
 
 def test_a_schedule_survives_json() -> None:
@@ -123,6 +138,27 @@ async def test_refusals_hold_from_the_first_command() -> None:
         await fleet.vehicles[2].arm()
     await fleet.vehicles[1].arm()
     assert fleet.world.autopilots[1].armed and not fleet.world.autopilots[2].armed
+
+
+def test_a_gnss_offset_moves_that_vehicles_fix_by_its_vector_from_its_start_and_the_world_stays_true() -> None:
+    offset = Fault(FaultKind.GNSS_OFFSET, 2, 1.0, 4.0, 3.0, 90.0)  # 3 m east
+    assert Fault.from_dict(offset.as_dict()) == offset
+    fleet = _fleet(offset)
+    _arm_and_lift(fleet)
+    fleet.world.step_to(0.5)
+    before = [fleet.vehicles[i].telemetry() for i in (1, 2)]
+    true_before = fleet.world.pos_ned_m[2].copy()
+    fleet.world.step_to(2.0)
+    during = [fleet.vehicles[i].telemetry() for i in (1, 2)]
+    m_per_deg_lon = 111_320.0 * math.cos(math.radians(during[1].lat_deg))
+    assert (during[1].lon_deg - before[1].lon_deg) * m_per_deg_lon == pytest.approx(3.0, abs=0.3)
+    assert (during[1].lat_deg - before[1].lat_deg) * 111_132.0 == pytest.approx(0.0, abs=0.3)
+    assert during[1].alt_rel_m == pytest.approx(before[1].alt_rel_m, abs=0.6)  # horizontal: GNSS noise only
+    assert (during[0].lon_deg - before[0].lon_deg) * m_per_deg_lon == pytest.approx(0.0, abs=0.3)
+    assert np.allclose(fleet.world.pos_ned_m[2], true_before, atol=0.05)
+    fleet.world.step_to(4.5)
+    after = fleet.vehicles[2].telemetry()
+    assert (after.lon_deg - before[1].lon_deg) * m_per_deg_lon == pytest.approx(0.0, abs=0.3)  # ended at 4 s
 
 
 def test_a_battery_fault_drains_to_its_level_and_a_reboot_leaves_it_disarmed_on_the_ground() -> None:
@@ -238,9 +274,69 @@ def test_short_or_harmless_faults_need_no_event() -> None:
     assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 9.0), limits) == 2.0
     # inside [safety] laser_alt_margin_m (2.5 m) of PX4's altitude a laser's lie cannot be told
     assert notice_bound_s(Fault(FaultKind.LASER_OFFSET, 0, 5.0, math.inf, -2.0), limits) is None
-    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 6.5), limits) is None
+    # a stuck laser is named within 2 s from 0.6 m off h_des (5 m), nearer once PX4's altitude moved
+    # 1 m under the law's k_h * off m/s, and a second; under 0.1 m off, not within a mission
+    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 6.5), limits) == 2.0
+    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 5.25), limits) == pytest.approx(5.0)
+    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, 9.0, 5.25), limits) is None  # 4 s: shorter
+    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 5.05), limits) is None
     assert notice_bound_s(Fault(FaultKind.LASER_NOISE, 0, 5.0, math.inf, 1.0), limits) is None
     assert notice_bound_s(Fault(FaultKind.LASER_NOISE, 0, 5.0, math.inf, 1.5), limits) == 3.0
+
+
+def test_a_gnss_offset_is_judged_when_most_of_its_pairs_move_past_the_margin_and_must_name_its_vehicle() -> None:
+    along = Fault(FaultKind.GNSS_OFFSET, 0, 1.0, math.inf, 4.0, 45.0)  # v0 at (5, 5): away from all three
+    told = [{"t": 2.0, "level": "warning", "vehicle": "v0", "kind": "uwb_distrusted", "text": "UWB disagrees"}]
+    assert [(v.invariant, v.vehicle) for v in violations(_record(_square(), faults=[(along, 1.0)]))] == [
+        (Invariant.FAULT_UNTOLD, "v0")]
+    assert violations(_record(_square(), faults=[(along, 1.0)], events=told)) == []
+    assert judged_kinds(_record(_square(), faults=[(along, 1.0)], events=told)) == ["gnss_offset"]
+    # 1.2 m: past the 1 m margin on one pair at most, GNSS's noise and the gate aside: not tellable
+    small = Fault(FaultKind.GNSS_OFFSET, 0, 1.0, math.inf, 1.2, 45.0)
+    assert violations(_record(_square(), faults=[(small, 1.0)])) == []
+    assert judged_kinds(_record(_square(), faults=[(small, 1.0)])) == []
+    silent = Fault(FaultKind.UWB_SILENT, 0, 0.5, 9.0)  # chaos sim seed 14: its own module silent since before
+    assert judged_kinds(_record(_square(), faults=[(along, 1.0), (silent, 0.5)])) == ["uwb_silent"]
+    wrong = [{**told[0], "vehicle": "v1"}]
+    found = violations(_record(_square(), faults=[(along, 1.0)], events=told + wrong))
+    assert [(v.invariant, v.vehicle) for v in found] == [(Invariant.WRONG_MODULE, "v1")]
+    own = Fault(FaultKind.UWB_NOISE, 1, 1.5, math.inf, 2.0)  # v1's module has a fault of its own
+    assert violations(_record(_square(), faults=[(along, 1.0), (own, 1.5)], events=told + wrong)) == []
+
+
+def test_emulator_seed_22_a_landing_at_0_7_m_s_on_jittery_wall_stamps_and_an_end_report_after_the_last_tick() -> None:
+    """Chaos emulator seed 22: v1's link lost for good; PX4's model landed it at 0.7 m/s, which the
+    truth's wall stamps (a step up to 20 ms off the World's) read as 1.1 m/s at the
+    ground; fleetctl named it at 41.69 s and exited, the emulator stopped 1.03 s later (seed 28:
+    1.13 s after a pilot's takeover was named at the end)."""
+    from bench.chaos_emulated import world_down_speed_m_s
+
+    k = 60
+    world = np.arange(k) * 0.05
+    wall = world + np.tile([0.0, 0.012, -0.008, 0.01], k // 4)
+    ned = _square(k=k)
+    ned[:, 1, 2] = np.minimum(-1.4 + 0.7 * world, 0.0)  # v1 lands at 0.7 m/s, on the ground from 2 s
+    phase = ["held"] * (k - 3) + ["land"] * 3  # the others land at the end
+    end = [{"t": float(wall[-1]) - 1.03, "level": "error", "vehicle": "v1", "text": "at the end: no link"}]
+    outcome = _outcome(exit_code=3, reason="failsafe: link_lost")
+    outcome["vehicles"][1].update(armed=True, in_air=True, linked=False, mode="offboard")
+    by_wall = _record(ned, t_s=wall, phase=phase, events=end, outcome=outcome)
+    assert _kinds(by_wall) == {Invariant.HARD_LANDING, Invariant.END_STATE}
+    by_world = _record(ned, t_s=wall, phase=phase, events=end, outcome=outcome,
+                       vd_m_s=world_down_speed_m_s(ned, world), log_end_s=end[0]["t"])
+    assert violations(by_world) == []
+    assert world_down_speed_m_s(ned, world)[10, 1] == pytest.approx(0.7)
+
+
+def test_the_campaign_table_says_how_many_runs_judged_each_kind() -> None:
+    stuck = Fault(FaultKind.LASER_STUCK, 0, 30.0, math.inf, 1.2)
+    reboot = Fault(FaultKind.AUTOPILOT_REBOOT, 1, 8.0, math.inf, 4.0)
+    runs = [ChaosRun(s, "hover", 30.0, "hover", None, FaultSchedule((stuck, reboot), s)) for s in (1, 2)]
+    results = [RunResult(runs[0], Path("a"), 0, "duration", (), judged=("autopilot_reboot",)),
+               RunResult(runs[1], Path("b"), 0, "duration", (), judged=("autopilot_reboot", "autopilot_reboot"))]
+    table = section(results, Backend.SIM, "cmd", 1.0).markdown()
+    assert "| fault | drawn | judged in runs | not told in time |" in table
+    assert "| autopilot_reboot | 2 | 2 | 0 |" in table and "| laser_stuck | 2 | 0 | 0 |" in table
 
 
 # --- seeds flown in the simulator ------------------------------------------------------------
@@ -431,7 +527,8 @@ def test_on_px4_a_stuck_laser_is_told_within_1_25_s_unless_within_half_a_metre_o
     limits = Limits(h_des_m=4.0)
     assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 1.2), limits, px4=True) == 1.25
     assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 4.4), limits, px4=True) is None
-    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 4.4), limits) is None  # the margin
+    # the simulator: named once PX4's altitude moved 1 m under the law's 0.4 m/s, and a second
+    assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 4.4), limits) == pytest.approx(3.5)
     assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 6.0), limits, px4=True) == 1.25
     assert notice_bound_s(Fault(FaultKind.GNSS_LOST, 0, 5.0, math.inf), limits, px4=True) == 7.0  # EKF2 5 s
     # a warning that is not laser_distrusted does not tell a stuck laser on PX4

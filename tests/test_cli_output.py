@@ -13,6 +13,7 @@ from typer.testing import CliRunner
 from fleetctl.cli import app
 from fleetctl.flight.display import FlightProgress, flight_display
 from fleetctl.flight.status import LiveStatus
+from fleetctl.flightlog import read_flight_log
 
 
 def run(*args, env=None):
@@ -111,9 +112,19 @@ def test_a_real_flight_refused_before_it_began_is_still_one_json_object(tmp_path
     result = run("hover", "-c", fleet, "--yes", "--skip-preflight", "--json", "--log", tmp_path / "x.jsonl")
     assert result.exit_code == 1
     out = json.loads(result.stdout)
-    assert (out["end_reason"], out["exit_code"], out["flight_log"], out["vehicles"]) == ("connect failed", 1, None, [])
+    log = tmp_path / "x.jsonl"
+    assert (out["end_reason"], out["exit_code"], out["flight_log"], out["vehicles"]) == (
+        "connect failed", 1, str(log), [])
+    assert out["refused"] is True and out["every_vehicle_landed_and_disarmed"] is None  # nothing known, not False
     assert "no autopilot appeared on udpin://127.0.0.1:15999 within 0.5 s" in out["message"]
-    assert not (tmp_path / "x.jsonl").exists()
+    recorded = read_flight_log(log)  # the attempt and its refusal
+    assert (recorded.header["refused"], recorded.header["vehicles"], recorded.ticks) == ("connect failed", ["a1"], [])
+    (event,) = recorded.events
+    assert (event["kind"], event["level"]) == ("refused", "error")
+    assert event["text"] == f"refused before arming (connect failed): {out['message']}"
+    report = run("report", log, "--out", tmp_path / "r")
+    assert report.exit_code == 0 and "no mission phase in this log" in report.stdout, report.output
+    assert "refused before arming (connect failed)" in report.stdout
 
 
 def test_pull_logs_is_refused_for_the_simulator(tmp_path):

@@ -68,6 +68,9 @@ gnss = "standard"
         ("[swarm]\nd = 1\n", "[swarm]: unknown key 'd'; expected one of a, b, c, h_des, k_h, k_s, law, spacing_m"),
         ("[swarms]\n", "unknown section [swarms]"),
         ('[mission]\nend_action = "crash"\n', "[mission] end_action: expected one of hold, land, got 'crash'"),
+        ('[safety]\non_geofence = "continue"\n', "[safety] on_geofence: expected one of hold, land, got 'continue'"),
+        ("[safety]\non_link_loss = 1\n", "[safety] on_link_loss: expected a string, got 1"),
+        ('[safety]\non_low_battery = "hold"\n', "[safety] on_low_battery: expected one of land, land_all, got 'hold'"),
         ('[mission]\nforward_url = "qgc"\n', "[mission] forward_url: expected a MAVSDK connection URL"),
         ('[[vehicles]]\nid = "x"\n', "[[vehicles]] #1 (x): url: expected a MAVSDK connection URL"),
         (
@@ -98,6 +101,19 @@ def test_bad_files_name_the_file_the_key_and_what_was_expected(tmp_path, text, m
         load_config(path)
     assert str(err.value).startswith(str(path))
     assert message in str(err.value)
+
+
+def test_action_keys_load_as_their_enums_and_print_as_the_strings_they_were(tmp_path):
+    import json
+
+    from fleetctl.config.actions import BatteryAction, FleetAction
+
+    text = '[mission]\nend_action = "hold"\n[safety]\non_link_loss = "continue"\non_low_battery = "land_all"\n'
+    c = load_config(write(tmp_path, text))
+    assert c.mission.end_action is FleetAction.HOLD and c.safety.on_link_loss is FleetAction.CONTINUE
+    assert c.safety.on_low_battery is BatteryAction.LAND_ALL and c.safety.on_geofence is FleetAction.HOLD
+    assert json.dumps([c.mission.end_action, c.safety.on_low_battery]) == '["hold", "land_all"]'
+    assert f"fleet: {c.safety.on_link_loss}" == "fleet: continue"
 
 
 def test_missing_file(tmp_path):

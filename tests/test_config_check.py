@@ -1,4 +1,4 @@
-"""One validation at load (issue 15, findings 1 and 3): the rules across sections, the URL forms,
+"""One validation at load: the rules across sections, the URL forms,
 and ``fleetctl config check`` on every shipped fleet file and on one with each broken rule."""
 
 import json

@@ -68,7 +68,7 @@ def test_altitude_law_eq_4_7_in_ned():
 
 
 def test_the_potential_packs_a_growing_fleet_below_the_separation_guard():
-    """Issue 13: the N-gon side at equilibrium (eq. 4.10 generalised) shrinks as N grows; from 25
+    """The N-gon side at equilibrium (eq. 4.10 generalised) shrinks as N grows; from 25
     vehicles it is below the default min_separation_m of 2 m, and the fleet file is refused."""
     sides = {n: equilibrium_polygon_distances(n, A, B, C)[0] for n in (4, 8, 16, 24, 25, 64)}
     assert sides[4] > sides[8] > sides[16] > sides[24] >= 2.0 > sides[25] > sides[64]

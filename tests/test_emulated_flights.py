@@ -16,6 +16,7 @@ from fleetctl.clock import WallClock
 from fleetctl.config import config_from_mapping
 from fleetctl.control.step import Goal
 from fleetctl.drivers.mavsdk.connect import connect_fleet
+from fleetctl.flight.link_watch import KINDS as LINK_WATCH_KINDS
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission, MissionAborted
 from fleetctl.flight.watchdog import Watchdog
 from fleetctl.flightlog import FlightLogWriter, read_flight_log
@@ -60,6 +61,11 @@ async def fly(emu, tmp_path, duration_s=8.0, on_tick=None, safety=None, end_acti
     return result, read_flight_log(tmp_path / "f.jsonl")
 
 
+def watched(event) -> bool:  # noqa: ANN001
+    """The link watch's events (flight/link_watch.py): a busy machine's emulator may be told degrading."""
+    return event.get("kind") in LINK_WATCH_KINDS
+
+
 def modes(emu):
     state = emu.state()
     return state.modes, state.armed
@@ -69,8 +75,11 @@ def modes(emu):
 async def test_a_vehicle_that_goes_silent_leaves_and_the_others_hold(emulator, tmp_path):
     result, log = await fly(emulator, tmp_path, duration_s=30.0)
     assert result.reason == "failsafe: link_lost"
-    lost = next(e for e in log.events if e["vehicle"] == "v1")  # not its PX4 laser, quiet with the rest
+    told = [e for e in log.events if e["vehicle"] == "v1" and not watched(e)]
+    lost = told[0]  # not its PX4 laser, quiet with the rest
     assert lost["text"].startswith("link lost (no telemetry for 1 s): left the formation; fleet: hold")
+    degrading = [e for e in log.events if e["vehicle"] == "v1" and e.get("kind") == "link_degraded"]
+    assert degrading and degrading[0]["t"] < lost["t"], degrading  # told as it went quiet, before it was lost
     mode, armed = modes(emulator)
     assert mode[0] == mode[2] == mode[3] == FlightMode.HOLD
     # the silent one gets no setpoints: PX4's own offboard-loss failsafe (COM_OBL_RC_ACT) took it
@@ -83,7 +92,7 @@ async def test_a_pilot_takeover_releases_that_vehicle_and_the_others_hold(emulat
     result, log = await fly(emulator, tmp_path, duration_s=30.0)
     assert result.reason == "failsafe: mode_change"
     # fleetctl's own word on v3 (PX4's status text "Pilot took over" may come first: it is v3's too)
-    event = next(e for e in log.events if e["vehicle"] == "v3" and "px4_severity" not in e)
+    event = next(e for e in log.events if e["vehicle"] == "v3" and "px4_severity" not in e and not watched(e))
     assert event["text"].startswith("left offboard (now ") and event["text"].endswith("released, the others hold")
     mode, _ = modes(emulator)
     assert mode[:3] == [FlightMode.HOLD] * 3 and mode[3] is not FlightMode.OFFBOARD
@@ -109,7 +118,7 @@ async def test_ctrl_c_during_an_emulated_flight_holds_every_vehicle_at_once(emul
     held = [t for t in log.ticks if t["phase"] == "held"]
     assert held and all(v["cmd"] is None for t in held for v in t["vehicles"])
     assert all(v["mode"] == "hold" and v["armed"] for v in held[-1]["vehicles"])
-    texts = [e["text"] for e in log.events if "px4_severity" not in e]  # fleetctl's own
+    texts = [e["text"] for e in log.events if "px4_severity" not in e and not watched(e)]  # fleetctl's own
     assert "operator interrupt: every vehicle holds; Ctrl-C lands them now, or they land in 1 s" in texts
     assert texts[-2:] == ["held for 1 s: landing every vehicle", "every vehicle landed and disarmed"]
     assert modes(emulator)[1] == [False] * 4  # PX4's own word: disarmed
@@ -120,7 +129,7 @@ async def test_ctrl_c_during_an_emulated_flight_holds_every_vehicle_at_once(emul
 async def test_low_battery_lands_that_vehicle_the_rest_fly_on(emulator, tmp_path):
     result, log = await fly(emulator, tmp_path, duration_s=6.0, end_action="hold")
     assert result.reason == "duration"
-    event = next(e for e in log.events if e["vehicle"] == "v2")
+    event = next(e for e in log.events if e["vehicle"] == "v2" and not watched(e))
     assert event["text"].startswith("battery 12 % below 25 %: landing it")
     landed = [t for t in log.ticks if t["phase"] == "mission"][-1]
     assert landed["active"] == [True, True, False, True]
@@ -245,7 +254,7 @@ async def test_target_lost_over_the_real_uwb_decoders_holds_the_fleet(tmp_path):
 
 async def test_the_mission_waits_for_px4_to_become_armable_and_survives_a_denied_first_arm(tmp_path):
     """Real PX4 has a position long before it is armable (30-40 s after boot) and may deny the
-    first arm: the driver waits for readiness and retries (``ready_timeout_s``). Issue 10: armable
+    first arm: the driver waits for readiness and retries (``ready_timeout_s``). Armable
     20 s after start, the first arm denied; before its fix the mission cut arming short at 5 s."""
     startup = StartupModel(settle_s=20.0, first_arm_denied=True, position_s=0.5)
     with Px4EmulatorProcess(4, "hover", seed=2, startup=startup) as emu:

@@ -70,10 +70,20 @@ async def test_geofence_holds_every_vehicle(tmp_path):
     config = config_with(safety={"geofence_radius_m": 25.0})
     result, fleet, log = await fly(tmp_path, config, goal=Goal("track"), scenario="line", duration=120.0)
     assert result.reason == "failsafe: geofence"
-    assert any(t.startswith("outside the geofence (") and "every vehicle holds" in t for t in texts(log))
+    fence = [t for t in texts(log) if t.startswith("outside the geofence (")]
+    assert fence and fence[0].endswith("high): every vehicle holds")  # not "every vehicle holds, then hold"
     assert all(ap.mode is FlightMode.HOLD for ap in fleet.world.autopilots)
     reach = np.hypot(fleet.world.pos_ned_m[:, 0], fleet.world.pos_ned_m[:, 1]).max()
     assert 25.0 < reach < 28.0  # stopped at the fence
+
+
+async def test_geofence_with_on_geofence_land_says_every_vehicle_lands_and_lands_them(tmp_path):
+    config = config_with(safety={"geofence_radius_m": 25.0, "on_geofence": "land"})
+    result, fleet, log = await fly(tmp_path, config, goal=Goal("track"), scenario="line", duration=120.0)
+    assert result.reason == "failsafe: geofence"
+    fence = [t for t in texts(log) if t.startswith("outside the geofence (")]
+    assert fence and fence[0].endswith("high): every vehicle lands")
+    assert "failsafe (geofence): landing every vehicle" in texts(log)
 
 
 async def test_a_goto_goal_outside_the_geofence_is_refused_before_arming(tmp_path):

@@ -1,4 +1,4 @@
-"""The feed-forward tracker (issue 14, control/feedforward.py): what it feeds forward, when it does
+"""The feed-forward tracker (control/feedforward.py): what it feeds forward, when it does
 not trust the estimate, the bumpless switch, the noise band, the yaw reference, the fleet file, and flights;
 the IMM velocity filter it feeds forward (estimation/manoeuvre.py)."""
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fleetctl.analysis.report import tracking_law_rows
+from fleetctl.analysis.report_tables import tracking_law_rows
 from fleetctl.config import ConfigError, default_config, load_config
 from fleetctl.control.feedforward import (
     BodyEstimate,
@@ -32,7 +32,9 @@ def estimate(vn=1.0, ve=0.5, sigma=0.05, ranges=4, accepted=True, nlos=False, an
 
 
 def step(p, tracking, state, est, ranges_ok=True, gains=GAINS):
-    return feedforward_tracking_ne(np.asarray(p, float), tracking, state, est, gains, GAMMA, V_MAX, ranges_ok, DT)
+    return feedforward_tracking_ne(
+        np.asarray(p, float), tracking, state, est, gains, gamma=GAMMA, v_max=V_MAX, ranges_ok=ranges_ok, dt_s=DT
+    )
 
 
 def test_a_trusted_estimate_is_fed_forward_on_top_of_the_pi():
@@ -292,7 +294,7 @@ def tracking_error(log):
 def test_on_the_circle_the_feed_forward_removes_most_of_the_thesis_lag(fly, ff_config):
     log = fly("track", "--scenario", "circle", "--duration", "40", "--config", ff_config)
     t, err = tracking_error(log)
-    # the thesis law: 0.119 m on this flight (docs/results.md, seed 1); issue 14 asks for < 0.03 m
+    # the thesis law: 0.119 m on this flight (docs/results.md, seed 1); the criterion is < 0.03 m
     assert err[t >= t[-1] - 10].mean() < 0.04
     mission = [x for x in log.ticks if x["phase"] == "mission"]
     assert {x["track_law"] for x in mission} <= {"thesis", "feedforward"}

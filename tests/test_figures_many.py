@@ -1,10 +1,13 @@
 """Figures of a large fleet: beyond 12 vehicles (or pairs) one legend entry for all of them and a
 colour map by index, a legend inside the figure, at most four pair-distance panels."""
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from fleetctl.analysis.arrays import pair_distances_m
 from fleetctl.analysis.figure_style import MAX_LEGEND_SERIES
+from fleetctl.analysis.figures_time import WORST_PAIRS
 from fleetctl.analysis.flight_report import analyze
 from fleetctl.cli import app
 from fleetctl.flightlog import read_flight_log
@@ -22,9 +25,10 @@ def many_figures(tmp_path_factory):
     fleet = folder / "many.toml"
     fleet.write_text(f'[swarm]\nlaw = "lattice"\nspacing_m = 5.0\n\n[sim]\nvehicles = {N}\n')
     log = folder / "many.jsonl"
-    result = CliRunner().invoke(app, ["track", "--sim", "-c", str(fleet), "--duration", "8", "--log", str(log)])
+    result = CliRunner().invoke(app, ["track", "--sim", "-c", str(fleet), "--duration", "12", "--log", str(log)])
     assert result.exit_code == 0, result.output
-    return build_figures(analyze(read_flight_log(log)))
+    report = analyze(read_flight_log(log))
+    return build_figures(report) | {"report": report}
 
 
 def labels(ax):
@@ -41,13 +45,29 @@ def test_many_vehicles_share_one_legend_entry_and_a_colour_map(many_figures):
     assert [line.get_label() for line in paths] == [f"_v{k}" for k in range(N)]
     colours = {tuple(line.get_color()) for line in paths}
     assert len(colours) == N  # every vehicle its own colour of the map
-    pairs = N * (N - 1) // 2
-    assert labels(many_figures["pair_errors"].axes[0]) == [f"{pairs} pairs,\nv0-v1 (dark) to v11-v12 (light)"]
     assert labels(many_figures["heading_error"].axes[0])[0] == f"{N} vehicles,\nv0 (dark) to v{N - 1} (light)"
+
+
+def test_many_pairs_errors_are_a_distribution_and_the_worst_pairs_named(many_figures):
+    report, fig = many_figures["report"], many_figures["pair_errors"]
+    pairs = N * (N - 1) // 2
+    assert len(report.drawn_pairs) == pairs
+    named = labels(fig.axes[0])
+    assert named[:3] == [f"all {pairs} pairs, min to max", "middle half of the pairs", "median pair"]
+    # the worst pairs: those of the largest |d - d_eq| in the steady state, in that order
+    dist = pair_distances_m(report.mission)[2][:, [p.k for p in report.drawn_pairs]]
+    err = np.abs(dist - [p.expected_m for p in report.drawn_pairs])[report.mission.t_s >= report.mission.t_s[-1]
+                                                                    - report.summary.steady_s]
+    worst = np.argsort(-err.max(axis=0))[:WORST_PAIRS]
+    pair = report.drawn_pairs
+    assert named[3:] == [f"{pair[k].a}-{pair[k].b} (worst {q + 1})" for q, k in enumerate(worst)]
+    assert len(fig.axes[0].get_lines()) == 1 + WORST_PAIRS + 1  # the median, the worst, the zero line
 
 
 def test_every_legend_fits_inside_its_figure_and_outside_its_axes(many_figures):
     for name, fig in many_figures.items():
+        if name == "report":
+            continue
         fig.canvas.draw()  # the constrained layout places the legends at drawing, as when saved
         renderer = fig.canvas.get_renderer()
         page = fig.bbox

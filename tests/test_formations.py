@@ -1,4 +1,4 @@
-"""Formations for any N (issue 13): the lattice law, its template and slots, the load-time check,
+"""Formations for any N: the lattice law, its template and slots, the load-time check,
 and simulated flights of configs/sim-many.toml with only ``vehicles`` changed, judged from the
 flight log's truth. The full sweep (every N, three seeds) is ``python -m bench.formations``."""
 
@@ -13,11 +13,12 @@ import pytest
 from typer.testing import CliRunner
 
 from fleetctl.analysis.arrays import flight_arrays, tracking_error_m
-from fleetctl.analysis.metrics import expected_pair_distances_m, summarize
+from fleetctl.analysis.logged_config import logged_config
+from fleetctl.analysis.metrics import SummaryWindows, expected_pair_distances_m, summarize
 from fleetctl.cli import app
-from fleetctl.config import ConfigError, config_from_mapping, default_config, load_config
-from fleetctl.config.check import derived_values
+from fleetctl.config import ConfigError, SwarmConfig, config_from_mapping, default_config, load_config
 from fleetctl.config.formation import POTENTIAL_MAX_N
+from fleetctl.config.resolved import derived_values
 from fleetctl.control.geometry import gnss_distance_matrix_m
 from fleetctl.control.lattice import (
     LatticeGains,
@@ -32,7 +33,7 @@ from fleetctl.control.tracking import tracking_pair_scale, tracking_proportional
 from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.flight.control_params import control_params
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission
-from fleetctl.flightlog import FlightLogWriter, read_flight_log
+from fleetctl.flightlog import FlightLog, FlightLogWriter, read_flight_log
 from fleetctl.geo import LocalFrame
 from fleetctl.preflight.fleet_checks import formation_check
 from fleetctl.sim.emulate.emulator import emulated_fleet_toml
@@ -104,11 +105,12 @@ def test_the_fleet_file_preflight_and_the_report_read_the_laws_own_formation(tmp
         load_config(write(tmp_path, fence + "10\n"))
     assert load_config(write(tmp_path, fence + "10.5\n")).swarm.law == "lattice"
     i, j = np.triu_indices(16, 1)
-    logged = {"law": "lattice", "a": 0.1, "b": 1.5, "c": 50.0, "spacing_m": SPACING}
+    logged = SwarmConfig(law="lattice", spacing_m=SPACING)
     np.testing.assert_allclose(expected_pair_distances_m(16, logged),
                                np.sort(np.linalg.norm(slots[i] - slots[j], axis=1)), atol=1e-9)
-    before_law = {"a": 0.1, "b": 1.5, "c": 50.0}  # a log written before [swarm] law existed
-    np.testing.assert_allclose(expected_pair_distances_m(4, before_law), [10.314] * 4 + [14.586] * 2, atol=1e-3)
+    before_law = {"config": {"swarm": {"a": 0.1, "b": 1.5, "c": 50.0}}}  # a log written before [swarm] law existed
+    swarm = logged_config(FlightLog(Path("old.jsonl"), before_law, [], [])).swarm
+    np.testing.assert_allclose(expected_pair_distances_m(4, swarm), [10.314] * 4 + [14.586] * 2, atol=1e-3)
 
 
 def test_the_slots_of_a_shuffled_turned_and_moved_template_are_found_again():
@@ -126,7 +128,9 @@ def lattice_ne(points, active=None, state=None, max_speed=math.inf):
     unit, dist = unit_and_distance(np.asarray(points, float))
     act = np.ones(n, bool) if active is None else np.asarray(active)
     gains = LatticeGains(SPACING, 0.15)
-    return lattice_velocity_ne(dist, unit, lat, lon, act, gains, state or LatticeState(), max_speed)
+    return lattice_velocity_ne(
+        dist, unit, lat, lon, act, gains=gains, state=state or LatticeState(), max_speed_m_s=max_speed
+    )
 
 
 def test_the_lattice_at_rest_does_not_move_a_stretched_one_contracts_and_the_centre_stays():
@@ -388,7 +392,7 @@ def test_hover_from_far_holds_the_spacing(tmp_path_factory, n, seed):
     assert len(log.ticks[0]["vehicles"]) == n
     assert any(e["text"] == "mission ended (duration); end action: land" for e in log.events)
     assert_formation_held(log)
-    summary = summarize(log, window_s=30.0)  # fleetctl report judges the pairs against the lattice
+    summary = summarize(log, SummaryWindows(window_s=30.0))  # fleetctl report judges the pairs against the lattice
     assert summary.expected_distances_m[0] == pytest.approx(SPACING) and summary.distance_error_max_m < 0.3
 
 

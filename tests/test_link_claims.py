@@ -7,6 +7,7 @@ nothing it holds meets another test's or a flight's claims.
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import re
 import signal
@@ -22,6 +23,7 @@ from typer.testing import CliRunner
 from fleetctl.cli import app
 from fleetctl.config import ConfigError, FleetConfig, config_from_mapping
 from fleetctl.drivers.mavsdk.link_claims import LinkHeld, LinkKey, Transport, claim_links, claims_folder, link_key
+from fleetctl.flightlog import read_flight_log
 from tests.child_process import REPO_ROOT
 
 HOLDER = textwrap.dedent(
@@ -178,5 +180,25 @@ def test_every_command_that_connects_is_refused_at_once_with_exit_1(runtime: Pat
         line = f"px4-0: its link udp 14561 is held by fleetctl hover (pid {child.proc.pid})"
         assert sum(line in row for row in result.output.splitlines()) == 1, result.output
         assert "connecting to" not in result.output and "Traceback" not in result.output
+    finally:
+        child.stop()
+
+
+def test_a_json_flight_refused_for_a_held_link_prints_its_outcome_and_logs_the_attempt(runtime: Path) -> None:
+    path = runtime / "fleet.toml"
+    path.write_text('[[vehicles]]\nid = "px4-0"\nurl = "udpin://0.0.0.0:14562"\n', encoding="utf-8")
+    child = HoldingChild(runtime, "udpin://0.0.0.0:14562")
+    try:
+        log = runtime / "f.jsonl"
+        flight = ["hover", "--yes", "--no-status", "--json", "-c", str(path), "--log", str(log)]
+        result = CliRunner().invoke(app, flight)
+        assert result.exit_code == 1, result.output
+        out = json.loads(result.stdout)
+        held = f"px4-0: its link udp 14562 is held by fleetctl hover (pid {child.proc.pid})"
+        assert (out["end_reason"], out["refused"], out["flight_log"]) == ("link held", True, str(log))
+        assert out["message"].startswith(held) and out["message"].endswith("one fleetctl per fleet")
+        assert f"fleetctl: error: {held}" in result.stderr
+        (event,) = read_flight_log(log).events
+        assert event["text"] == f"refused before arming (link held): {out['message']}"
     finally:
         child.stop()

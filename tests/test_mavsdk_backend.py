@@ -62,9 +62,9 @@ async def until(predicate, timeout_s: float, what: str) -> None:  # noqa: ANN001
         await asyncio.sleep(0.05)
 
 
-@pytest.mark.parametrize("timeout_s, hz", [(0.5, 5.0), (0.2, 12.5), (0.05, 20.0)])
-def test_px4_laser_rate_keeps_two_and_a_half_readings_in_the_sensor_timeout(timeout_s, hz):
-    """5 Hz unless ``[safety] sensor_timeout_s`` is shorter than 2.5 periods; never above the loop's 20 Hz."""
+@pytest.mark.parametrize("timeout_s, hz", [(2.0, 5.0), (0.5, 10.0), (0.4, 12.5), (0.05, 20.0)])
+def test_px4_laser_rate_keeps_five_readings_in_the_sensor_timeout(timeout_s, hz):
+    """At least 5 Hz, and five readings within ``[safety] sensor_timeout_s``; never above the loop's 20 Hz."""
     config = config_from_mapping({"safety": {"sensor_timeout_s": timeout_s}}, "test")
     assert distance_sensor_hz(config) == pytest.approx(hz)
 
@@ -91,9 +91,9 @@ async def test_connect_telemetry_matches_world_truth_and_params(emulator):
             assert not tel.armed and not tel.in_air and tel.mode is FlightMode.HOLD
             assert tel.battery_pct == pytest.approx(100.0, abs=1.0)
             assert tel.distance_sensor_m == pytest.approx(0.0, abs=0.05)
-            # stream rates raised: GLOBAL_POSITION_INT (position + velocity) at >= 20 Hz, the laser at 5 Hz
+            # stream rates raised: GLOBAL_POSITION_INT (position + velocity) at >= 20 Hz, the laser at 10 Hz
             assert emu.vehicles[i].interval_s[mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT] <= 0.05
-            assert emu.vehicles[i].interval_s[mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR] == pytest.approx(0.2)
+            assert emu.vehicles[i].interval_s[mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR] == pytest.approx(0.1)
         await until(lambda: not vehicles[1].status().waiting_for, 5, "readiness (global position, home, armable)")
         status = vehicles[1].status()  # preflight's view, in fleetctl's words (mavsdk's Health translated)
         assert (status.link, status.system_id, status.autopilot) == (config.vehicles[1].url, 2, "PX4")

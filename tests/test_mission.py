@@ -83,7 +83,7 @@ async def test_first_interrupt_holds_every_vehicle_second_lands(tmp_path):
 
 async def test_one_interrupt_holds_then_lands_after_the_held_timeout_and_says_so(tmp_path):
     """On the commit before this one, the simulator ended the flight 10 s later with every
-    vehicle armed in Hold in the air, and nothing said so (issue 15, finding 2)."""
+    vehicle armed in Hold in the air, and nothing said so."""
     box = {}
 
     def on_tick(record):
@@ -404,7 +404,7 @@ class FrozenLink(Wrapped):
 
 
 async def test_a_vehicle_back_from_a_frozen_link_in_offboard_is_held_then_landed_with_the_fleet(tmp_path):
-    """Issue 11: after SIGCONT a frozen PX4 flew MAVSDK's resent setpoint on, unsupervised, and
+    """After SIGCONT a frozen PX4 flew MAVSDK's resent setpoint on, unsupervised, and
     fleetctl said "every vehicle landed and disarmed". Now it gets a zero setpoint when released,
     Hold when its link returns, and lands with the fleet."""
     frozen = {}

@@ -14,10 +14,10 @@ from rich.console import Console
 from typer.testing import CliRunner
 
 from fleetctl.cli import app
+from fleetctl.commands.preflight import run_preflight_command
 from fleetctl.config import FleetConfig, PreflightConfig, config_from_mapping
 from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.preflight.checks import VehicleSnapshot
-from fleetctl.preflight.command import run_preflight_command
 from fleetctl.preflight.param_checks import param_checks
 from fleetctl.preflight.params import PARAMS, accepted, expected
 from fleetctl.preflight.params_apply import Change, apply_profile, params_apply, plan_changes

@@ -17,11 +17,11 @@ from rich.console import Console
 from typer.testing import CliRunner
 
 from fleetctl.cli import app
-from fleetctl.config import FleetConfig, SafetyConfig, VehicleConfig, config_from_mapping
+from fleetctl.commands.preflight import _report, run_preflight_command
+from fleetctl.config import ConfigError, FleetConfig, SafetyConfig, VehicleConfig, config_from_mapping
 from fleetctl.drivers.mavsdk.connect import MavsdkVehicle
 from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.preflight.airframe_checks import heading_check, remote_id_check, vibration_check
-from fleetctl.preflight.command import run_preflight_command
 from fleetctl.preflight.fleet_checks import formation_check, link_budget_checks, vehicles_check
 from fleetctl.preflight.runner import (
     Check,
@@ -145,7 +145,7 @@ async def test_healthy_fleet_with_serial_sensors_passes_track_and_hands_back_its
     assert preflight_exit_code(checks) == 0
     for i in range(4):
         vid = f"v{i}"
-        assert [c.name for c in checks if c.vehicle == vid] == [*VEHICLE_CHECKS, "uwb", "uwb tag"]
+        assert [c.name for c in checks if c.vehicle == vid] == [*VEHICLE_CHECKS, "uwb", "uwb tag", "link quality"]
         assert by(checks, vid, "link").detail.endswith("PX4") and f"system id {i + 1}" in by(checks, vid, "link").detail
         assert by(checks, vid, "gnss").detail == "RTK fixed, 18 satellites"
         assert by(checks, vid, "param COM_OBL_RC_ACT").detail.startswith(
@@ -178,7 +178,7 @@ async def test_healthy_fleet_with_serial_sensors_passes_track_and_hands_back_its
 async def test_px4_default_offboard_loss_action_without_rc_fails_on_every_vehicle(emulator):
     emu = emulator(4)  # PX4's defaults: COM_OBL_RC_ACT = 0 (Position), no RC; lasers via PX4, no UWB
     checks, links = await preflight(config_of(emulated_fleet_toml(4, emu.base_port)), "hover", keep=True)
-    assert links is None  # issue 11: PX4 descended blind when fleetctl was killed; --yes must not fly this
+    assert links is None  # PX4 descended blind when fleetctl was killed; --yes must not fly this
     fence_off = ("param GF_MAX_HOR_DIST", "param GF_MAX_VER_DIST")  # stock PX4: its own fence off
     expected = [(f"v{i}", name) for i in range(4) for name in ("param COM_OBL_RC_ACT", *fence_off)]
     assert statuses(checks, "fail") == expected, problems(checks)
@@ -360,6 +360,26 @@ async def test_preflight_on_the_simulator_fails_what_its_fleet_file_gets_wrong()
     assert by(checks, None, "vehicles").detail.startswith("track needs at least 3 vehicles")
 
 
+def test_preflight_failures_shows_only_the_checks_that_warn_or_fail():
+    """200 vehicles were 8,537 lines of mostly "pass"; ``--failures`` shows what needs a look."""
+    table = CliRunner().invoke(app, ["preflight", "--sim", "--failures"], prog_name="fleetctl", terminal_width=200)
+    assert table.exit_code == 0, table.output
+    assert "fleetctl preflight: 77 pass, 0 warn, 0 fail" in table.output  # the title still counts every check
+    assert " pass " not in table.output.replace("77 pass,", "")  # no row
+    assert "77 passing checks not shown (--failures)" in table.output
+    checks = [Check("v0", "link", "pass", "ok"), Check("v1", "gnss", "warn", "8 satellites"),
+              Check(None, "formation", "fail", "outside the geofence")]
+    console = Console(width=200, record=True)
+    assert _report(checks, as_json=False, console=console, failures=True) == 1
+    text = console.export_text()
+    assert "8 satellites" in text and "outside the geofence" in text and "│ link" not in text
+    assert "1 pass, 1 warn, 1 fail" in text and "1 passing check not shown (--failures)" in text
+    console = Console(width=200, record=True)
+    _report(checks, as_json=True, console=console, failures=True)
+    report = json.loads(console.export_text())
+    assert report["ok"] is False and [c["name"] for c in report["checks"]] == ["gnss", "formation"]
+
+
 def test_the_simulated_fleet_keeps_the_fleet_files_ids_and_px4_lasers():
     config = config_of(
         '[[vehicles]]\nid = "a1"\nurl = "udpin://0.0.0.0:14541"\n'
@@ -373,22 +393,21 @@ def test_the_simulated_fleet_keeps_the_fleet_files_ids_and_px4_lasers():
 # --- the rules, on data ------------------------------------------------------------------------
 
 
-def test_formation_larger_than_the_geofence_fails():
+def test_the_formation_against_the_geofence_is_a_load_time_rule_and_preflight_tells_the_room():
     config = FleetConfig(vehicles=tuple(VehicleConfig(f"v{i}", f"udpin://127.0.0.1:{14540 + i}") for i in range(4)))
     assert formation_check(config).status == "pass"
-    small = replace(config, safety=replace(config.safety, geofence_radius_m=5.0))
-    check = formation_check(small)
-    assert check.status == "fail"
-    assert check.detail == (
-        "the 4-vehicle formation at equilibrium (eq. 4.10): side 10.31 m, radius 7.29 m, does not fit inside "
-        "[safety] geofence_radius_m = 5 m"
+    vehicles = {"vehicles": [{"id": f"v{i}", "url": f"udpin://0.0.0.0:{14540 + i}"} for i in range(6)]}
+    with pytest.raises(ConfigError, match=r"geofence_radius_m: expected more than the radius of the 6-vehicle "
+                       r"formation at equilibrium \(\[swarm\] a, b, c: side 7.74 m, radius 7.74 m\); got 7.5"):
+        config_from_mapping({**vehicles, "safety": {"geofence_radius_m": 7.5}}, "f.toml")  # the 6-gon's 7.74 m
+    with pytest.raises(ConfigError, match=r"h_des: expected h_des \+ \[mission\] climb_tolerance_m"):
+        config_from_mapping({**vehicles, "swarm": {"h_des": 40.0}}, "f.toml")
+    fence = SafetyConfig(geofence_radius_m=7.5)  # the square's radius is 7.29 m: inside, with little room
+    check = formation_check(replace(config, safety=fence))
+    assert check.status == "warn" and check.detail == (
+        "the 4-vehicle formation at equilibrium (eq. 4.10): side 10.31 m, radius 7.29 m, inside [safety] "
+        "geofence_radius_m = 7.5 m; h_des 5 m below max altitude 30 m: little room inside the fence"
     )
-    six = replace(config, vehicles=tuple(VehicleConfig(f"v{i}", f"udp://:{14540 + i}") for i in range(6)))
-    fence = SafetyConfig(geofence_radius_m=7.5)  # the 6-gon's radius is 7.74 m, the square's 7.29 m
-    assert "radius 7.74 m, does not fit" in formation_check(replace(six, safety=fence)).detail
-    assert formation_check(replace(config, safety=fence)).detail.endswith("little room inside the fence")
-    high = replace(config, swarm=replace(config.swarm, h_des=40.0))
-    assert "h_des = 40 m is not below [safety] max_altitude_m = 30 m" in formation_check(high).detail
 
 
 def test_vehicle_count_rules():
@@ -495,7 +514,7 @@ def test_exit_code_and_json_shape():
     assert preflight_exit_code([]) == 0
 
 
-# --- PX4's real failsafe behaviour, and the airframe checks (issue 11) ---------------------------
+# --- PX4's real failsafe behaviour, and the airframe checks ---------------------------
 
 NO_RC = (0x2F, 0x2F, 0x2F)  # SYS_STATUS: gyro, accel, mag, baro, GPS present, enabled, healthy; no RC receiver
 WITH_RC = tuple(bits | 0x10000 for bits in NO_RC)  # a live RC receiver or MAVLink joystick

@@ -30,6 +30,7 @@ from fleetctl.config.px4_fence import (
 )
 from fleetctl.control.step import Goal
 from fleetctl.flight.px4_fence import Px4FenceLimit, px4_fence_violation
+from fleetctl.flightlog import read_flight_log
 from fleetctl.preflight.fence_checks import home_offsets_m, px4_fence_checks
 from fleetctl.preflight.params_apply import plan_fence_changes
 from fleetctl.preflight.runner import preflight_fleet
@@ -313,3 +314,9 @@ def test_fleetctl_goto_beyond_px4s_fence_is_refused_before_arming(emulator, tmp_
     assert result.exit_code == 1, result.output
     assert "preflight failed: not arming" in result.output and "GF_MAX_HOR_DIST" in result.output
     assert emu.with_world(lambda fleet: [ap.armed for ap in fleet.world.autopilots]) == [False, False]
+    attempt = read_flight_log(tmp_path / "goto.jsonl")  # the refusal is recorded, with the checks that failed
+    assert (attempt.header["refused"], attempt.header["goal"]["lat"], attempt.ticks) == (
+        "preflight failed", pytest.approx(north["lat2"], abs=1e-7), [])
+    failed = [e for e in attempt.events if e["kind"] == "preflight" and e["level"] == "error"]
+    assert failed and all("GF_MAX_HOR_DIST" in e["text"] or "fence" in e["text"] for e in failed), failed
+    assert attempt.events[-1]["text"].startswith("refused before arming (preflight failed): ")

@@ -14,6 +14,7 @@ import pytest
 from emulator_support import free_base_port
 
 from fleetctl.config import load_config
+from fleetctl.flightlog import read_flight_log
 
 
 def free_tcp_base(n: int) -> int:
@@ -91,7 +92,10 @@ def test_real_vehicles_are_not_armed_without_yes_or_a_terminal(emulated_fleet, t
     )
     assert out.returncode == 1
     assert "refusing to arm real vehicles without --yes" in out.stderr
-    assert not (tmp_path / "x.jsonl").exists()
+    attempt = read_flight_log(tmp_path / "x.jsonl")  # no tick flown: the attempt and its refusal
+    assert (attempt.header["refused"], attempt.ticks) == ("not armed", [])
+    assert attempt.events[-1]["text"] == (
+        "refused before arming (not armed): arming not confirmed (--yes, or 'arm' typed on a terminal)")
 
 
 def test_preflight_from_the_command_line(emulated_fleet, tmp_path):

@@ -13,7 +13,7 @@ import pytest
 from fleetctl.analysis.arrays import FlightArrays, formation_centre_ne_m, tracking_error_m
 from fleetctl.analysis.flight_report import analyze
 from fleetctl.analysis.flightcsv import CSV_COLUMNS
-from fleetctl.analysis.report import run_report
+from fleetctl.commands.report import FigureFormat, ReportRequest, run_report
 from fleetctl.estimation.localization import LocalizerParams, LocalizerState, estimate_target
 from fleetctl.flightlog import FlightLogError, read_flight_log
 from fleetctl.geo import LocalFrame
@@ -54,7 +54,7 @@ def circle_report(fly, tmp_path_factory):
 
     buffer = io.StringIO()
     with redirect_stdout(buffer):
-        code = run_report(log.path, out, csv=True)
+        code = run_report(ReportRequest(log.path, out, csv=True))
     return log, out, buffer.getvalue(), code
 
 
@@ -119,12 +119,12 @@ def test_the_printed_numbers_are_those_of_the_log(circle_report):
     heading = np.array([[v["heading"] for v in x["vehicles"]] for x in ticks])[use]
     h_err = np.abs((heading - desired[:, None] + 180.0) % 360.0 - 180.0)
     assert numbers(value_cell(output, "heading error, last 10 s")) == pytest.approx(
-        [h_err.mean(), h_err.max()], abs=6e-3)
+        [h_err.mean(), h_err.max(), h_err.size], abs=6e-3)  # the last: its samples, vehicle ticks
 
     # loop timing: every tick
     late = np.array([x["loop"]["late_ms"] for x in ticks])
-    assert numbers(value_cell(output, "loop late p50 / p99 / max")) == pytest.approx(
-        [np.percentile(late, 50), np.percentile(late, 99), late.max()], abs=6e-4)
+    assert late.max() == 0.0  # the lockstep simulator's ticks are never late, and the row says so
+    assert value_cell(output, "loop late p50 / p99 / max") == "none late"
     assert value_cell(output, "missed ticks") == f"0 of {len(ticks)}"
 
     # the formation table: each pair's mean over the last 10 s against its equilibrium value
@@ -160,7 +160,7 @@ def test_the_localization_error_is_the_estimators_against_the_truth(circle_repor
 
     buffer = io.StringIO()
     with redirect_stdout(buffer):
-        assert run_report(stripped, tmp_path / "out", csv=False) == 0
+        assert run_report(ReportRequest(stripped, tmp_path / "out", csv=False)) == 0
     output = buffer.getvalue()
     log = read_flight_log(stripped)
     ticks, mission, t, _, body = raw(log)
@@ -196,30 +196,38 @@ def test_a_logged_target_estimate_is_reported_as_logged(fly, tmp_path, capsys):
         out_lines.append(json.dumps(rec))
     path = tmp_path / "estimated.jsonl"
     path.write_text("\n".join(out_lines) + "\n")
-    assert run_report(path, tmp_path / "out", csv=False) == 0
+    assert run_report(ReportRequest(path, tmp_path / "out", csv=False)) == 0
     output = capsys.readouterr().out
     assert value_cell(output, "target estimate") == "logged"
     assert numbers(value_cell(output, "localization error, after 20 s")) == pytest.approx([0.2, 95, 0.2, 0.2], abs=1e-3)
 
 
-def test_the_csv_has_one_row_per_tick_and_vehicle(circle_report):
+def test_the_csv_has_one_row_per_tick_and_vehicle_units_in_its_header_and_the_pair_distances(circle_report):
     log, out, output, _ = circle_report
     path = out / f"{log.path.stem}.csv"
     with path.open(newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == len(log.ticks) * 4
-    assert tuple(rows[0]) == CSV_COLUMNS
+    assert tuple(rows[0]) == (*CSV_COLUMNS, "distance_to_v0_m", "distance_to_v1_m", "distance_to_v2_m",
+                              "distance_to_v3_m")
+    unitless = {"phase", "vehicle", "mode", "armed", "active"}
+    assert all(name in unitless or name.endswith(("_s", "_m", "_deg", "_m_s", "_ms")) for name in rows[0])
     assert f"({len(rows)} rows" in output
     k = 700  # tick 700, vehicle v2
     row, tick = rows[4 * k + 2], log.ticks[700]
-    assert row["vehicle"] == "v2" and float(row["t"]) == tick["t"] and row["phase"] == tick["phase"]
-    assert float(row["laser"]) == tick["vehicles"][2]["laser"]
-    assert float(row["truth_n"]) == tick["truth"]["vehicles"][2]["n"]
+    assert row["vehicle"] == "v2" and float(row["t_s"]) == tick["t"] and row["phase"] == tick["phase"]
+    assert float(row["laser_m"]) == tick["vehicles"][2]["laser"]
+    assert float(row["truth_n_m"]) == tick["truth"]["vehicles"][2]["n"]
     assert float(row["uwb_target_m"]) == tick["uwb"]["target"][2]
-    assert float(row["body_e"]) == tick["truth"]["target"]["e"]
+    assert float(row["body_e_m"]) == tick["truth"]["target"]["e"]
     # the GNSS fix in the local frame lies within a few RTK sigmas of the truth
-    assert math.hypot(float(row["north_m"]) - float(row["truth_n"]), float(row["east_m"]) - float(row["truth_e"])) < 0.3
-    assert float(row["estimate_lat"]) == tick["target_estimate"]["lat"]
+    assert math.hypot(float(row["north_m"]) - float(row["truth_n_m"]),
+                      float(row["east_m"]) - float(row["truth_e_m"])) < 0.3
+    assert float(row["estimate_lat_deg"]) == tick["target_estimate"]["lat"]
+    # the horizontal distance between the two vehicles' truths, empty to itself
+    v2, v0 = tick["truth"]["vehicles"][2], tick["truth"]["vehicles"][0]
+    assert float(row["distance_to_v0_m"]) == pytest.approx(math.hypot(v2["n"] - v0["n"], v2["e"] - v0["e"]), abs=1e-4)
+    assert row["distance_to_v2_m"] == "" and rows[4 * k]["distance_to_v2_m"] == row["distance_to_v0_m"]
 
 
 def test_a_truncated_log_is_read_to_its_last_complete_line(fly, tmp_path, capsys):
@@ -230,7 +238,7 @@ def test_a_truncated_log_is_read_to_its_last_complete_line(fly, tmp_path, capsys
     path = tmp_path / "crashed.jsonl"
     path.write_text(cut)
     complete = cut.count("\n") - 1  # lines after the header
-    assert run_report(path, tmp_path / "out", csv=True) == 0
+    assert run_report(ReportRequest(path, tmp_path / "out", csv=True)) == 0
     output = capsys.readouterr().out
     assert "log truncated: its last line is incomplete" in output
     ticks = sum(1 for line in cut.splitlines()[1:complete + 1] if '"type":"tick"' in line)
@@ -244,7 +252,7 @@ def test_a_log_cut_before_the_mission_reports_its_events(fly, tmp_path, capsys):
     log = fly(*CIRCLE)
     path = tmp_path / "early.jsonl"
     path.write_text("\n".join(log.path.read_text().splitlines()[:30]) + "\n{\"type\": \"ti")
-    assert run_report(path, tmp_path / "out", csv=False) == 0
+    assert run_report(ReportRequest(path, tmp_path / "out", csv=False)) == 0
     output = capsys.readouterr().out
     assert "no mission phase in this log" in output and "log truncated" in output
     assert "armed and in offboard; climbing" in output
@@ -266,7 +274,7 @@ def test_a_file_that_is_not_a_flight_log_is_one_clear_error(tmp_path, content, m
     else:
         path.write_text(content)
     with pytest.raises(FlightLogError) as info:
-        run_report(path, tmp_path / "out", csv=False)
+        run_report(ReportRequest(path, tmp_path / "out", csv=False))
     text = str(info.value)
     assert text.startswith(str(path)) and message in text and "\n" not in text
     assert not (tmp_path / "out").exists()  # nothing written for a file that is not a log
@@ -274,12 +282,12 @@ def test_a_file_that_is_not_a_flight_log_is_one_clear_error(tmp_path, content, m
 
 def test_a_missing_file_is_one_clear_error(tmp_path):
     with pytest.raises(FlightLogError, match="no such file"):
-        run_report(tmp_path / "nope.jsonl", None, csv=False)
+        run_report(ReportRequest(tmp_path / "nope.jsonl", None, csv=False))
 
 
 def test_a_hover_flight_has_no_tracking_rows_and_no_body_figures(fly, tmp_path, capsys):
     log = fly(*HOVER)
-    assert run_report(log.path, tmp_path, csv=False) == 0
+    assert run_report(ReportRequest(log.path, tmp_path, csv=False)) == 0
     output = capsys.readouterr().out
     assert "tracking error" not in output and "localization" not in output
     assert sorted(p.name for p in tmp_path.glob("*.png")) == [
@@ -330,7 +338,7 @@ def test_an_interrupted_flight_has_its_localization_error_and_says_its_windows_a
     log = interrupted_track_log(tmp_path / "interrupted.jsonl")
     assert any(t["phase"] == "held" for t in log.ticks)
     assert all(t["truth"]["target"] and t["target_estimate"] for t in log.ticks if t["phase"] == "mission")
-    assert run_report(log.path, tmp_path / "out", csv=False) == 0
+    assert run_report(ReportRequest(log.path, tmp_path / "out", csv=False)) == 0
     output = capsys.readouterr().out
     assert "no truth" not in output and "error unknown" not in output
     assert value_cell(output, "target estimate") == "logged"
@@ -343,21 +351,26 @@ def test_an_interrupted_flight_has_its_localization_error_and_says_its_windows_a
     name = f"localization error, whole mission ({mission_s:.1f} s < 21 s)"
     assert numbers(value_cell(output, name)) == pytest.approx([err.mean(), 95, np.percentile(err, 95), err.max()],
                                                              abs=6e-4)
-    short = f"whole mission, {mission_s:.1f} s < 10 s"
-    for metric in ("pair distance error", "altitude error vs 5 m", "tracking error", "heading error"):
-        value_cell(output, f"{metric}, {short}")
+    # a mission under 10 s has no steady state (analysis/metrics.py): no steady number is printed
+    assert analyze(log).summary.steady_label() == f"no steady state: the mission lasted {mission_s:.1f} s < 10 s"
+    rows = [line for line in output.splitlines() if "pair distance error" in line or "altitude error vs" in line]
+    assert len(rows) == 2 and all(not numbers(row.split("│")[2]) for row in rows), rows
+    assert "tracking error, last" not in output and "heading error" not in output
     assert "last 10 s" not in output
-    assert value_cell(output, "tracking error, max after 15 s") == f"- (the mission lasted {mission_s:.1f} s)"
+    summary = analyze(log).summary
+    assert not summary.settled and math.isnan(summary.tracking_error_max_after_m)
+    assert summary.tracking_error_final_m == pytest.approx(float(np.hypot(*(truth[mission][-1, :, :2].mean(axis=0)
+                                                                            - body[mission][-1, :2]))), abs=1e-9)
     assert f"phases: climb 3.5 s, mission {mission_s:.1f} s, held 10.0 s" in output  # then it lands
 
 
 def test_a_mission_as_long_as_the_settling_time_measures_the_whole_mission_not_its_last_tick(fly):
     """``track --duration 20`` printed "localization error mean 0.044 m, p95 0.044 m, max 0.044 m": the
     one tick at 20 s, the only one "after 20 s" of a 20.0 s mission."""
-    from fleetctl.analysis.metrics import summarize
+    from fleetctl.analysis.metrics import SummaryWindows, summarize
 
     log = fly("track", "--duration", "20")
-    s = summarize(log, settle_s=15.0, localization_settle_s=20.0)
+    s = summarize(log, SummaryWindows(settle_s=15.0, localization_settle_s=20.0))
     ticks, mission, t, truth, body = raw(log)
     assert s.mission_s == pytest.approx(20.0, abs=0.06)
     frame = LocalFrame(log.header["origin"]["lat"], log.header["origin"]["lon"])
@@ -369,7 +382,7 @@ def test_a_mission_as_long_as_the_settling_time_measures_the_whole_mission_not_i
     assert [s.localization_error_mean_m, s.localization_error_max_m] == pytest.approx([err.mean(), err.max()])
     assert s.localization_error_max_m > s.localization_error_mean_m  # many ticks, not one
     assert s.settled  # 5 s after the tracking error's 15 s
-    longer = summarize(fly("track", "--duration", "22"), localization_settle_s=20.0)
+    longer = summarize(fly("track", "--duration", "22"), SummaryWindows(localization_settle_s=20.0))
     assert longer.localization_settled
 
 
@@ -385,7 +398,7 @@ def test_a_corrupt_line_in_the_middle_is_skipped_and_counted(fly, tmp_path, caps
     back = read_flight_log(path)
     assert [n for n, _ in back.skipped] == [401, 701, 901]
     assert len(back.ticks) + len(back.events) == len(log.ticks) + len(log.events) - 3
-    assert run_report(path, tmp_path / "out", csv=False) == 0
+    assert run_report(ReportRequest(path, tmp_path / "out", csv=False)) == 0
     output = capsys.readouterr().out
     assert "3 corrupt lines skipped: 401 (not JSON), 701 (a tick whose vehicles are not a list of objects), " \
            "901 (not a tick or an event: type None)" in output
@@ -398,7 +411,7 @@ def test_a_log_cut_during_the_climb_is_reported_as_cut_not_as_a_climb_that_faile
     lines = log.path.read_text().splitlines()
     path = tmp_path / "climb.jsonl"
     path.write_text("\n".join(lines[:41]) + "\n" + lines[41][:30])
-    assert run_report(path, tmp_path / "out", csv=False) == 0
+    assert run_report(ReportRequest(path, tmp_path / "out", csv=False)) == 0
     output = " ".join(capsys.readouterr().out.split())
     assert "never reached" not in output
     last = read_flight_log(path).ticks[-1]
@@ -414,7 +427,7 @@ def test_a_log_cut_in_the_mission_is_reported_with_exit_code_0(fly, tmp_path, ca
     lines = log.path.read_text().splitlines()
     path = tmp_path / "cut.jsonl"
     path.write_text("\n".join(lines[:500]) + "\n" + lines[500][:partial])
-    assert run_report(path, tmp_path / "out", csv=False) == 0
+    assert run_report(ReportRequest(path, tmp_path / "out", csv=False)) == 0
     output = capsys.readouterr().out
     assert ("log truncated" in output) == bool(partial)
     assert "in the mission phase" in output and value_cell(output, "mission time")
@@ -458,7 +471,7 @@ def test_goto_reports_its_arrival_final_distance_and_path(fly, tmp_path, capsys)
     """Finding 6: no time to arrive, no final distance, and "goto on sim, scenario hover"."""
     log = fly(*GOTO)
     arrive, final, path_m, straight = goto_truth(log)
-    assert run_report(log.path, tmp_path, csv=False) == 0
+    assert run_report(ReportRequest(log.path, tmp_path, csv=False)) == 0
     output = capsys.readouterr().out
     assert output.splitlines()[0].startswith(f"{log.path}: goto to 45.0632000, 7.6625000 on sim, start square, seed 1;")
     assert "scenario" not in output.splitlines()[0]
@@ -517,18 +530,18 @@ def legend_labels(ax):
 UNITS = {  # figure: (x label, y labels, panel by panel)
     "trajectories": ("east [m]", ["north [m]"]),
     "pair_distances": ("mission time [s]", ["side [m]", "diagonal [m]"]),
-    "pair_errors": ("mission time [s]", ["d - d_eq [m]", "last 10 s [m]"]),
+    "pair_errors": ("mission time [s]", ["d - d_eq [m]", "d - d_eq [m]"]),
     "tracking_error": ("mission time [s]", ["tracking error [m]"]),
-    "heading_error": ("mission time [s]", ["heading error [deg]"]),
-    "localization": ("mission time [s]", ["north [m]", "localization error [m]"]),
+    "heading_error": ("mission time [s]", ["heading error [deg]", "minus fleet median [deg]"]),
+    "localization": ("mission time [s]", ["north [m]", "north error [m]", "localization error [m]"]),
 }
 LEGENDS = {
     "trajectories": ["v0", "v1", "v2", "v3", "body (estimate)", "body (truth)", "start", "end"],
     "pair_distances": ["v0-v1", "v0-v3", "v1-v2", "v2-v3", "equilibrium 10.314 m"],
     "pair_errors": ["v0-v1", "v0-v2", "v0-v3", "v1-v2", "v1-v3", "v2-v3"],
     "tracking_error": ["|swarm centre - true body|"],
-    "heading_error": ["v0", "v1", "v2", "v3"],
-    "localization": ["estimate (logged)", "truth"],
+    "heading_error": ["v0", "v1", "v2", "v3", "below v_th: heading held"],
+    "localization": ["estimate (logged)", "truth", "estimate - truth"],  # beside the error cloud
 }
 
 
@@ -550,7 +563,7 @@ def test_each_figure_kind_shows_its_units_its_legend_and_the_mission(circle_figu
         axes = fig.axes
         assert axes[-1].get_xlabel() == xlabel or axes[0].get_xlabel() == xlabel, name
         assert [ax.get_ylabel() for ax in axes] == ylabels, name
-        assert legend_labels(axes[0]) == LEGENDS[name], name
+        assert legend_labels(next(ax for ax in axes if ax.get_legend())) == LEGENDS[name], name
         title = axes[0].get_title()
         assert title and len(title) <= 45 and "(" not in title and "circle" not in title, title  # short
         for ax in axes:
@@ -559,7 +572,7 @@ def test_each_figure_kind_shows_its_units_its_legend_and_the_mission(circle_figu
                 box = legend.get_window_extent(fig.canvas.get_renderer())
                 assert box.x0 >= ax.get_window_extent(fig.canvas.get_renderer()).x1, name
         if xlabel == "mission time [s]":  # climb and landing cut; pair_errors' second panel: the last 10 s
-            timed = axes[1] if name == "localization" else axes[0]
+            timed = axes[2] if name == "localization" else axes[0]
             assert timed.get_xlim() == pytest.approx((0.0, mission_s)), name
     diagonals = figures["pair_distances"].axes[1]
     assert legend_labels(diagonals) == ["v0-v2", "v1-v3", "equilibrium 14.586 m"]
@@ -582,8 +595,10 @@ def test_truth_estimate_and_each_vehicle_have_their_own_colour_and_line_style(ci
     lines = {line.get_label(): line for line in figures["trajectories"].axes[0].get_lines()}
     truth, estimate = lines["body (truth)"], lines["body (estimate)"]
     assert truth.get_color() == "black" and truth.get_linestyle() == "-"
-    assert estimate.get_linestyle() == "--" and truth.get_zorder() > estimate.get_zorder()  # truth drawn on top
     vehicles = [lines[v] for v in ("v0", "v1", "v2", "v3")]
+    # the body's truth a wide band beneath the vehicles: two of the square fly along its line
+    assert estimate.get_linestyle() == "--" and truth.get_linewidth() > 3 * vehicles[0].get_linewidth()
+    assert min(v.get_zorder() for v in vehicles) > max(truth.get_zorder(), estimate.get_zorder())
     styles = {(line.get_color(), line.get_linestyle()) for line in vehicles}
     assert len({c for c, _ in styles}) == 4 and len({s for _, s in styles}) == 4
     assert estimate.get_color() not in {c for c, _ in styles} | {truth.get_color()}
@@ -622,7 +637,7 @@ def test_no_plotted_heading_jumps_by_a_turn(circle_figures):
 @pytest.mark.parametrize(("fmt", "magic"), [("pdf", b"%PDF"), ("svg", b"<?xml")])
 def test_figures_as_pdf_and_svg_carry_the_runs_details_in_their_metadata(circle_report, tmp_path, fmt, magic):
     log = circle_report[0]
-    assert run_report(log.path, tmp_path, csv=False, fmt=fmt) == 0
+    assert run_report(ReportRequest(log.path, tmp_path, csv=False, fmt=FigureFormat(fmt))) == 0
     written = sorted(p.stem for p in tmp_path.glob(f"*.{fmt}"))
     assert written == sorted(FIGURES) and not list(tmp_path.glob("*.png"))
     data = (tmp_path / f"trajectories.{fmt}").read_bytes()
@@ -637,7 +652,7 @@ def test_png_resolution_follows_dpi_and_the_caption_is_in_the_metadata(circle_re
     from PIL import Image
 
     log = circle_report[0]
-    assert run_report(log.path, tmp_path, csv=False, dpi=300) == 0
+    assert run_report(ReportRequest(log.path, tmp_path, csv=False, dpi=300)) == 0
     width, _ = png_size(tmp_path / "tracking_error.png")
     assert width == 2100  # 7 in at 300 dpi
     info = Image.open(tmp_path / "tracking_error.png").info
@@ -661,6 +676,6 @@ def test_the_velocity_response_fit_finds_the_simulators_time_constant_and_the_re
     assert default.tau_s == pytest.approx([0.3] * 4, abs=0.01)
     assert sluggish.tau_s == pytest.approx([1.0] * 4, abs=0.03)
     assert np.all(sluggish.gap_rms_m_s > default.gap_rms_m_s)  # a slower vehicle lags its commands more
-    assert run_report(sluggish_log.path, tmp_path / "out", csv=False) == 0
+    assert run_report(ReportRequest(sluggish_log.path, tmp_path / "out", csv=False)) == 0
     row = value_cell(capsys.readouterr().out, "velocity response, first-order fit")
     assert row.startswith("tau 1.00 s (1.00 .. 1.00 over the vehicles); |command - velocity| RMS ")

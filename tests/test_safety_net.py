@@ -13,7 +13,7 @@ from fleetctl.config import default_config
 from fleetctl.control.step import Goal
 from fleetctl.drivers.sim import build_sim_fleet
 from fleetctl.flight.exit_codes import ExitCode, flight_exit_code
-from fleetctl.flight.height_check import DISAGREE_PERSIST_S, HeightCrossCheck, VerticalMotion
+from fleetctl.flight.height_check import DISAGREE_PERSIST_S, STUCK_DRIFT_M, HeightCrossCheck, VerticalMotion
 from fleetctl.flight.plan import FleetHandle, FlightPlan
 from fleetctl.flight.run import Screen, run_mission
 from fleetctl.flight.uwb_check import PairRanges, UwbCrossCheck
@@ -77,6 +77,31 @@ def test_px4s_velocity_bias_does_not_make_a_steady_laser_stuck(commanded):
     for k in range(200):  # ten seconds
         motion = px4(3.0, vd=0.3, n=1, commanded=commanded)
         assert check.update(k * DT, np.array([3.29]), np.array([3.29]), motion).distrusted_now == ()
+
+
+def test_a_laser_stuck_near_h_des_is_named_once_px4s_altitude_moved_a_metre_under_it_whatever_was_commanded():
+    check = HeightCrossCheck(1, margin_m=3.5)
+    found, t, alt = [], 0.0, 5.0
+    while not found and t < 10.0:
+        alt -= 0.2 * DT  # stuck at 5.2 m with h_des = 5: the law descends at 0.2 m/s, PX4 follows
+        found = list(check.update(t, np.array([5.2]), np.array([5.2]), px4(alt, vd=0.2, n=1)).distrusted_now)
+        t += DT
+    assert found and "laser reads 5.20 m unchanged for 5.0 s while PX4's altitude moved -1.01 m" in found[0].reason
+    frozen_at = 5.0 - 0.2 * DT  # PX4's altitude at the first reading
+    assert STUCK_DRIFT_M <= frozen_at - alt <= STUCK_DRIFT_M + 0.2 * DT + 1e-9
+
+
+def test_a_healthy_sih_laser_held_2_2_s_while_px4s_biased_altitude_moved_0_66_m_is_not_stuck():
+    """The longest healthy hold measured on SIH (2.2 s) at PX4's largest velocity bias (0.3 m/s):
+    PX4's altitude moves 0.66 m, under STUCK_DRIFT_M; then the reading moves and the hold restarts."""
+    check = HeightCrossCheck(1, margin_m=3.5)
+    alt = 5.0
+    for hold in range(3):
+        for k in range(44):
+            alt -= 0.3 * DT
+            reading = np.array([5.0 + 0.02 * hold])
+            motion = px4(alt, vd=0.3, n=1, commanded=0.0)
+            assert check.update((hold * 44 + k) * DT, reading, reading, motion).distrusted_now == (), (hold, k)
 
 
 def test_near_the_ground_neither_test_runs():
@@ -255,3 +280,70 @@ def test_a_uwb_module_whose_ranges_the_gate_keeps_rejecting_is_distrusted():
         found += check.update(PairRanges(uwb, gated), gnss, np.full(4, 5.0))
         ticks += 1
     assert [d.vehicle for d in found] == [1] and "rejected by the range gate, on 3 of its 3 pairs;" in found[0].reason
+
+
+# h_des and 0.5, 1, 2 and 3 m either side (docs/safety.md's numbers are of 0.5 m steps), and the PX4 finding's
+STUCK_AT_M = [5.0 + d for d in (-3.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 3.0)] + [1.2, 9.0]
+
+
+def _stuck_flight(tmp_path, value_m, mode):
+    """v1's laser stuck at ``value_m`` from 14 s after the first arm (about 10 s into the mission):
+    the onset (log time), v1's PX4 altitude at each mission tick from it, and the laser events."""
+    faults = WorldFaults(FaultSchedule((Fault(FaultKind.LASER_STUCK, 1, 14.0, value=value_m),)))
+    config = default_config()
+    fleet = build_sim_fleet(config, "hover", "square", 1)
+    fleet.world.set_faults(faults)
+    origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
+    handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", origin=origin, truth=fleet.truth)
+    goal = Goal(mode, config.sim.origin_lat + 20.0 / 111_132.0, config.sim.origin_lon) if mode == "goto" else Goal(mode)
+    t0 = fleet.clock.now()
+    asyncio.run(run_mission(config, handle, FlightPlan(goal, 25.0), tmp_path / "f.jsonl", Screen(status=False),
+                            lockstep=True))
+    onset = faults.onsets_s[0] - t0
+    flight = read_flight_log(tmp_path / "f.jsonl")
+    assert [t["phase"] for t in flight.ticks if t["t"] >= onset][0] == "mission"
+    alt = np.array([t["vehicles"][1]["alt"] for t in flight.ticks if t["t"] >= onset and t["phase"] == "mission"])
+    told = [e["t"] - onset for e in flight.events if e.get("kind") == "laser_distrusted" and e["vehicle"] == "v1"]
+    return alt, told, flight
+
+
+@pytest.mark.parametrize("mode", ["hover", "goto"])
+@pytest.mark.parametrize("value_m", STUCK_AT_M)
+def test_a_laser_stuck_at_any_value_keeps_px4s_altitude_within_1_5_m_of_h_des_and_is_named(tmp_path, value_m, mode):
+    """By PX4's altitude (the simulator's: GNSS height, RTK, 0.1 m white) v1 stays within 1.5 m of
+    h_des; it is named within 2 s when it is 0.6 m or more off h_des (the margin, or a commanded
+    climb PX4 follows), else once PX4's altitude moved STUCK_DRIFT_M under the law's k_h |off| m/s
+    command (eq. 4.7), and 1 s for PX4's lag and noise; stuck at h_des itself it moves nothing."""
+    config = default_config()
+    h_des, k_h = config.swarm.h_des, config.swarm.k_h
+    alt, told, flight = _stuck_flight(tmp_path, value_m, mode)
+    assert np.all(np.abs(alt - h_des) <= 1.5) and alt.max() <= config.safety.max_altitude_m, (alt.min(), alt.max())
+    off = abs(value_m - h_des)
+    if off == 0.0:
+        assert np.all(np.abs(alt - h_des) < 0.5), (alt.min(), alt.max())
+        assert told == [] or told[0] > 10.0, told  # at most once the landing moves PX4's altitude
+        return
+    bound_s = 2.0 if off >= 0.6 else STUCK_DRIFT_M / (k_h * off) + 1.0
+    assert told and told[0] <= bound_s, (told, bound_s, [e["text"] for e in flight.events])
+
+
+def test_a_gnss_offset_distrusts_that_vehicles_module_alone_and_the_guard_still_reads_uwb(tmp_path):
+    """v1's GNSS offset 9.5 m away from v0 from 12 s: its module disagrees on all three pairs and is
+    distrusted (the laws then steer its pairs by GNSS, pulling it 9.5 m towards v0 truly); the
+    separation guard keeps UWB's range, the smaller, and pushes the pair apart at 2 m."""
+    config = default_config()
+    fleet = build_sim_fleet(config, "hover", "square", 1)
+    away = fleet.world.pos_ned_m[1, :2] - fleet.world.pos_ned_m[0, :2]
+    bearing = math.degrees(math.atan2(away[1], away[0]))
+    code, outcome, flight = fly_with_faults(tmp_path, Fault(FaultKind.GNSS_OFFSET, 1, 12.0, math.inf, 9.5, bearing))
+    distrusted = [e["vehicle"] for e in flight.events if e.get("kind") == "uwb_distrusted"]
+    assert distrusted == ["v1"], [e["text"] for e in flight.events]
+    pushed = [e for e in flight.events if e.get("kind") == "separation"]
+    assert pushed and "v0 and v1 are 1.9" in pushed[0]["text"], [e["text"] for e in flight.events]
+    tick = next(t for t in flight.ticks if t["t"] >= pushed[0]["t"])
+    gnss = [np.array([v["lat"] * 111_132.0, v["lon"] * 111_132.0 * math.cos(math.radians(v["lat"]))])
+            for v in tick["vehicles"][:2]]
+    assert np.linalg.norm(gnss[0] - gnss[1]) > 8.0  # GNSS alone would have seen no one near
+    truth = np.array([[[v["n"], v["e"], v["d"]] for v in t["truth"]["vehicles"][:2]] for t in flight.ticks])
+    assert np.linalg.norm(truth[:, 0] - truth[:, 1], axis=-1).min() > config.safety.separation_floor_m
+    assert code == 0, outcome

@@ -15,8 +15,8 @@ from fleetctl.analysis.arrays import flight_arrays
 from fleetctl.analysis.departures import DepartureReason, departures, reason_of
 from fleetctl.analysis.flight_report import analyze
 from fleetctl.analysis.formation_error import REFORM_S, judged_ticks
-from fleetctl.analysis.metrics import summarize
-from fleetctl.analysis.report import metric_rows
+from fleetctl.analysis.metrics import SummaryWindows, summarize
+from fleetctl.analysis.report_tables import metric_rows
 from fleetctl.analysis.summary import summary_rows, summary_table
 from fleetctl.config import default_config
 from fleetctl.control.step import Goal
@@ -132,7 +132,7 @@ def test_a_flight_where_nobody_leaves_gives_exactly_the_numbers_it_gave_before(t
         assert getattr(s, name) == before, name  # exactly: the same ticks, pairs and equilibrium
     assert s.distance_error_max_m < 0.05 and not s.departures and not s.formation_changed
     rows = dict(summary_rows(s))
-    assert rows["equilibrium side / diagonal"] == f"{SQUARE_SIDE_M:.3f} m / {SQUARE_DIAGONAL_M:.3f} m"
+    assert rows["equilibrium side / diagonal (eq. 4.10)"] == f"{SQUARE_SIDE_M:.3f} m / {SQUARE_DIAGONAL_M:.3f} m"
     assert not any("left the formation" in name or name.startswith("formation judged") for name in rows)
 
 
@@ -189,10 +189,10 @@ NO_FIX = {"t": MISSION_T0_S + LEAVE_S - 0.05, "level": "error", "vehicle": "v2",
 
 def test_a_change_inside_the_steady_window_judges_each_stretch_against_its_own_equilibrium(tmp_path):
     log = write_changing_log(tmp_path / "changing.jsonl", [NO_FIX])
-    s = summarize(log, window_s=30.0)  # the steady window: mission time 50 .. 80 s
+    s = summarize(log, SummaryWindows(window_s=30.0))  # the steady window: its last third, 53.4 .. 80 s
     square, triangle = s.formation_stretches
     # not the [safety] link_timeout_s (1 s) before the change: the log may hold a stale position then
-    assert (square.vehicles, square.start_s, square.end_s) == (("v0", "v1", "v2", "v3"), 50.0, 53.95)
+    assert (square.vehicles, square.start_s, square.end_s) == (("v0", "v1", "v2", "v3"), 53.4, 53.95)
     np.testing.assert_allclose(square.expected_distances_m, [SQUARE_SIDE_M] * 4 + [SQUARE_DIAGONAL_M] * 2, atol=1e-3)
     assert (triangle.vehicles, triangle.start_s, triangle.end_s) == (("v0", "v1", "v3"), LEAVE_S + REFORM_S, 80.0)
     np.testing.assert_allclose(triangle.expected_distances_m, [TRIANGLE_SIDE_M] * 3, atol=1e-3)
@@ -203,21 +203,22 @@ def test_a_change_inside_the_steady_window_judges_each_stretch_against_its_own_e
     assert d.event_text == NO_FIX["text"]
     assert ("v2 left the formation", "at 55.0 s: no position") in summary_rows(s)
     # the transient, if judged, is metres off either equilibrium
-    short = summarize(log, window_s=30.0, reform_s=2.0)
+    short = summarize(log, SummaryWindows(window_s=30.0, reform_s=2.0))
     assert short.formation_stretches[1].start_s == LEAVE_S + 2.0
     assert short.distance_error_max_m > 0.1
 
 
 def test_a_formation_still_re_forming_at_the_end_has_no_pair_error_and_says_why(tmp_path):
     log = write_changing_log(tmp_path / "changing.jsonl", [NO_FIX])
-    s = summarize(log, window_s=30.0, reform_s=40.0)  # nothing of the triangle is judged
+    s = summarize(log, SummaryWindows(window_s=30.0, reform_s=40.0))  # nothing of the triangle is judged
     assert [st.vehicles for st in s.formation_stretches] == [("v0", "v1", "v2", "v3")]
     # the mission cut at 62 s, its last 5 s all in the 10 s after v2 left
-    late = summarize(replace(log, ticks=[t for t in log.ticks if t["t"] <= MISSION_T0_S + 62.0]), window_s=5.0)
+    cut = replace(log, ticks=[t for t in log.ticks if t["t"] <= MISSION_T0_S + 62.0])
+    late = summarize(cut, SummaryWindows(window_s=5.0))
     assert late.formation_stretches == () and math.isnan(late.distance_error_max_m)
     rows = dict(summary_rows(late))
-    assert rows["pair distance error (steady)"].startswith("- (no tick of the steady state with two vehicles")
-    assert rows["sides (steady)"] == "-" and rows["altitude error (steady, max)"] == "-"
+    assert rows["pair distance error, last 5 s"].startswith("- (no tick of the steady state with two vehicles")
+    assert rows["sides, last 5 s"] == "-" and rows["altitude error, last 5 s"] == "mean -, max -"
     assert rows["v2 left the formation"] == "at 55.0 s: no position"
 
 

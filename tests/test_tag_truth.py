@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from fleetctl.analysis.arrays import flight_arrays, log_frame, tracking_error_m
 from fleetctl.analysis.body_path import read_body_path
-from fleetctl.analysis.metrics import summarize
+from fleetctl.analysis.metrics import SummaryWindows, summarize
 from fleetctl.analysis.target_estimates import localization_error_m, target_track
 from fleetctl.cli import app
 from fleetctl.config import ConfigError
@@ -68,7 +68,7 @@ def test_ticks_the_path_does_not_cover_have_no_error_and_a_bad_line_is_named(fly
 def test_report_with_a_body_path_gives_the_tracking_error_of_a_log_without_truth(fly, tmp_path):
     flight = fly("track", "--scenario", "circle", "--duration", "25")
     write_tag_path(flight, tmp_path / "tag.jsonl")
-    with_truth = summarize(flight, settle_s=15.0)
+    with_truth = summarize(flight, SummaryWindows(settle_s=15.0))
     bare = tmp_path / "bare.jsonl"  # as a flight on PX4 logs it: no simulator truth
     lines = [json.loads(line) for line in flight.path.read_text().splitlines()]
     bare.write_text("".join(json.dumps({k: v for k, v in r.items() if k != "truth"}) + "\n" for r in lines))
@@ -81,7 +81,8 @@ def test_report_with_a_body_path_gives_the_tracking_error_of_a_log_without_truth
     )
     assert judged.exit_code == 0, judged.output
     assert f"the path in {tmp_path / 'tag.jsonl'}" in judged.output
-    row = next(line for line in judged.output.splitlines() if "tracking error, last 10 s" in line)
+    # a 25 s mission's steady state is its last third
+    row = next(line for line in judged.output.splitlines() if "tracking error, last 8.3 s" in line)
     mean = float(row.split("mean ")[1].split(" m")[0])
     # the centre from the vehicles' RTK fixes instead of their truth: within a few centimetres
     assert mean == pytest.approx(with_truth.tracking_error_mean_m, abs=0.03)

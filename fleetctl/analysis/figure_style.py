@@ -1,8 +1,12 @@
 """How ``fleetctl report``'s figures look, one rule for all: colours, line styles, time axis, files.
 
 - The body's truth is always solid black, its estimate dashed vermillion; vehicles and pairs take
-  the Okabe-Ito colours (safe for colour-blind readers, and none of them is the estimate's), each
-  with its own line style too, so that curves stay apart in greyscale print.
+  six colours (Okabe-Ito's and Paul Tol's, safe for colour-blind readers) chosen for the distance
+  between them: any two of them, or one of them and the truth or the estimate, are at least 40
+  apart in CIELAB (Okabe-Ito's blue and sky blue were 26; ``tests/test_figure_style.py``), each with
+  its own line style too, so that curves stay apart in greyscale print.
+- Vehicle ids are drawn through :func:`~fleetctl.analysis.drawable_text.drawable_text`: a
+  character matplotlib's fonts lack (an emoji) is written as its name, never a box and a warning.
 - Time axes span the mission phase (``mission time [s]``, 0 at its start): the climb and the
   landing would set the scale and flatten what the figure is about. ``whole_flight`` shows every
   phase on ``flight time [s]`` with the phases other than the mission shaded and named.
@@ -32,17 +36,20 @@ from matplotlib.lines import Line2D
 from numpy.typing import NDArray
 
 from fleetctl import __version__
+from fleetctl.analysis.drawable_text import drawable_text
 from fleetctl.analysis.flight_report import FlightReport
 
 __all__ = [
     "ESTIMATE",
     "FORMATS",
     "MAX_LEGEND_SERIES",
+    "SERIES_COLOURS",
     "TRUTH",
     "Timeline",
     "legend_outside",
     "many_vehicles",
     "new_figure",
+    "new_mosaic",
     "save_figure",
     "series_label",
     "series_style",
@@ -55,7 +62,7 @@ WIDTH_IN = 7.0  # a two-column page's text width; fonts at matplotlib's 10 pt re
 PANEL_HEIGHT_IN = 2.9
 TRUTH: dict[str, Any] = {"color": "black", "ls": "-", "lw": 1.3, "zorder": 4}
 ESTIMATE: dict[str, Any] = {"color": "#D55E00", "ls": "--", "lw": 1.6, "zorder": 3}
-_COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#882255")
+SERIES_COLOURS = ("#0072B2", "#009E73", "#882255", "#999933", "#332288", "#7F7F7F")  # blue green wine olive indigo grey
 _DASHES = ("-", "--", "-.", ":")
 _PHASE_NAMES = {"climb": "climb", "held": "hold", "land": "landing"}
 MAX_LEGEND_SERIES = 12  # distinct colour and dash pairs; beyond, one legend entry and a colour map
@@ -74,12 +81,13 @@ def series_style(k: int, stacked: bool = False, n: int = 0) -> dict[str, Any]:
     if n > MAX_LEGEND_SERIES:
         return {"color": _many(k, n), "ls": "-", "lw": 0.7}
     width = 2.8 - 0.6 * (k % 4) if stacked else 1.2
-    return {"color": _COLOURS[k % len(_COLOURS)], "ls": _DASHES[k % len(_DASHES)], "lw": width}
+    return {"color": SERIES_COLOURS[k % len(SERIES_COLOURS)], "ls": _DASHES[k % len(_DASHES)], "lw": width}
 
 
 def series_label(label: str, n: int) -> str:
-    """The curve's legend label; none of its own beyond :data:`MAX_LEGEND_SERIES` (matplotlib leaves
-    labels starting with ``_`` out of legends)."""
+    """The curve's legend label, drawable; none of its own beyond :data:`MAX_LEGEND_SERIES`
+    (matplotlib leaves labels starting with ``_`` out of legends)."""
+    label = drawable_text(label)
     return f"_{label}" if n > MAX_LEGEND_SERIES else label
 
 
@@ -93,9 +101,21 @@ def new_figure(rows: int = 1, height_in: float = PANEL_HEIGHT_IN, sharex: bool =
     return fig, axes
 
 
+def new_mosaic(layout: list[list[str]], height_in: float) -> tuple[Figure, dict[str, Axes]]:
+    """A figure of named panels (matplotlib's ``subplot_mosaic``), gridded as :func:`new_figure`'s."""
+    fig = Figure(figsize=(WIDTH_IN, height_in), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplot_mosaic(layout)
+    for ax in axes.values():
+        ax.grid(True, alpha=0.3)
+    return fig, axes
+
+
 def many_vehicles(ids: list[str]) -> str:
     """What the one legend entry of many vehicles says they are."""
-    return f"{len(ids)} vehicles,\n{ids[0]} (dark) to {ids[-1]} (light)" if ids else "vehicles"
+    if not ids:
+        return "vehicles"
+    return f"{len(ids)} vehicles,\n{drawable_text(ids[0])} (dark) to {drawable_text(ids[-1])} (light)"
 
 
 def legend_outside(ax: Axes, many: tuple[int, str] | None = None, **kwargs: Any) -> None:
@@ -142,8 +162,10 @@ def shade_phases(ax: Axes, report: FlightReport, tl: Timeline) -> None:
             if phases[start] != "mission":
                 a, b = float(tl.x_s[start]), float(tl.x_s[k - 1])
                 ax.axvspan(a, b, color="0.9", zorder=0, lw=0)
+                # clipped: a name outside a zoomed panel's x range (pair_errors' steady window)
+                # would otherwise count in the constrained layout and collapse the axes
                 ax.text((a + b) / 2, 0.97, _PHASE_NAMES.get(phases[start], phases[start]), ha="center", va="top",
-                        fontsize="x-small", color="0.35", transform=ax.get_xaxis_transform())
+                        fontsize="x-small", color="0.35", transform=ax.get_xaxis_transform(), clip_on=True)
             start = k
 
 

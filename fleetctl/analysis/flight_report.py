@@ -2,7 +2,8 @@
 
 The numbers come from :func:`fleetctl.analysis.metrics.summarize` (the same as the end-of-flight
 summary) plus each pair's distance against its equilibrium value. "Steady" is the last
-``window_s`` seconds of the mission phase; positions are the simulator's truth when the log has
+``window_s`` seconds of the mission phase, or its last third when that is shorter
+(:func:`fleetctl.analysis.metrics.steady_span_s`); positions are the simulator's truth when the log has
 it, else the GNSS fixes. The body's track is the logged one, or recomputed from the log's ranges
 (:mod:`fleetctl.analysis.target_estimates`). :mod:`fleetctl.analysis.report` prints it,
 :mod:`fleetctl.analysis.figures` draws it, ``bench/scenarios.py`` tabulates it.
@@ -10,7 +11,7 @@ it, else the GNSS fixes. The body's track is the logged one, or recomputed from 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -19,7 +20,8 @@ from fleetctl.analysis.arrays import FlightArrays, flight_arrays, pair_distances
 from fleetctl.analysis.body_path import BodyPath
 from fleetctl.analysis.departures import vehicle_ids
 from fleetctl.analysis.formation_error import expected_pair_distances_m
-from fleetctl.analysis.metrics import FlightSummary, summarize
+from fleetctl.analysis.logged_config import logged_config
+from fleetctl.analysis.metrics import FlightSummary, SummaryWindows, summarize
 from fleetctl.analysis.target_estimates import TargetTrack, target_track
 from fleetctl.flightlog import FlightLog
 
@@ -28,9 +30,10 @@ __all__ = [
     "analyze", "describe_flight", "vehicle_ids",
 ]
 
-WINDOW_S = 10.0  # "steady": the last this many seconds of the mission
+WINDOW_S = 10.0  # "steady": the last this many seconds of the mission (or its last third, if shorter)
 SETTLE_S = 15.0  # tracking error maximum: after this much of the mission
 LOCALIZATION_SETTLE_S = 20.0  # localization error: after this much of the mission
+LAST_TICKS_S = 1.0  # a mission with no steady state: its pairs are matched to their roles over its last second
 
 
 @dataclass(frozen=True)
@@ -51,9 +54,10 @@ class FlightReport:
     mission: FlightArrays  # the mission phase
     whole: FlightArrays  # every tick
     in_mission: NDArray[np.bool_]  # per tick of ``whole``
-    pairs: list[PairRow]
+    pairs: list[PairRow]  # the per-pair table's: the steady state's (none without one)
     target: TargetTrack | None  # over every tick; None without ranges or a logged estimate
     min_separation_pair: tuple[str, str] | None
+    drawn_pairs: list[PairRow] = field(default_factory=list)  # the figures': ``pairs``, else the last second's
 
     @property
     def ids(self) -> list[str]:
@@ -83,50 +87,63 @@ def _roles(expected: NDArray[np.float64]) -> list[str]:
 
 
 def _judged_formation(
-    summary: FlightSummary, mission: FlightArrays, ids: list[str], window_s: float
+    summary: FlightSummary, mission: FlightArrays, ids: list[str]
 ) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
     """The vehicles of the per-pair table and its ticks: the last stretch the summary judged (for a
     fleet that never changed, every vehicle over the steady window); with none judged (re-forming
-    to the end), the vehicles in the formation at the mission's last tick over the steady window."""
+    to the end), the vehicles in the formation at the mission's last tick over the steady window
+    (no tick when the mission had no steady state)."""
     mission_t = mission.t_s - mission.t_s[0]
     if summary.formation_stretches:
         last = summary.formation_stretches[-1]
         members = np.array([ids.index(v) for v in last.vehicles], dtype=np.intp)
         return members, (mission_t >= last.start_s - 1e-9) & (mission_t <= last.end_s + 1e-9)
     active = mission.active if mission.active is not None else np.ones(mission.pos_ned_m.shape[:2], bool)
-    return np.flatnonzero(active[-1]), mission.t_s >= mission.t_s[-1] - window_s
+    steady = mission.t_s >= mission.t_s[-1] - summary.steady_s if summary.has_steady_state else mission.t_s < 0
+    return np.flatnonzero(active[-1]), steady
 
 
 def analyze(log: FlightLog, window_s: float = WINDOW_S, body: BodyPath | None = None) -> FlightReport:
     """Everything the report shows, from a flight log (and ``body``'s true path from outside it, if
     given). ``ValueError``: no mission phase."""
-    summary = summarize(log, window_s=window_s, settle_s=SETTLE_S,
-                        localization_settle_s=LOCALIZATION_SETTLE_S, offline_localization=True, body=body)
+    windows = SummaryWindows(window_s=window_s, settle_s=SETTLE_S, localization_settle_s=LOCALIZATION_SETTLE_S)
+    summary = summarize(log, windows, offline_localization=True, body=body)
     mission = flight_arrays(log, body=body)
     whole = flight_arrays(log, phase=None, body=body)
     in_mission = np.array([t.get("phase", "mission") == "mission" for t in log.ticks])
     ids = vehicle_ids(log)
-    members, ticks = _judged_formation(summary, mission, ids, window_s)
-    expected = expected_pair_distances_m(len(members), log.header["config"]["swarm"])
-    i, j, dist = pair_distances_m(mission)
-    ours = np.flatnonzero(np.isin(i, members) & np.isin(j, members))
-    pairs: list[PairRow] = []
-    if len(ours) and ticks.any():
-        mean = dist[ticks][:, ours].mean(axis=0)
-        order = np.argsort(mean, kind="stable")  # the k-th shortest pair is matched to the k-th expected
-        matched = np.empty(len(ours))
-        matched[order] = expected
-        roles = np.empty(len(ours), dtype=object)
-        roles[order] = _roles(expected)
-        for q, k in enumerate(ours):
-            pairs.append(PairRow(
-                ids[i[k]], ids[j[k]], str(roles[q]), float(matched[q]), float(mean[q]),
-                float(np.abs(dist[ticks, k] - matched[q]).max()), int(k),
-            ))
+    members, ticks = _judged_formation(summary, mission, ids)
+    pairs = _pair_rows(log, mission, members, ticks)
+    drawn = pairs or _pair_rows(log, mission, members, mission.t_s >= mission.t_s[-1] - LAST_TICKS_S)
     sep_pair = None
     wi, wj, wdist = pair_distances_m(whole)
     if len(wi):
         k_t = int(np.argmin(wdist.min(axis=1)))
         k_p = int(np.argmin(wdist[k_t]))
         sep_pair = (ids[wi[k_p]], ids[wj[k_p]])
-    return FlightReport(log, summary, mission, whole, in_mission, pairs, target_track(log, phase=None), sep_pair)
+    return FlightReport(log, summary, mission, whole, in_mission, pairs, target_track(log, phase=None), sep_pair,
+                        drawn)
+
+
+def _pair_rows(
+    log: FlightLog, mission: FlightArrays, members: NDArray[np.intp], ticks: NDArray[np.bool_]
+) -> list[PairRow]:
+    """Each pair of ``members`` over the mission's ``ticks``, matched to the equilibrium lengths of
+    that many vehicles in the order of their mean distances; none without ticks."""
+    ids = vehicle_ids(log)
+    expected = expected_pair_distances_m(len(members), logged_config(log).swarm)
+    i, j, dist = pair_distances_m(mission)
+    ours = np.flatnonzero(np.isin(i, members) & np.isin(j, members))
+    if not (len(ours) and ticks.any()):
+        return []
+    mean = dist[ticks][:, ours].mean(axis=0)
+    order = np.argsort(mean, kind="stable")  # the k-th shortest pair is matched to the k-th expected
+    matched = np.empty(len(ours))
+    matched[order] = expected
+    roles = np.empty(len(ours), dtype=object)
+    roles[order] = _roles(expected)
+    return [
+        PairRow(ids[i[k]], ids[j[k]], str(roles[q]), float(matched[q]), float(mean[q]),
+                float(np.abs(dist[ticks, k] - matched[q]).max()), int(k))
+        for q, k in enumerate(ours)
+    ]

@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.analysis.arrays import FlightArrays
+from fleetctl.config import SwarmConfig
 from fleetctl.formation_geometry import rest_pair_distances_m
 
 __all__ = [
@@ -69,12 +69,11 @@ class FormationErrors:
     stretches: tuple[FormationStretch, ...]
 
 
-def expected_pair_distances_m(n: int, swarm: dict[str, Any]) -> NDArray[np.float64]:
-    """The sorted pair distances of ``n`` vehicles at rest under the logged ``[swarm]`` section's law:
-    the potential's N-gon at equilibrium (eq. 4.9-4.10), or the lattice law's template (a log
-    written before ``law`` existed flew the potential)."""
-    law = str(swarm.get("law", "potential"))
-    return rest_pair_distances_m(n, law, swarm["a"], swarm["b"], swarm["c"], float(swarm.get("spacing_m", 0.0)))
+def expected_pair_distances_m(n: int, swarm: SwarmConfig) -> NDArray[np.float64]:
+    """The sorted pair distances of ``n`` vehicles at rest under the flight's ``[swarm]`` law
+    (``analysis/logged_config.py``): the potential's N-gon at equilibrium (eq. 4.9-4.10), or the
+    lattice law's template (a log written before ``law`` existed takes its default, the potential)."""
+    return rest_pair_distances_m(n, swarm.law, swarm.a, swarm.b, swarm.c, swarm.spacing_m)
 
 
 def change_times_s(t_s: NDArray[np.float64], active: NDArray[np.bool_]) -> NDArray[np.float64]:
@@ -98,10 +97,10 @@ def judged_ticks(
 
 
 def formation_errors(
-    arr: FlightArrays, judged: NDArray[np.bool_], swarm: dict[str, Any], ids: list[str], mission_start_s: float
+    arr: FlightArrays, judged: NDArray[np.bool_], swarm: SwarmConfig, ids: list[str], mission_start_s: float
 ) -> FormationErrors:
     """Pair distance, side and altitude errors over ``arr``'s ``judged`` ticks, each tick over its
-    vehicles in the formation against the equilibrium of that many (``swarm``: the logged
+    vehicles in the formation against the equilibrium of that many (``swarm``: the flight's
     ``[swarm]`` section). A fleet of one has no pairs: its pair errors are 0, as before.
     Stretches' times are mission times (``mission_start_s``: the mission's first tick), to the ms."""
     pos = arr.pos_ned_m
@@ -124,7 +123,7 @@ def formation_errors(
             errors.append(err.ravel())
             sides.append(dist[:, :n].ravel())
             mean, worst = float(err.mean()), float(err.max())
-        heights.append(np.abs(-pos[run][:, members, 2] - swarm["h_des"]).ravel())
+        heights.append(np.abs(-pos[run][:, members, 2] - swarm.h_des).ravel())
         stretches.append(
             FormationStretch(
                 vehicles=tuple(ids[m] for m in members),

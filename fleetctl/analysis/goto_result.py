@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fleetctl.analysis.arrays import FlightArrays, formation_centre_ne_m, log_frame
+from fleetctl.analysis.logged_config import logged_config
 from fleetctl.flightlog import FlightLog
 
 __all__ = ["GotoResult", "goto_result"]
@@ -49,9 +50,8 @@ def goto_result(log: FlightLog, mission: FlightArrays) -> GotoResult | None:
     goal = log.header.get("goal")
     if log.header.get("mode") != "goto" or not isinstance(goal, dict):
         return None
-    mc = (log.header.get("config") or {}).get("mission") or {}
-    radius, hold = float(mc.get("arrival_radius_m", 1.0)), float(mc.get("arrival_hold_s", 3.0))
-    rate = float(mc.get("rate_hz", 20.0))
+    mc = logged_config(log).mission
+    radius, hold, rate = mc.arrival_radius_m, mc.arrival_hold_s, mc.rate_hz
     north, east, _ = log_frame(log).to_ned(float(goal["lat"]), float(goal["lon"]))
     goal_ne = np.array([float(north), float(east)])
     centre = formation_centre_ne_m(mission)

@@ -1,13 +1,9 @@
 """Numbers that say how a flight went, computed from its flight log.
 
 Positions come from the simulator's ``truth`` when the log has it, else from the vehicles' GNSS
-fixes in the local frame of the log's origin (:mod:`fleetctl.analysis.arrays`). "Steady state" is
-the last ``window_s`` seconds of the mission phase. A mission shorter than a window is measured over
-all of it, and the summary says so (``steady_s``, ``settled``, ``localization_settled``): a 5.8 s
-mission has no "last 10 s". A window after a settling time needs ``MIN_AFTER_SETTLING_S`` of mission
-after it: a 20.0 s mission has one tick after 20 s, and one tick's error is no mean, p95 or max.
-The end-of-flight summary, ``fleetctl report`` and the tests use
-these; :mod:`fleetctl.analysis.summary` renders them.
+fixes in the local frame of the log's origin (:mod:`fleetctl.analysis.arrays`). Which ticks each
+number is taken over is :mod:`fleetctl.analysis.summary_windows`. The end-of-flight summary,
+``fleetctl report`` and the tests use these; :mod:`fleetctl.analysis.summary` renders them.
 """
 
 from __future__ import annotations
@@ -19,11 +15,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fleetctl.analysis.arrays import flight_arrays, pair_distances_m, tracking_error_m
+from fleetctl.analysis.arrays import FlightArrays, flight_arrays, pair_distances_m, tracking_error_m
 from fleetctl.analysis.body_path import BodyPath
 from fleetctl.analysis.departures import Departure, departures, vehicle_ids
 from fleetctl.analysis.formation_error import (
     REFORM_S,
+    FormationErrors,
     FormationStretch,
     change_times_s,
     expected_pair_distances_m,
@@ -31,26 +28,32 @@ from fleetctl.analysis.formation_error import (
     judged_ticks,
 )
 from fleetctl.analysis.goto_result import GotoResult, goto_result
+from fleetctl.analysis.logged_config import logged_config
+from fleetctl.analysis.summary_windows import (
+    MIN_AFTER_SETTLING_S,
+    MIN_HEADING_S,
+    MIN_STEADY_MISSION_S,
+    SummaryWindows,
+    lasts_past,
+    steady_span_s,
+)
 from fleetctl.analysis.target_estimates import localization_error_m, target_track
+from fleetctl.config import FleetConfig
 from fleetctl.control.yaw import desired_heading_deg, wrap_deg
 from fleetctl.flightlog import FlightLog
 
 __all__ = [
     "MIN_AFTER_SETTLING_S",
+    "MIN_HEADING_S",
+    "MIN_STEADY_MISSION_S",
     "FlightSummary",
+    "SummaryWindows",
     "expected_pair_distances_m",
     "lasts_past",
     "missed_ticks",
+    "steady_span_s",
     "summarize",
 ]
-
-MIN_AFTER_SETTLING_S = 1.0
-
-
-def lasts_past(mission_s: float, settle_s: float) -> bool:
-    """The mission has a window after ``settle_s`` to measure: ``MIN_AFTER_SETTLING_S`` of it or more."""
-    return mission_s >= settle_s + MIN_AFTER_SETTLING_S
-
 
 @dataclass(frozen=True)
 class FlightSummary:
@@ -65,7 +68,7 @@ class FlightSummary:
     tracking_error_mean_m: float  # steady state, centre to body (truth); NaN without a body
     tracking_error_max_after_m: float  # after the settling time
     tracking_error_final_m: float
-    heading_error_mean_deg: float  # steady state, against the tracking velocity, when above v_th
+    heading_error_mean_deg: float  # steady state, against the tracking velocity, when above v_th (MIN_HEADING_S)
     late_ms_p50: float
     late_ms_p99: float
     late_ms_max: float
@@ -80,9 +83,11 @@ class FlightSummary:
     localization_error_p95_m: float = math.nan
     localization_error_max_m: float = math.nan
     localization_within_05_pct: float = math.nan  # ticks with an estimate within 0.5 m of the truth, %
+    heading_error_ticks: int = 0  # ticks x vehicles of the steady state above v_th, the heading error's samples
     # the windows asked for and what the mission allowed
-    window_s: float = 10.0  # steady state asked: the last this many seconds
-    steady_s: float = 10.0  # ... measured over this long (the whole mission, when shorter)
+    window_s: float = 10.0  # steady state: the last this many seconds of the mission (steady_span_s)
+    steady_s: float = 10.0  # ... the same; 0 when the mission was too short to have one
+    window_asked_s: float = 10.0  # the steady window asked for (SummaryWindows.window_s)
     settle_s: float = 15.0  # the tracking error's maximum is taken after this much of the mission
     localization_settle_s: float = 20.0  # the localization error after this much (else the whole mission)
     localization_settled: bool = True  # False: the mission was shorter, its error is over all of it
@@ -103,6 +108,16 @@ class FlightSummary:
         return bool(self.departures) or any(len(st.expected_distances_m) != n for st in self.formation_stretches)
 
     @property
+    def has_steady_state(self) -> bool:
+        return self.steady_s > 0.0
+
+    def steady_label(self, full: str = "steady") -> str:
+        """What the steady numbers are over: ``full`` (``"last 10 s"``), or why there are none."""
+        if self.has_steady_state:
+            return full
+        return f"no steady state: the mission lasted {self.mission_s:.1f} s < {MIN_STEADY_MISSION_S:g} s"
+
+    @property
     def settled(self) -> bool:
         """The mission lasted ``MIN_AFTER_SETTLING_S`` longer than ``settle_s``: there is a "max after settling"."""
         return lasts_past(self.mission_s, self.settle_s)
@@ -110,7 +125,7 @@ class FlightSummary:
 
 def missed_ticks(log: FlightLog) -> int:
     """Ticks the loop skipped to keep its schedule, from the gaps between logged tick times."""
-    rate = float(((log.header.get("config") or {}).get("mission") or {}).get("rate_hz", 20.0))
+    rate = logged_config(log).mission.rate_hz
     t = np.array([tick["t"] for tick in log.ticks], float)
     if len(t) < 2:
         return 0
@@ -118,108 +133,155 @@ def missed_ticks(log: FlightLog) -> int:
     return int(np.sum(np.maximum(steps - 1, 0)))
 
 
+@dataclass(frozen=True)
+class _Flight:
+    """What every part of the summary reads: the mission's arrays, every tick's, the steady ticks."""
+
+    log: FlightLog
+    config: FleetConfig
+    mission: FlightArrays
+    whole: FlightArrays
+    ids: list[str]
+    steady: NDArray[np.bool_]  # per mission tick
+    steady_s: float
+
+    @property
+    def t(self) -> NDArray[np.float64]:
+        return self.mission.t_s
+
+    @property
+    def mission_s(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+
 def summarize(
     log: FlightLog,
-    window_s: float = 10.0,
-    settle_s: float = 15.0,
-    localization_settle_s: float = 20.0,
+    windows: SummaryWindows | None = None,
     offline_localization: bool = False,
     body: BodyPath | None = None,
-    reform_s: float = REFORM_S,
-    before_change_s: float | None = None,
 ) -> FlightSummary:
-    """The flight's numbers; the formation's over its vehicles at each tick, ``reform_s`` after
-    each change of them and ``before_change_s`` before it (None: the log's ``[safety]
-    link_timeout_s``; ``analysis/formation_error.py``). Localization error: from the logged
+    """The flight's numbers over ``windows`` (default :class:`SummaryWindows`); the formation's over
+    its vehicles at each tick, not ``reform_s`` after each change of them nor ``before_change_s``
+    before it (``analysis/formation_error.py``). Localization error: from the logged
     ``target_estimate``, or with ``offline_localization`` replayed from the log's ranges when it
     has none (needs the truth: the simulator's, or ``body``'s path from outside the log, NaN where
     it has none)."""
+    w = windows or SummaryWindows()
+    config = logged_config(log)
     arr = flight_arrays(log, body=body)
-    cfg = log.header["config"]
-    sw, yaw = cfg["swarm"], cfg["yaw"]
-    n = arr.pos_ned_m.shape[1]
-    expected = expected_pair_distances_m(n, sw)
     t = arr.t_s
-    steady = t >= t[-1] - window_s
-    whole = flight_arrays(log, phase=None, body=body)
-    ids = vehicle_ids(log)
-    assert whole.active is not None
-    if before_change_s is None:
-        before_change_s = float((cfg.get("safety") or {}).get("link_timeout_s", 1.0))
-    judged = steady & judged_ticks(t, change_times_s(whole.t_s, whole.active), reform_s, before_change_s)
-    formation = formation_errors(arr, judged, sw, ids, float(t[0]))
-    _, _, whole_pair = pair_distances_m(whole)
-    sep = whole_pair.min(axis=1) if n > 1 else np.full(len(whole.t_s), math.inf)
-    k = int(np.argmin(sep))
-
-    track_mean = track_max = track_final = track_rms = math.nan
-    if arr.target_ned_m is not None:
-        track_err = tracking_error_m(arr)
-        after = t - t[0] >= settle_s
-        known = np.isfinite(track_err)  # a body path from outside the log may not cover every tick
-        if (steady & known).any():
-            track_mean = float(track_err[steady & known].mean())
-            track_rms = float(np.sqrt(np.mean(track_err[steady & known] ** 2)))
-        if lasts_past(t[-1] - t[0], settle_s) and (after & known).any():
-            track_max = float(track_err[after & known].max())
-        track_final = float(track_err[known][-1]) if known.any() else math.nan
-
-    loc: dict[str, Any] = {}
-    target = target_track(log, offline=offline_localization) if arr.target_ned_m is not None else None
-    late = t - t[0] >= localization_settle_s
-    if not lasts_past(t[-1] - t[0], localization_settle_s):  # too short to settle: all of it, and said so
-        late, loc["localization_settled"] = np.ones(len(t), bool), False
-    if target is not None:
-        loc_err = localization_error_m(arr, target)[late]
-        seen = loc_err[np.isfinite(loc_err)]
-        if seen.size:
-            loc |= {
-                "localization_source": target.source,
-                "localization_error_mean_m": float(seen.mean()),
-                "localization_error_p95_m": float(np.percentile(seen, 95)),
-                "localization_error_max_m": float(seen.max()),
-                "localization_within_05_pct": 100.0 * float(np.mean(np.nan_to_num(loc_err, nan=np.inf) <= 0.5)),
-            }
-
-    speed = np.linalg.norm(arr.track_ne_m_s, axis=1)
-    turning = steady & (speed >= yaw["v_th"])
-    heading_mean = heading_max = math.nan
-    if turning.any():
-        desired = np.array([desired_heading_deg(v) for v in arr.track_ne_m_s[turning]])
-        heading_err = np.abs(wrap_deg(arr.heading_deg[turning] - desired[:, None]))
-        heading_mean = float(heading_err.mean())
-        heading_max = float(heading_err.max())
-
+    steady_s = steady_span_s(float(t[-1] - t[0]), w.window_s)
+    steady = (t >= t[-1] - steady_s) if steady_s > 0 else np.zeros(len(t), bool)
+    f = _Flight(log, config, arr, flight_arrays(log, phase=None, body=body), vehicle_ids(log), steady, steady_s)
+    before_change_s = config.safety.link_timeout_s if w.before_change_s is None else w.before_change_s
+    formation = _formation(f, w.reform_s, before_change_s)
+    sep_m, sep_t_s = _min_separation(f.whole)
+    heading = _heading_numbers(f)
     return FlightSummary(
-        mission_s=float(t[-1] - t[0]),
-        expected_distances_m=expected,
+        mission_s=f.mission_s,
+        expected_distances_m=expected_pair_distances_m(arr.pos_ned_m.shape[1], config.swarm),
         distance_error_mean_m=formation.distance_error_mean_m,
         distance_error_max_m=formation.distance_error_max_m,
         side_range_m=formation.side_range_m,
-        min_separation_m=float(sep[k]),
-        min_separation_t_s=float(whole.t_s[k]),
+        min_separation_m=sep_m,
+        min_separation_t_s=sep_t_s,
         altitude_error_max_m=formation.altitude_error_max_m,
-        tracking_error_mean_m=track_mean,
-        tracking_error_max_after_m=track_max,
-        tracking_error_final_m=track_final,
-        heading_error_mean_deg=heading_mean,
+        heading_error_mean_deg=heading["heading_error_mean_deg"],
         late_ms_p50=float(np.percentile(arr.late_ms, 50)),
         late_ms_p99=float(np.percentile(arr.late_ms, 99)),
         late_ms_max=float(arr.late_ms.max()),
         compute_ms_p99=float(np.percentile(arr.compute_ms, 99)),
-        tracking_error_rms_m=track_rms,
         altitude_error_mean_m=formation.altitude_error_mean_m,
-        heading_error_max_deg=heading_max,
+        heading_error_max_deg=heading["heading_error_max_deg"],
+        heading_error_ticks=int(heading["heading_error_ticks"]),
         missed_ticks=missed_ticks(log),
-        window_s=window_s,
-        steady_s=float(min(window_s, t[-1] - t[0])),
-        settle_s=settle_s,
-        localization_settle_s=localization_settle_s,
+        window_s=steady_s,
+        steady_s=steady_s,
+        window_asked_s=w.window_s,
+        settle_s=w.settle_s,
+        localization_settle_s=w.localization_settle_s,
         has_body_truth=arr.target_ned_m is not None,
         goto=goto_result(log, arr),
-        departures=tuple(departures(log, ids, float(t[0]))),
+        departures=tuple(departures(log, f.ids, float(t[0]))),
         formation_stretches=formation.stretches,
-        reform_s=reform_s,
+        reform_s=w.reform_s,
         before_change_s=before_change_s,
-        **loc,
+        **_tracking_numbers(f, w.settle_s),
+        **_localization_numbers(f, w.localization_settle_s, offline_localization),
     )
+
+
+def _formation(f: _Flight, reform_s: float, before_change_s: float) -> FormationErrors:
+    """The pair distance, side and altitude errors of the steady ticks that are judged."""
+    assert f.whole.active is not None
+    changes = change_times_s(f.whole.t_s, f.whole.active)
+    judged = f.steady & judged_ticks(f.t, changes, reform_s, before_change_s)
+    return formation_errors(f.mission, judged, f.config.swarm, f.ids, float(f.t[0]))
+
+
+def _min_separation(whole: FlightArrays) -> tuple[float, float]:
+    """The closest two vehicles came over every tick, horizontally, and when (inf for one vehicle)."""
+    _, _, dist = pair_distances_m(whole)
+    sep = dist.min(axis=1) if dist.shape[1] else np.full(len(whole.t_s), math.inf)
+    k = int(np.argmin(sep))
+    return float(sep[k]), float(whole.t_s[k])
+
+
+def _tracking_numbers(f: _Flight, settle_s: float) -> dict[str, float]:
+    """Centre to the body's truth: mean and RMS over the steady state, max after ``settle_s``, final."""
+    out = {"tracking_error_mean_m": math.nan, "tracking_error_rms_m": math.nan,
+           "tracking_error_max_after_m": math.nan, "tracking_error_final_m": math.nan}
+    if f.mission.target_ned_m is None:
+        return out
+    err = tracking_error_m(f.mission)
+    known = np.isfinite(err)  # a body path from outside the log may not cover every tick
+    steady = f.steady & known
+    if steady.any():
+        out["tracking_error_mean_m"] = float(err[steady].mean())
+        out["tracking_error_rms_m"] = float(np.sqrt(np.mean(err[steady] ** 2)))
+    after = (f.t - f.t[0] >= settle_s) & known
+    if lasts_past(f.mission_s, settle_s) and after.any():
+        out["tracking_error_max_after_m"] = float(err[after].max())
+    if known.any():
+        out["tracking_error_final_m"] = float(err[known][-1])
+    return out
+
+
+def _localization_numbers(f: _Flight, settle_s: float, offline: bool) -> dict[str, Any]:
+    """The body's estimate against its truth after ``settle_s`` of the mission (all of a mission
+    too short to settle, and said so); nothing without an estimate or a truth."""
+    out: dict[str, Any] = {}
+    late = f.t - f.t[0] >= settle_s
+    if not lasts_past(f.mission_s, settle_s):
+        late, out["localization_settled"] = np.ones(len(f.t), bool), False
+    target = target_track(f.log, offline=offline) if f.mission.target_ned_m is not None else None
+    if target is None:
+        return out
+    err = localization_error_m(f.mission, target)[late]
+    seen = err[np.isfinite(err)]
+    if seen.size:
+        out |= {
+            "localization_source": target.source,
+            "localization_error_mean_m": float(seen.mean()),
+            "localization_error_p95_m": float(np.percentile(seen, 95)),
+            "localization_error_max_m": float(seen.max()),
+            "localization_within_05_pct": 100.0 * float(np.mean(np.nan_to_num(err, nan=np.inf) <= 0.5)),
+        }
+    return out
+
+
+def _heading_numbers(f: _Flight) -> dict[str, float]:
+    """|heading - the tracking direction| (eq. 4.16-4.18) over the steady ticks whose tracking speed
+    is v_th or more; NaN with fewer than :data:`MIN_HEADING_S` of such ticks."""
+    speed = np.linalg.norm(f.mission.track_ne_m_s, axis=1)
+    turning = f.steady & (speed >= f.config.yaw.v_th)
+    ticks = int(turning.sum())
+    out = {"heading_error_mean_deg": math.nan, "heading_error_max_deg": math.nan,
+           "heading_error_ticks": float(ticks * f.mission.heading_deg.shape[1])}
+    if ticks < MIN_HEADING_S * f.config.mission.rate_hz:
+        return out
+    desired = np.array([desired_heading_deg(v) for v in f.mission.track_ne_m_s[turning]])
+    err = np.abs(wrap_deg(f.mission.heading_deg[turning] - desired[:, None]))
+    out["heading_error_mean_deg"] = float(np.nanmean(err))
+    out["heading_error_max_deg"] = float(np.nanmax(err))
+    return out

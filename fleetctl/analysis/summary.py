@@ -1,7 +1,8 @@
 """The tables a person reads after a flight (rich): the end-of-flight summary and the events.
 
-``fleetctl track`` / ``hover`` print :func:`summary_table` when the flight ends; ``fleetctl report``
-prints its longer metrics table with :func:`metric_table` and the log's events with
+One renderer, :func:`summary_rows`, makes the rows of a :class:`FlightSummary`: ``fleetctl track`` /
+``hover`` print them (:func:`summary_table`) when the flight ends; ``fleetctl report`` prints them
+with the rows only the log tells (a :class:`ReportContext`), and the log's events with
 :func:`events_table`. :data:`LEVEL_STYLE` is the colour of an event's level, here and on the live
 console (:mod:`fleetctl.flight.status`).
 """
@@ -9,6 +10,7 @@ console (:mod:`fleetctl.flight.status`).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 from rich.table import Table
 from rich.text import Text
@@ -19,6 +21,7 @@ from fleetctl.flightlog import FlightLog
 
 __all__ = [
     "LEVEL_STYLE",
+    "ReportContext",
     "departure_rows",
     "departure_text",
     "equilibrium_rows",
@@ -46,16 +49,15 @@ def metric_table(rows: list[tuple[str, str]], title: str) -> Table:
     return table
 
 
-def summary_table(summary: FlightSummary, title: str) -> Table:
-    """The end-of-flight table."""
-    return metric_table(summary_rows(summary), title)
+def summary_table(summary: FlightSummary, title: str, context: ReportContext | None = None) -> Table:
+    """The end-of-flight table, and with ``context`` the report's metrics table."""
+    return metric_table(summary_rows(summary, context), title)
 
 
-def steady_window(s: FlightSummary, full: str = "steady") -> str:
-    """``full`` when the mission covered the steady-state window, else what was measured instead."""
-    if s.steady_s >= s.window_s - 1e-9:
-        return full
-    return f"whole mission, {s.steady_s:.1f} s < {s.window_s:g} s"
+def steady_window(s: FlightSummary, of: str = "") -> str:
+    """The steady state as a row's label: ``last 10 s`` (``of`` appended), ``last 3.3 s`` of a 10 s
+    mission, or why there is none (``FlightSummary.steady_label``)."""
+    return s.steady_label(f"last {s.steady_s:g} s{of}")
 
 
 def goto_rows(s: FlightSummary) -> list[tuple[str, str]]:
@@ -128,40 +130,103 @@ def side_range_text(s: FlightSummary) -> str:
     return f"{low:.3f} .. {high:.3f} m" if math.isfinite(low) else "-"
 
 
-def summary_rows(s: FlightSummary) -> list[tuple[str, str]]:
-    """(metric, value) rows for the end-of-flight table."""
+@dataclass(frozen=True, slots=True)
+class ReportContext:
+    """What ``fleetctl report`` knows of a flight beyond its :class:`FlightSummary` (from the log and
+    ``analysis/flight_report.py``); the end-of-flight table has none of it."""
+
+    positions_from: str  # "simulator truth" or "GNSS fixes"
+    body_from: str  # where the body's path came from; "" for a flight without one
+    mission_t_s: tuple[float, float]  # the mission's first and last tick, flight time
+    min_separation_pair: tuple[str, str] | None
+    h_des_m: float
+    target_estimated: bool  # a body was estimated (an estimate or its truth may be missing)
+    logged_ticks: int
+    law_rows: tuple[tuple[str, str], ...] = ()  # the feed-forward law's share of ticks
+    response_rows: tuple[tuple[str, str], ...] = ()  # the first-order fit of the velocity response
+
+
+def summary_rows(s: FlightSummary, context: ReportContext | None = None) -> list[tuple[str, str]]:
+    """(metric, value) rows of a flight: the end-of-flight table's, and with ``context`` the report's."""
+    c = context
+    rows: list[tuple[str, str]] = []
+    if c is not None:
+        rows.append(("positions from", c.positions_from))
+        rows += [("body from", c.body_from)] if c.body_from else []
+    span = f" (t = {c.mission_t_s[0]:.2f} .. {c.mission_t_s[1]:.2f} s)" if c is not None else ""
+    rows += [("mission time", f"{s.mission_s:.1f} s{span}"), *goto_rows(s), *_formation_judged_rows(s, c)]
     w = steady_window(s)
-    rows = [
-        ("mission time", f"{s.mission_s:.1f} s"),
-        *goto_rows(s),
-        *formation_rows(s),
-        *equilibrium_rows(s),
-        (f"pair distance error ({w})", pair_error_text(s)),
-        (f"sides ({w})", side_range_text(s)),
-        ("min separation", f"{s.min_separation_m:.2f} m at t={s.min_separation_t_s:.1f} s"),
-        (f"altitude error ({w}, max)", _m(s.altitude_error_max_m)),
-    ]
-    if math.isfinite(s.tracking_error_mean_m):
-        shortest = s.settle_s + MIN_AFTER_SETTLING_S
-        settled = _m(s.tracking_error_max_after_m) if s.settled else f"- (mission shorter than {shortest:g} s)"
+    against = f" vs {c.h_des_m:g} m" if c is not None else ""
+    rows.append((f"altitude error{against}, {w}",
+                 f"mean {_m(s.altitude_error_mean_m)}, max {_m(s.altitude_error_max_m)}"))
+    if s.has_body_truth or math.isfinite(s.tracking_error_mean_m):
         rows += [
-            (f"tracking error ({w}, mean)", f"{s.tracking_error_mean_m:.3f} m"),
-            ("tracking error (max after settling)", settled),
-            ("tracking error (final)", f"{s.tracking_error_final_m:.3f} m"),
+            (f"tracking error, {w}", f"mean {s.tracking_error_mean_m:.3f} m, RMS {s.tracking_error_rms_m:.3f} m"),
+            (f"tracking error, max after {s.settle_s:g} s",
+             _m(s.tracking_error_max_after_m) if s.settled else f"- (the mission lasted {s.mission_s:.1f} s)"),
+            ("tracking error, final", _m(s.tracking_error_final_m)),
         ]
+    rows += list(c.law_rows) if c is not None else []
     if math.isfinite(s.heading_error_mean_deg):
-        rows.append((f"heading error ({w}, mean)", f"{s.heading_error_mean_deg:.1f} deg"))
-    if s.localization_source:
-        rows.append(
-            (
-                "target localization error" + ("" if s.localization_settled else " (whole mission)"),
-                f"mean {s.localization_error_mean_m:.3f} m, p95 {s.localization_error_p95_m:.3f} m, "
-                f"max {s.localization_error_max_m:.3f} m; {s.localization_within_05_pct:.1f} % within 0.5 m",
-            )
-        )
-    rows.append(("loop late p50 / p99 / max", f"{s.late_ms_p50:.2f} / {s.late_ms_p99:.2f} / {s.late_ms_max:.2f} ms"))
-    rows.append(("compute p99", f"{s.compute_ms_p99:.2f} ms"))
-    return rows
+        rows.append((f"heading error, {w}",
+                     f"mean {s.heading_error_mean_deg:.2f} deg, max {s.heading_error_max_deg:.2f} deg "
+                     f"({s.heading_error_ticks} vehicle ticks)"))
+    rows += _localization_rows(s, c)
+    rows += list(c.response_rows) if c is not None else []
+    missed = f"{s.missed_ticks} of {c.logged_ticks + s.missed_ticks}" if c is not None else f"{s.missed_ticks}"
+    return [
+        *rows,
+        ("loop late p50 / p99 / max", _late_text(s)),
+        ("loop compute p99", f"{s.compute_ms_p99:.3f} ms"),
+        ("missed ticks", missed),
+    ]
+
+
+def _late_text(s: FlightSummary) -> str:
+    """How late the control loop's ticks were; "none late" rather than a row of zeros that reads as
+    unmeasured (the lockstep simulator's ticks are never late)."""
+    if not s.late_ms_max > 0.0:
+        return "none late"
+    return f"{s.late_ms_p50:.3f} / {s.late_ms_p99:.3f} / {s.late_ms_max:.3f} ms"
+
+
+def _formation_judged_rows(s: FlightSummary, c: ReportContext | None) -> list[tuple[str, str]]:
+    """The formation against its equilibrium (eq. 4.10 for four vehicles), the closest pair."""
+    exp = s.expected_distances_m
+    if not len(exp):
+        return []
+    n = round((1 + math.sqrt(1 + 8 * len(exp))) / 2)  # n (n - 1) / 2 pairs
+    rule = "eq. 4.10" if n == 4 else f"regular {n}-gon"
+    pair = c.min_separation_pair if c is not None else None
+    where = f" ({pair[0]}-{pair[1]})" if pair else ""
+    w = steady_window(s)
+    return [
+        *formation_rows(s),
+        *equilibrium_rows(s, "equilibrium side / diagonal" + ("" if s.formation_changed else f" ({rule})")),
+        (f"pair distance error, {w}", pair_error_text(s)),
+        (f"sides, {w}", side_range_text(s)),
+        ("min separation, whole flight", f"{s.min_separation_m:.3f} m at t = {s.min_separation_t_s:.2f} s{where}"),
+    ]
+
+
+def _localization_rows(s: FlightSummary, c: ReportContext | None) -> list[tuple[str, str]]:
+    """The target's estimate against the body's truth, and how it was made."""
+    if not s.localization_source:
+        if c is not None and c.target_estimated:
+            unknown = "no truth of the body in the log: error unknown"
+            return [("target estimate", "no estimate during the mission" if s.has_body_truth else unknown)]
+        return []
+    how = "logged" if s.localization_source == "log" else "computed from the log's ranges (none logged)"
+    shortest = s.localization_settle_s + MIN_AFTER_SETTLING_S
+    after = (f"after {s.localization_settle_s:g} s" if s.localization_settled
+             else f"whole mission ({s.mission_s:.1f} s < {shortest:g} s)")
+    return [
+        ("target estimate", how),
+        (f"localization error, {after}",
+         f"mean {s.localization_error_mean_m:.3f} m, p95 {s.localization_error_p95_m:.3f} m, "
+         f"max {s.localization_error_max_m:.3f} m"),
+        ("localization within 0.5 m", f"{s.localization_within_05_pct:.1f} % of ticks"),
+    ]
 
 
 def events_table(log: FlightLog) -> Table:

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.analysis.arrays import FlightArrays, flight_arrays
+from fleetctl.analysis.logged_config import logged_config
 from fleetctl.estimation.localization import LocalizerParams, LocalizerState, estimate_target
 from fleetctl.flightlog import FlightLog
 
@@ -50,11 +51,8 @@ def replay_target_estimates(arr: FlightArrays, params: LocalizerParams) -> Targe
 
 def localizer_params(log: FlightLog) -> LocalizerParams:
     """The localization's settings as the flight had them (its fleet file, in the log's header)."""
-    cfg = log.header.get("config") or {}
-    return LocalizerParams.for_fleet(
-        target_altitude_m=(cfg.get("target") or {}).get("altitude_m", 0.0),
-        min_vehicles=(cfg.get("track") or {}).get("min_vehicles", 3),
-    )
+    cfg = logged_config(log)
+    return LocalizerParams.for_fleet(target_altitude_m=cfg.target.altitude_m, min_vehicles=cfg.track.min_vehicles)
 
 
 def target_track(log: FlightLog, phase: str | None = "mission", offline: bool = True) -> TargetTrack | None:

@@ -1,9 +1,11 @@
 """The fleet file: its sections, and loading them from TOML (see the README for every key).
 
 ``fields.py`` declares and validates a section's keys, ``schema.py`` holds the sections and
-:class:`FleetConfig` (``preflight.py`` the ``[preflight]`` one), ``loading.py`` reads a file.
+:class:`FleetConfig` (``preflight.py`` the ``[preflight]`` one), ``actions.py`` the action keys'
+enums, ``loading.py`` reads a file.
 """
 
+from fleetctl.config.actions import BatteryAction, FleetAction, VehicleAction
 from fleetctl.config.fields import ConfigError
 from fleetctl.config.loading import config_from_mapping, default_config, load_config
 from fleetctl.config.preflight import PreflightConfig
@@ -20,7 +22,9 @@ from fleetctl.config.schema import (
 )
 
 __all__ = [
+    "BatteryAction",
     "ConfigError",
+    "FleetAction",
     "FleetConfig",
     "MissionConfig",
     "PreflightConfig",
@@ -29,6 +33,7 @@ __all__ = [
     "SwarmConfig",
     "TargetConfig",
     "TrackConfig",
+    "VehicleAction",
     "VehicleConfig",
     "YawConfig",
     "config_from_mapping",

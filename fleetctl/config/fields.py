@@ -2,10 +2,12 @@
 
 A section is a frozen dataclass whose fields are declared with :func:`opt`: a default, and
 optionally a :data:`Check` (a predicate and what it expects, for the message) or the string
-``choices``. :func:`build` makes a section from a TOML table and refuses unknown keys, missing
-keys, wrong types and values that fail their check, with a :class:`ConfigError` naming the file,
-the key and what was expected. Types come from the field annotations: ``float`` (an integer is
-accepted), ``int``, ``str``, ``bool`` and ``tuple[int, ...]`` (a TOML array of integers).
+``choices``; a field typed by a ``StrEnum`` takes one of its values (or of ``choices``, a subset).
+:func:`build` makes a section from a TOML table and refuses unknown keys, missing keys, wrong types
+and values that fail their check, with a :class:`ConfigError` naming the file, the key and what was
+expected. Types come from the field annotations: ``float`` (an integer is
+accepted), ``int``, ``str``, a ``StrEnum`` (a TOML string, kept as the enum's member), ``bool`` and
+``tuple[int, ...]`` (a TOML array of integers).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import types
 import typing
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import MISSING, field, fields
+from enum import StrEnum
 from typing import Any
 
 __all__ = [
@@ -95,6 +98,8 @@ def _checked(value: Any, hint: Any, meta: Mapping[str, Any], key: str) -> Any:
     if isinstance(kind, types.UnionType):  # pragma: no cover - no optional fields yet
         kind = float
     shown = value
+    if isinstance(kind, type) and issubclass(kind, StrEnum):
+        return _member(kind, value, meta.get("choices") or tuple(kind), key)
     if kind is tuple:  # tuple[int, ...]: a TOML array of integers ([preflight] parameter profiles)
         if not isinstance(value, list) or not all(_is_int(x) for x in value):
             raise ConfigError(f"{key}: expected a list of integers, got {value!r}")
@@ -112,6 +117,15 @@ def _checked(value: Any, hint: Any, meta: Mapping[str, Any], key: str) -> Any:
     if check is not None and not check[0](value):
         raise ConfigError(f"{key}: expected {check[1]}, got {shown!r}")
     return value
+
+
+def _member(kind: type[StrEnum], value: Any, choices: Iterable[str], key: str) -> StrEnum:
+    """The member of ``kind`` a TOML string names, if it is one of ``choices``."""
+    if not isinstance(value, str):
+        raise ConfigError(f"{key}: expected a string, got {value!r}")
+    if value not in choices:
+        raise ConfigError(f"{key}: expected one of {listing(choices)}, got {value!r}")
+    return kind(value)
 
 
 def _is_int(value: Any) -> bool:

@@ -1,9 +1,9 @@
-"""The ``[swarm]`` law's load-time check: would it hold the fleet apart (issue 13)?
+"""The ``[swarm]`` law's load-time check: would it hold the fleet apart?
 
 A fleet file is refused (exit 2, with the spacing it predicts and the fix) if its law would hold
 the fleet closer than ``[safety] min_separation_m``:
 
-- the lattice law by its worst steady pair, 0.8 x ``spacing_m`` (issue 13's bound, measured by
+- the lattice law by its worst steady pair, 0.8 x ``spacing_m`` (the bound measured by
   ``python -m bench.formations``);
 - the potential up to ``POTENTIAL_MAX_N`` vehicles by the side of its N-gon at equilibrium
   (eq. 4.9-4.10, :func:`fleetctl.formation_geometry.polygon_equilibrium_m`);

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from fleetctl.config.fields import NON_NEGATIVE, POSITIVE, at_least, ints_in, opt
+from fleetctl.config.fields import NON_NEGATIVE, POSITIVE, PROBABILITY, at_least, ints_in, opt
 
 __all__ = ["MIN_FIX_CHOICES", "PreflightConfig"]
 
@@ -41,3 +41,8 @@ class PreflightConfig:
     laser_ground_max_m: float = opt(1.0, POSITIVE)  # on the ground a laser reads "too close" or at most this
     uwb_min_rate_hz: float = opt(10.0, POSITIVE)  # UWB modules: NodeFrames per second
     uwb_symmetry_m: float = opt(0.3, POSITIVE)  # i->j and j->i ranges (medians) may differ by this much
+    # the link as heard while listening (preflight/link_checks.py): position messages lost
+    link_loss_warn: float = opt(0.02, PROBABILITY)  # above: warn
+    link_loss_max: float = opt(0.10, PROBABILITY)  # above: fail
+    radio_baud: int = opt(0, at_least(0))  # the vehicles' telemetry radio's serial rate; 0: none declared
+    radio_shared: bool = opt(False)  # one radio carries every vehicle (a multipoint SiK network, a relay)

@@ -38,6 +38,7 @@ from enum import IntEnum
 import numpy as np
 from numpy.typing import ArrayLike
 
+from fleetctl.config.actions import FleetAction
 from fleetctl.config.schema import MissionConfig, SafetyConfig
 
 __all__ = [
@@ -78,7 +79,8 @@ class GfAction(IntEnum):
     LAND = 5
 
 
-FENCE_ACTION_OF = {"hold": GfAction.HOLD, "land": GfAction.LAND}  # [safety] px4_fence_action -> GF_ACTION
+# [safety] px4_fence_action -> GF_ACTION
+FENCE_ACTION_OF = {FleetAction.HOLD: GfAction.HOLD, FleetAction.LAND: GfAction.LAND}
 
 
 @dataclass(frozen=True, slots=True)

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from fleetctl.config.actions import BatteryAction, FleetAction
 from fleetctl.config.fields import (
     FRACTION,
     LATITUDE,
@@ -27,8 +28,11 @@ from fleetctl.config.preflight import PreflightConfig
 
 __all__ = [  # the whole file, then its sections in the order of SECTIONS
     "SECTIONS", "FleetConfig", "MissionConfig", "VehicleConfig", "TargetConfig", "SwarmConfig", "TrackConfig",
-    "YawConfig", "SafetyConfig", "SimConfig", "ACTIONS", "PX4_FENCE_ACTIONS", "TRACK_LAWS",
+    "YawConfig", "SafetyConfig", "SimConfig", "ACTIONS", "PX4_FENCE_ACTIONS", "SIM_VEHICLES", "TRACK_LAWS",
 ]
+
+
+ACTIONS = (FleetAction.HOLD, FleetAction.LAND)  # a fleet action that is not "continue"
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,7 +40,7 @@ class MissionConfig:
     """``[mission]``: the loop's rate, the end action, and how long each phase may take."""
 
     rate_hz: float = opt(20.0, POSITIVE)
-    end_action: str = opt("land", choices=("land", "hold"))
+    end_action: FleetAction = opt(FleetAction.LAND, choices=ACTIONS)
     connect_timeout_s: float = opt(60.0, POSITIVE)
     climb_timeout_s: float = opt(40.0, POSITIVE)
     climb_tolerance_m: float = opt(0.3, POSITIVE)  # every vehicle this close to h_des ends the climb
@@ -83,6 +87,7 @@ class SwarmConfig:
     k_s: float = opt(0.15, POSITIVE)  # lattice: speed per metre of an edge's length error, 1/s
 
 
+SIM_VEHICLES = ("first-order", "px4-sih", "px4-generic")  # sim/px4_vehicle.py SimVehicle's values
 TRACK_LAWS = ("thesis", "feedforward")  # [track] law: eq. 4.14-4.15, or control/feedforward.py
 
 
@@ -117,8 +122,8 @@ class YawConfig:
     v_th: float = opt(0.5, NON_NEGATIVE)
 
 
-ACTIONS = ("hold", "land")
-PX4_FENCE_ACTIONS = ("hold", "land")  # GF_ACTION 2 Hold or 5 Land; not Return: RTL climbs to RTL_RETURN_ALT
+# GF_ACTION 2 Hold or 5 Land; not Return: RTL climbs to RTL_RETURN_ALT
+PX4_FENCE_ACTIONS = (FleetAction.HOLD, FleetAction.LAND)
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,12 +146,12 @@ class SafetyConfig:
     sensor_timeout_s: float = opt(0.5, POSITIVE)
     uwb_gate_m: float = opt(0.25, POSITIVE)  # innovation gate of the UWB outlier filter
     target_lost_timeout_s: float = opt(5.0, POSITIVE)  # track: no target ranges this long -> on_sensor_loss
-    on_link_loss: str = opt("hold", choices=("continue", "hold", "land"))  # what the rest of the fleet does
-    on_sensor_loss: str = opt("hold", choices=ACTIONS)  # the fleet, when the target ranges are lost
-    on_low_battery: str = opt("land", choices=("land", "land_all"))  # land that vehicle, or all
-    on_geofence: str = opt("hold", choices=ACTIONS)  # after every vehicle held at the fence
+    on_link_loss: FleetAction = opt(FleetAction.HOLD)  # what the rest of the fleet does
+    on_sensor_loss: FleetAction = opt(FleetAction.HOLD, choices=ACTIONS)  # when the target ranges are lost
+    on_low_battery: BatteryAction = opt(BatteryAction.LAND)  # land that vehicle, or all
+    on_geofence: FleetAction = opt(FleetAction.HOLD, choices=ACTIONS)  # after every vehicle held at the fence
     # PX4's own fence (GF_ACTION, config/px4_fence.py): what PX4 does when fleetctl's fence did not hold
-    px4_fence_action: str = opt("hold", choices=PX4_FENCE_ACTIONS)
+    px4_fence_action: FleetAction = opt(FleetAction.HOLD, choices=PX4_FENCE_ACTIONS)
     # a fleet-wide Hold (a failsafe, the first Ctrl-C) lasts this long, then every vehicle lands:
     # time to look and to take over with a radio, not an open-ended hover on a draining battery
     held_timeout_s: float = opt(30.0, POSITIVE)
@@ -173,8 +178,28 @@ class SimConfig:
     uwb_nlos_bias_max_m: float = opt(1.5, NON_NEGATIVE)
     uwb_dropout_prob: float = opt(0.0, PROBABILITY)
     uwb_max_range_m: float = opt(100.0, POSITIVE)  # no UWB reading between nodes farther apart (sim/sensors.py)
+    # the vehicles' law (sim/px4_vehicle.py SimVehicle): first-order (velocity_tau_s, max_accel_m_s2),
+    # or PX4's velocity loop on SIH's body (px4-sih) or a generic quad's (px4-generic)
+    vehicle: str = opt("first-order", choices=SIM_VEHICLES)
     velocity_tau_s: float = opt(0.3, POSITIVE)
     max_accel_m_s2: float = opt(4.0, POSITIVE)
+    # The PX4 vehicle's parameters by PX4's names; NaN: the vehicle's preset (sim/px4_vehicle.py PRESETS)
+    mpc_xy_vel_p_acc: float = opt(math.nan, POSITIVE)
+    mpc_xy_vel_i_acc: float = opt(math.nan, NON_NEGATIVE)
+    mpc_xy_vel_d_acc: float = opt(math.nan, NON_NEGATIVE)
+    mpc_z_vel_p_acc: float = opt(math.nan, POSITIVE)
+    mpc_z_vel_i_acc: float = opt(math.nan, NON_NEGATIVE)
+    mpc_z_vel_d_acc: float = opt(math.nan, NON_NEGATIVE)
+    mpc_tiltmax_air: float = opt(math.nan, (lambda v: 0 < v <= 89, "an angle in (0, 89] degrees"))
+    mpc_thr_min: float = opt(math.nan, (lambda v: 0 <= v < 1, "a thrust fraction in [0, 1)"))
+    mpc_thr_max: float = opt(math.nan, FRACTION)
+    mpc_thr_hover: float = opt(math.nan, (lambda v: 0 < v < 1, "a thrust fraction in (0, 1)"))
+    mpc_thr_xy_marg: float = opt(math.nan, (lambda v: 0 <= v < 1, "a thrust fraction in [0, 1)"))
+    mpc_veld_lp: float = opt(math.nan, NON_NEGATIVE)  # Hz, 0: no filter
+    attitude_tau_s: float = opt(math.nan, POSITIVE)  # the tilt's lag behind the controller's
+    thrust_tau_s: float = opt(math.nan, POSITIVE)  # the collective thrust's (SIH_T_TAU)
+    sih_mass: float = opt(math.nan, POSITIVE)  # kg
+    sih_kdv: float = opt(math.nan, NON_NEGATIVE)  # linear drag, N/(m/s)
     yaw_tau_s: float = opt(0.3, POSITIVE)
     max_yaw_rate_deg_s: float = opt(90.0, POSITIVE)
     physics_dt_s: float = opt(0.01, POSITIVE)

@@ -200,13 +200,15 @@ def feedforward_tracking_ne(
     state: FeedforwardState,
     estimate: BodyEstimate | None,
     gains: FeedforwardGains,
+    *,
     gamma: float,
     v_max: float,
     ranges_ok: bool,
     dt_s: float,
 ) -> tuple[NDArray[np.float64], TrackingState, FeedforwardState]:
     """v_track = v_ff + P' + I with a trusted estimate, else the thesis law (eq. 4.15 on P);
-    the next states. ``state.law`` of the returned state: the law that acted this tick."""
+    the next states. ``state.law`` of the returned state: the law that acted this tick. ``gamma``
+    and ``v_max``: the thesis law's (eq. 4.15); ``ranges_ok``: enough fresh tag ranges this tick."""
     suspect = estimate is not None and estimate.nlos_suspect
     holdoff = gains.nlos_holdoff_s if suspect else max(0.0, state.holdoff_s - dt_s)
     velocity, accel, manoeuvre = None, (0.0, 0.0), state.manoeuvre

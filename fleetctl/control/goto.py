@@ -25,6 +25,15 @@ def distance_to_goal_m(lat_deg: float, lon_deg: float, goal_lat_deg: float, goal
     return float(Geodesic.WGS84.Inverse(lat_deg, lon_deg, goal_lat_deg, goal_lon_deg)["s12"])
 
 
+def goal_outside_fence(centre_deg: tuple[float, float], goal_deg: tuple[float, float], fence_m: float) -> str | None:
+    """Why a goto's goal is refused, or None: further than the geofence radius from the fence's
+    centre, the fleet's centre before takeoff (the simulator's origin, before anything connects)."""
+    distance = distance_to_goal_m(*centre_deg, *goal_deg)
+    if distance <= fence_m:
+        return None
+    return f"the goal is {distance:.0f} m from the fleet, outside the geofence radius of {fence_m:g} m"
+
+
 def goto_velocity_ne(
     centre_lat_deg: float,
     centre_lon_deg: float,

@@ -2,7 +2,7 @@
 
 The thesis's potential (eq. 4.5-4.8) makes every vehicle attract every other one; with N vehicles
 the attraction of N - 1 neighbours outgrows the repulsion and the fleet packs itself together
-(issue 13, docs/control.md "Formations for any N"). This law is distance-based formation control
+(docs/control.md "Formations for any N"). This law is distance-based formation control
 over a rigid graph (Anderson, Yu, Fidan, Hendrickx, IEEE Control Systems 2008; Oh, Park, Ahn,
 Automatica 2015), in four parts:
 
@@ -161,6 +161,7 @@ def lattice_velocity_ne(
     lat_deg: NDArray[np.float64],
     lon_deg: NDArray[np.float64],
     active: NDArray[np.bool_],
+    *,
     gains: LatticeGains,
     state: LatticeState,
     max_speed_m_s: float = math.inf,

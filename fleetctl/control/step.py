@@ -19,12 +19,14 @@ from fleetctl.control.feedforward import (
     correction_ranges,
     feedforward_tracking_ne,
 )
+from fleetctl.control.gains import ControlParams, SwarmGains, TrackGains, YawGains, formation_pair_distances_m
 from fleetctl.control.geometry import bearing_matrix_deg, horizontal_distance_m, unit_vectors_ne
+from fleetctl.control.goal import Goal, Mode
 from fleetctl.control.goto import goto_velocity_ne, swarm_centre_deg
-from fleetctl.control.lattice import LatticeGains, LatticeState, lattice_template_m, lattice_velocity_ne
+from fleetctl.control.lattice import LatticeGains, LatticeState, lattice_velocity_ne
 from fleetctl.control.limits import CommandLimits, limit_velocity_command
 from fleetctl.control.separation import guarded_distance_m, separation_override_ne
-from fleetctl.control.swarm import altitude_velocity_up, equilibrium_polygon_distances, swarm_velocity_horizontal
+from fleetctl.control.swarm import altitude_velocity_up, swarm_velocity_horizontal
 from fleetctl.control.tracking import (
     TrackingState,
     tracking_pair_scale,
@@ -43,6 +45,7 @@ __all__ = [
     "Goal",
     "LatticeGains",
     "LawState",
+    "Mode",
     "SwarmGains",
     "TrackGains",
     "YawGains",
@@ -50,63 +53,6 @@ __all__ = [
     "control_step",
     "formation_pair_distances_m",
 ]
-
-
-@dataclass(frozen=True, slots=True)
-class SwarmGains:
-    """Eq. 4.5-4.7: attraction ``a``, repulsion ``b`` (> a), range ``c`` (m^2), altitude gain
-    ``k_h`` (1/s) toward ``h_des`` (m). ``law``: the horizontal formation law, ``"potential"``
-    (eq. 4.6 with a, b, c) or ``"lattice"`` (control/lattice.py, with ``lattice``)."""
-
-    a: float
-    b: float
-    c: float
-    k_h: float
-    h_des: float
-    law: str = "potential"
-    lattice: LatticeGains | None = None
-
-
-def formation_pair_distances_m(n: int, gains: SwarmGains) -> NDArray[np.float64]:
-    """The pair distances of ``n`` vehicles in formation at rest, sorted ascending (n (n - 1) / 2):
-    the potential's regular n-gon at equilibrium (eq. 4.9-4.10), or the lattice law's template."""
-    if gains.law == "lattice" and gains.lattice is not None:
-        slots = lattice_template_m(n, gains.lattice.spacing_m)
-        i, j = np.triu_indices(n, 1)
-        return np.sort(np.linalg.norm(slots[i] - slots[j], axis=-1))
-    return equilibrium_polygon_distances(n, gains.a, gains.b, gains.c)
-
-
-@dataclass(frozen=True, slots=True)
-class TrackGains:
-    """Eq. 4.13-4.15: goto gain ``k_p``; UWB tracking ``beta``, ``gamma``; limit ``v_max``; and
-    how many fresh tag ranges tracking needs. ``law``: ``"thesis"`` (eq. 4.14-4.15) or
-    ``"feedforward"`` (control/feedforward.py, with ``feedforward``)."""
-
-    k_p: float
-    beta: float
-    gamma: float
-    v_max: float
-    min_vehicles: int
-    law: str = "thesis"
-    feedforward: FeedforwardGains = field(default_factory=FeedforwardGains)
-
-
-@dataclass(frozen=True, slots=True)
-class YawGains:
-    """Eq. 4.16-4.18: gain ``rho`` ((deg/s)/deg); below ``v_th`` (m/s) headings are held."""
-
-    rho: float
-    v_th: float
-
-
-@dataclass(frozen=True, slots=True)
-class ControlParams:
-    swarm: SwarmGains
-    track: TrackGains
-    yaw: YawGains
-    limits: CommandLimits
-    min_separation_m: float  # the separation guard pushes closer pairs apart
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,15 +76,6 @@ class FleetState:
     target_range_m: NDArray[np.float64]
     active: NDArray[np.bool_]
     target_estimate: BodyEstimate | None = None
-
-
-@dataclass(frozen=True, slots=True)
-class Goal:
-    """What the formation is asked to do: ``hover``, ``goto`` (with a point) or ``track``."""
-
-    mode: str
-    lat_deg: float = float("nan")
-    lon_deg: float = float("nan")
 
 
 @dataclass(frozen=True, slots=True)
@@ -192,10 +129,10 @@ def control_step(
     tracking, feedforward, law, distrust = laws.tracking, laws.feedforward, "", ""
     goal_distance = float("nan")
     ranges_ok = True
-    if goal.mode == "goto" and active.any():
+    if goal.mode is Mode.GOTO and active.any():
         lat_c, lon_c = swarm_centre_deg(state.lat_deg[active], state.lon_deg[active])
         track, goal_distance = goto_velocity_ne(lat_c, lon_c, goal.lat_deg, goal.lon_deg, tr.k_p, tr.v_max)
-    elif goal.mode == "track":
+    elif goal.mode is Mode.TRACK:
         valid = active & np.isfinite(state.target_range_m)
         ranges_ok = int(valid.sum()) >= tr.min_vehicles
         if tr.law == FEEDFORWARD:
@@ -204,8 +141,9 @@ def control_step(
         p = p * tracking_pair_scale(int(active.sum()))
         if tr.law == FEEDFORWARD:
             track, tracking, feedforward = feedforward_tracking_ne(
-                p, tracking, feedforward, state.target_estimate, tr.feedforward, tr.gamma, tr.v_max, ranges_ok, dt_s
-            )
+                p, tracking, feedforward, state.target_estimate, tr.feedforward,
+                gamma=tr.gamma, v_max=tr.v_max, ranges_ok=ranges_ok, dt_s=dt_s,
+            )  # fmt: skip
             law, distrust = feedforward.law, feedforward.distrust
         else:
             track, tracking = tracking_velocity_ne(p, laws.tracking, tr.gamma, tr.v_max, ranges_ok)
@@ -213,15 +151,8 @@ def control_step(
     else:
         track = np.zeros(2)
 
-    formation = laws.formation
-    if sw.law == "lattice" and sw.lattice is not None:
-        room = max(sf.max_speed_h_m_s - float(np.linalg.norm(track)), 0.2 * sf.max_speed_h_m_s)
-        horizontal, formation = lattice_velocity_ne(
-            distance, unit, state.lat_deg, state.lon_deg, active, sw.lattice, laws.formation, room
-        )
-    else:
-        horizontal = swarm_velocity_horizontal(distance, unit, sw.a, sw.b, sw.c, active)
-    swarm = np.column_stack([horizontal, -altitude_velocity_up(state.height_m, sw.h_des, sw.k_h)])
+    horizontal, formation = _formation_velocity_ne(state, laws.formation, params, track, distance, unit)
+    swarm = np.column_stack([horizontal, -altitude_velocity_up(state.height_m, sw.h_des, sw.k_h)])  # eq. 4.8
 
     desired = swarm + np.append(track, 0.0)[None, :]
     command = limit_velocity_command(desired, laws.command_ned_m_s, dt_s, sf)
@@ -245,6 +176,27 @@ def control_step(
         tracking_distrust=distrust,
     )
     return output, LawState(tracking, yaw, command, formation, feedforward)
+
+
+def _formation_velocity_ne(
+    state: FleetState,
+    formation: LatticeState,
+    params: ControlParams,
+    track: NDArray[np.float64],
+    distance: NDArray[np.float64],
+    unit: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], LatticeState]:
+    """The formation law's horizontal velocity, N x 2, from the pair distances (eq. 4.4) and unit
+    vectors (eq. 4.3): the potential (eq. 4.6) or the lattice, which forms within the speed that
+    ``track`` (go-to or tracking) leaves it."""
+    sw, sf = params.swarm, params.limits
+    if sw.law == "lattice" and sw.lattice is not None:
+        room = max(sf.max_speed_h_m_s - float(np.linalg.norm(track)), 0.2 * sf.max_speed_h_m_s)
+        return lattice_velocity_ne(
+            distance, unit, state.lat_deg, state.lon_deg, state.active, gains=sw.lattice, state=formation,
+            max_speed_m_s=room,
+        )  # fmt: skip
+    return swarm_velocity_horizontal(distance, unit, sw.a, sw.b, sw.c, state.active), formation
 
 
 def climb_step(state: FleetState, laws: LawState, params: ControlParams, dt_s: float) -> tuple[ControlOutput, LawState]:

@@ -62,11 +62,13 @@ def swarm_velocity_ned(
     a: float,
     b: float,
     c: float,
+    *,
     k_h: float,
     h_des: float,
     active: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.float64]:
-    """The full swarm velocity (north, east, down), shape (N, 3) (eq. 4.8)."""
+    """The full swarm velocity (north, east, down), shape (N, 3) (eq. 4.8): the potential's
+    (``a``, ``b``, ``c``) horizontal part and the altitude law's (``k_h``, ``h_des``) vertical one."""
     horizontal = swarm_velocity_horizontal(dist_m, unit_ne, a, b, c, active)
     down = -altitude_velocity_up(height_m, h_des, k_h)
     return np.column_stack([horizontal, down])

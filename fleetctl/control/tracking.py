@@ -85,6 +85,7 @@ def tracking_velocity_ne(
     gamma: float,
     v_max: float,
     ranges_fresh: bool = True,
+    *,
     feedforward_ne: NDArray[np.float64] | None = None,
     integrate: bool = True,
 ) -> tuple[NDArray[np.float64], TrackingState]:

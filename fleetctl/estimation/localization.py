@@ -128,14 +128,9 @@ def estimate_target(
         if pos is None or vel is None or cov is None:
             pos, vel, cov, accepted, seeded = *_seed(fix, params), True, True
         else:
-            innovation = fix.pos_ne_m - pos
-            s = cov[:2, :2] + fix.cov_ne_m2
-            if float(innovation @ np.linalg.solve(s, innovation)) <= params.innovation_gate:
-                gain = np.linalg.solve(s, cov[:2, :]).T  # 4 x 2: P H^T S^-1 (S symmetric)
-                x = np.concatenate([pos, vel]) + gain @ innovation
-                cov = cov - gain @ cov[:2, :]
-                cov = 0.5 * (cov + cov.T)
-                pos, vel, accepted = x[:2], x[2:], True
+            corrected = _gated_update(pos, vel, cov, fix, params.innovation_gate)
+            if corrected is not None:
+                (pos, vel, cov), accepted = corrected, True
             elif rejections + 1 >= params.max_rejections:
                 pos, vel, cov, accepted, seeded = *_seed(fix, params), True, True
             else:
@@ -166,6 +161,21 @@ def estimate_target(
         manoeuvre_prob=manoeuvre.manoeuvre_prob,
     )
     return estimate, new_state
+
+
+def _gated_update(
+    pos: NDArray[np.float64], vel: NDArray[np.float64], cov: NDArray[np.float64], fix: Fix, gate: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None:
+    """The Kalman update of position, velocity and covariance with the fix (a position measurement),
+    or None when the fix's squared Mahalanobis innovation is above ``gate``."""
+    innovation = fix.pos_ne_m - pos
+    s = cov[:2, :2] + fix.cov_ne_m2
+    if float(innovation @ np.linalg.solve(s, innovation)) > gate:
+        return None
+    gain = np.linalg.solve(s, cov[:2, :]).T  # 4 x 2: P H^T S^-1 (S symmetric)
+    x = np.concatenate([pos, vel]) + gain @ innovation
+    cov = cov - gain @ cov[:2, :]
+    return x[:2], x[2:], 0.5 * (cov + cov.T)
 
 
 def _predict(

@@ -113,7 +113,7 @@ def multilaterate(
             )
         if used.sum() - 1 < minimum:
             return None  # inconsistent, and no range can be spared to find out which one
-        worst = _worst_range(anchors, dz, ranges, used, residuals, initial, params.range_sigma_m)
+        worst = _worst_range(anchors, dz, ranges, used, residuals, initial=initial, sigma_m=params.range_sigma_m)
         if worst < 0:
             return None
         used = used.copy()
@@ -128,6 +128,7 @@ def _worst_range(
     ranges: NDArray[np.float64],
     used: NDArray[np.bool_],
     residuals: NDArray[np.float64],
+    *,
     initial: NDArray[np.float64] | None,
     sigma_m: float,
 ) -> int:

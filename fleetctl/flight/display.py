@@ -6,6 +6,10 @@
 - nothing when stderr is not a terminal (a pipe or a file gets no redraws), or with
   ``--no-status``. Events and the summary are printed either way.
 
+A batch of events that says the same for many vehicles (every PX4 saying "Disarmed: no takeoff")
+is shown as one line, "200 vehicles: PX4: Disarmed: no takeoff" (:func:`folded_events`); the
+flight log keeps every event.
+
 Both are redrawn at most a few times a second of wall time, so drawing does not slow a lockstep
 flight down.
 """
@@ -14,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -22,7 +27,9 @@ from rich.progress import BarColumn, Progress, TaskID, TextColumn
 
 from fleetctl.flight.status import LiveStatus
 
-__all__ = ["FlightDisplay", "FlightProgress", "flight_display"]
+__all__ = ["FOLD_FROM", "FlightDisplay", "FlightProgress", "flight_display", "folded_events"]
+
+FOLD_FROM = 5  # this many vehicles saying the same in one batch: one line (four, the thesis's fleet, are shown)
 
 
 class FlightDisplay(Protocol):
@@ -86,3 +93,22 @@ def flight_display(
     if lockstep:
         return FlightProgress(console, mode, duration_s)
     return LiveStatus(console, expected_m)
+
+
+def folded_events(records: Sequence[dict[str, Any]], fold_from: int = FOLD_FROM) -> list[dict[str, Any]]:
+    """``records`` as the operator sees them: those with the same level and text from
+    ``fold_from`` or more vehicles become one record (no ``vehicle``; ``vehicles``: their ids; the
+    text "N vehicles: text"), where the first of them was; every other record as it is."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        if r.get("vehicle") is not None:
+            groups.setdefault((r["level"], r["text"]), []).append(r)
+    shown: list[dict[str, Any]] = []
+    for r in records:
+        same = groups.get((r["level"], r["text"]), []) if r.get("vehicle") is not None else []
+        if len(same) < fold_from:
+            shown.append(r)
+        elif r is same[0]:
+            ids = [x["vehicle"] for x in same]
+            shown.append({**r, "vehicle": None, "vehicles": ids, "text": f"{len(ids)} vehicles: {r['text']}"})
+    return shown

@@ -102,6 +102,7 @@ def report_final_states(vehicles: Sequence[Vehicle], events: EventLog, link_time
     told = [(vid, e) for vid, e in ends if e.text]  # every vehicle not down, held ones too
     if not told:
         events("info", "every vehicle landed and disarmed")
-    for vid, e in told:
-        events(e.level, f"at the end: {e.text}", vid)
+    with events.batch():
+        for vid, e in told:
+            events(e.level, f"at the end: {e.text}", vid)
     return all(e.as_planned for _, e in ends)

@@ -19,15 +19,15 @@ low battery        lands, leaves the formation                       ``on_low_ba
                                                                      land_all
 on the ground      released, zero setpoint, landed (PX4 disarms it)  hold
 after flying
-under the floor    released and held (``min_altitude_m``, mission    hold, then ``on_geofence``
-                   only, the lower of laser and PX4's altitude)
+under the floor    released and held (``min_altitude_m``, mission    ``on_geofence``: hold
+                   only, the lower of laser and PX4's altitude)      (default) or land
 closer than        repulsive override (control/separation.py), and   -
 min_separation     a warning
 closer than        -                                                 hold
 separation_floor
 GNSS and UWB       a warning                                         -
 disagree
-geofence           -                                                 hold, then ``on_geofence``
+geofence           -                                                 ``on_geofence``
 (PX4's position;
 ceiling: the
 higher of laser
@@ -50,6 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.config import SafetyConfig
+from fleetctl.config.actions import BatteryAction, FleetAction, VehicleAction
 from fleetctl.flight.failsafe_decision import Failsafe
 from fleetctl.flight.inputs import TickInputs
 from fleetctl.flight.px4_fence import Px4FenceLimit, Px4FenceViolation
@@ -127,12 +128,13 @@ class FailsafeMonitor:
                     out.append(self._left(i, t, view.px4_fence[i] if view.px4_fence else None))
             elif math.isfinite(t.battery_pct) and t.battery_pct < s.min_battery_pct:
                 if self._once("battery", i):
-                    fleet = "land" if s.on_low_battery == "land_all" else ""
+                    all_land = s.on_low_battery == BatteryAction.LAND_ALL
                     out.append(Failsafe(
                         "low_battery",
                         f"battery {t.battery_pct:.0f} % below {s.min_battery_pct:g} %: "
-                        f"landing it; fleet: {'land' if fleet else 're-form without it'}",
-                        vehicle=i, release=True, vehicle_action="land", fleet_action=fleet,
+                        f"landing it; fleet: {'land' if all_land else 're-form without it'}",
+                        vehicle=i, release=True, vehicle_action=VehicleAction.LAND,
+                        fleet_action=FleetAction.LAND if all_land else FleetAction.CONTINUE,
                     ))
             else:
                 out += self._ground(i, t, lowest[i], view)
@@ -150,27 +152,27 @@ class FailsafeMonitor:
         """Out of Offboard: PX4's own fence said why (``px4_fence.py``), or a pilot or PX4's failsafe."""
         if fence is None:
             return Failsafe("mode_change", f"left offboard (now {t.mode}): released, the others hold",
-                            vehicle=i, release=True, fleet_action="hold")
+                            vehicle=i, release=True, fleet_action=FleetAction.HOLD)
         broke = {
             Px4FenceLimit.MAX_ALTITUDE: f"above its GF_MAX_VER_DIST at {t.alt_rel_m:.1f} m",
             Px4FenceLimit.MAX_DISTANCE: "beyond its GF_MAX_HOR_DIST from home",
         }.get(fence.limit, "outside its geofence")
         return Failsafe("px4_fence", f"PX4's own fence: {broke} (\"{fence.text.text.strip()}\"), PX4 flies it in "
-                        f"{t.mode}: released, every vehicle holds, then {self.safety.on_geofence}",
-                        vehicle=i, release=True, fleet_action="hold")
+                        f"{t.mode}: released, every vehicle holds",
+                        vehicle=i, release=True, fleet_action=FleetAction.HOLD)
 
     def _lost(self, i: int, tick: TickInputs) -> list[Failsafe]:
         """No position: a heartbeat since says the link lives (GNSS lost), none within the heartbeat's
         timeout says the link is gone; in between, wait (a second at most) to say which."""
         s = self.safety
-        act = "" if s.on_link_loss == "continue" else s.on_link_loss
         if tick.heard_without_position[i] and self._once("position", i):
             return [Failsafe("no_position", f"no position from PX4 for {s.link_timeout_s:g} s while its heartbeats "
                              f"come (GNSS lost?): left the formation; fleet: {s.on_link_loss}",
-                             vehicle=i, release=True, fleet_action=act)]
+                             vehicle=i, release=True, fleet_action=s.on_link_loss)]
         if not tick.linked[i] and self._once("link", i):
             return [Failsafe("link_lost", f"link lost (no telemetry for {s.link_timeout_s:g} s): "
-                             f"left the formation; fleet: {s.on_link_loss}", vehicle=i, release=True, fleet_action=act)]
+                             f"left the formation; fleet: {s.on_link_loss}", vehicle=i, release=True,
+                             fleet_action=s.on_link_loss)]
         return []
 
     def _released(self, i: int, t: Telemetry, tick: TickInputs) -> list[Failsafe]:
@@ -191,13 +193,13 @@ class FailsafeMonitor:
         if self._airborne[i] and (not t.in_air or low) and self._once("ground", i):
             how = "PX4 reports it landed" if not t.in_air else f"{lowest_m:.2f} m high"
             return [Failsafe("ground_contact", f"on the ground during the flight ({how}): released, zero setpoint, "
-                             "landing it; every vehicle holds", vehicle=i, release=True, vehicle_action="land",
-                             fleet_action="hold")]
+                             "landing it; every vehicle holds", vehicle=i, release=True,
+                             vehicle_action=VehicleAction.LAND, fleet_action=FleetAction.HOLD)]
         if view.in_mission and lasting and self._once("floor", i):
             return [Failsafe("below_floor", f"{lowest_m:.2f} m high by the lower of its laser and PX4's altitude, "
                              f"under the floor of {s.min_altitude_m:g} m ([safety] min_altitude_m): holding it; "
-                             f"every vehicle holds, then {s.on_geofence}", vehicle=i, release=True,
-                             vehicle_action="hold", fleet_action=s.on_geofence)]
+                             f"{_every_vehicle(s.on_geofence)}", vehicle=i, release=True,
+                             vehicle_action=VehicleAction.HOLD, fleet_action=s.on_geofence)]
         return []
 
     def _fence(self, view: SafetyInputs) -> list[Failsafe]:
@@ -217,7 +219,7 @@ class FailsafeMonitor:
                 out.append(Failsafe("geofence", f"{where}, in a pilot's mode: the pilot must bring it back",
                                     level="warning", vehicle=i))
             else:
-                out.append(Failsafe("geofence", f"{where}: every vehicle holds; then {s.on_geofence}",
+                out.append(Failsafe("geofence", f"{where}: {_every_vehicle(s.on_geofence)}",
                                     vehicle=i, fleet_action=s.on_geofence))
         return out
 
@@ -233,7 +235,7 @@ class FailsafeMonitor:
         low = f"battery {t.battery_pct:.0f} % below {s.min_battery_pct:g} %"
         if t.mode is FlightMode.MANUAL:
             return [Failsafe("low_battery", f"{low}, in a pilot's mode: the pilot must land it", "warning", i)]
-        return [Failsafe("low_battery", f"{low}: landing it", vehicle=i, vehicle_action="land")]
+        return [Failsafe("low_battery", f"{low}: landing it", vehicle=i, vehicle_action=VehicleAction.LAND)]
 
     def _target(self, now_s: float, ok: bool) -> list[Failsafe]:
         s = self.safety
@@ -251,3 +253,9 @@ class FailsafeMonitor:
                 )
             ]
         return []
+
+
+def _every_vehicle(action: FleetAction) -> str:
+    """What the fleet does, said as such: ``on_geofence = "land"`` lands it at once (``mission.py``),
+    ``"hold"`` holds it (then the held fleet's timeout lands it)."""
+    return "every vehicle lands" if action == FleetAction.LAND else "every vehicle holds"

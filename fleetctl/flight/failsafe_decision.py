@@ -5,18 +5,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fleetctl.config.actions import FleetAction, VehicleAction
+
 __all__ = ["Failsafe"]
 
 
 @dataclass(frozen=True, slots=True)
 class Failsafe:
     """One decision. ``vehicle`` is an index or None; ``release`` takes it out of the formation;
-    ``vehicle_action`` is "land", "hold" or "" for that vehicle; ``fleet_action`` is "hold", "land" or ""."""
+    ``vehicle_action``: what that vehicle does; ``fleet_action``: what the whole fleet does (``CONTINUE``:
+    nothing changes for the others)."""
 
     kind: str
     text: str
     level: str = "error"
     vehicle: int | None = None
     release: bool = False
-    vehicle_action: str = ""
-    fleet_action: str = ""
+    vehicle_action: VehicleAction = VehicleAction.NONE
+    fleet_action: FleetAction = FleetAction.CONTINUE

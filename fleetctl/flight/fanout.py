@@ -8,11 +8,15 @@ these. One rule per action for partial failure:
   each of those results says which vehicle failed and why.
 - :func:`start_offboard_all`: zero-velocity setpoints at each vehicle's heading stream for
   :data:`OFFBOARD_STREAM_S` at 20 Hz, then offboard is started; a vehicle whose switch PX4 refused
-  gets another stretch of the stream and another try, :data:`OFFBOARD_TRIES` in all (a field link
-  loses and reorders datagrams: one lost setpoint, or one overtaken by the mode command, and PX4
-  refuses). PX4 v1.15 takes Offboard only while a setpoint came within ``COM_OF_LOSS_T`` as its
-  last health check saw it (commander's ``offboardCheck.cpp``); its docs ask for the stream to run
-  before the switch. If a vehicle still fails, every vehicle is sent to Hold (in the air that
+  or whose switch went unanswered gets another stretch of the stream and another try,
+  :data:`OFFBOARD_TRIES` in all (a field link loses and reorders datagrams: one lost setpoint, or
+  one overtaken by the mode command, and PX4 refuses). PX4 v1.15 takes Offboard only while a
+  setpoint came within ``COM_OF_LOSS_T`` as its last health check saw it (commander's
+  ``offboardCheck.cpp``), and it runs those checks every 100 ms (``Commander::run``, "Run arming
+  checks @ 10Hz"): the first setpoint must arrive a check before the mode command does. Through a
+  link of delay d +- j the command trails the first setpoint by the stream's 0.3 s less up to 2j;
+  at 50 +- 20 ms that leaves 0.16 s beyond the check, three setpoints lost in a row (docs/radio.md).
+  If a vehicle still fails, every vehicle is sent to Hold (in the air that
   stops it where it is), and every vehicle still on the ground is then disarmed (no spinning
   propellers left beside the operator).
 - :func:`connect_all`, :func:`hold_all`, :func:`land_all`, :func:`disarm_all`,
@@ -161,7 +165,7 @@ async def start_offboard_all(vehicles: Sequence[Vehicle], clock: Clock, timeout_
         await stream_zero_setpoints(pending, clock, OFFBOARD_STREAM_S)
         tried = await fan_out(pending, "start offboard", lambda v: v.start_offboard(), timeout_s)
         results.update((r.vehicle_id, r) for r in tried.results)
-        refused = {r.vehicle_id for r in tried.failed if isinstance(r.error, CommandRejected)}
+        refused = {r.vehicle_id for r in tried.failed if isinstance(r.error, CommandRejected | CommandTimeout)}
         pending = [v for v in pending if v.id in refused]
         if not pending:
             break

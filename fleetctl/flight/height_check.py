@@ -19,9 +19,15 @@ is distrusted, for the rest of the flight, when
   that climb, which PX4 flies and a working laser would see. PX4's velocity bias alone never makes
   a steady laser stuck: on SITL it reached 0.3 m/s, with the law commanding as much (the vehicle,
   truly hovering, kept its laser at one value while PX4 flew its biased estimate at the command).
-  So a laser stuck within ``STUCK_COMMAND_M_S / k_h`` (0.5 m) of ``h_des`` is caught by the margin
-  alone.
-
+  A laser stuck within ``STUCK_COMMAND_M_S / k_h`` (0.5 m) of ``h_des`` commands too slow a climb
+  for that, so also
+- it is stuck when its reading stays within :data:`STUCK_TOLERANCE_M` of one value for
+  :data:`STUCK_AFTER_S` while PX4's altitude moved :data:`STUCK_DRIFT_M` or more since the
+  reading froze, whatever was commanded. SIH's healthy laser held one value for up to 2.2 s,
+  while PX4's velocity bias (0.3 m/s) can move PX4's altitude 0.66 m in that time: 1 m is above
+  it. The laser stuck near ``h_des`` makes the law command a slow climb or descent, and the
+  vehicle drifts at most that metre (and PX4's velocity lag after) by PX4's altitude before it is
+  named (docs/safety.md); or
 - it is noisy: from one reading to the next it jumps, beyond what PX4's vertical velocity explains,
   by more than :data:`NOISE_M` on a running average (a TeraRanger Evo's noise is a few centimetres,
   SENSORS.md; one step off a kerb or a person's head moves the average by a fifth of the step).
@@ -58,6 +64,7 @@ STUCK_TOLERANCE_M = 0.01  # PX4's DISTANCE_SENSOR is in whole centimetres (MAVLi
 STUCK_AFTER_S = 0.5  # two or three of PX4's 5 Hz readings, ten of a serial Evo's at 20 Hz
 STUCK_CLIMB_M = 0.3  # 0.3 s and 0.15 m judged a healthy SIH laser stuck right after the climb (docs/safety.md)
 STUCK_COMMAND_M_S = 0.5  # above PX4 SITL's vertical velocity bias (0.3 m/s), measured (docs/safety.md)
+STUCK_DRIFT_M = 1.0  # PX4's altitude moved this much under a steady reading: 0.3 m/s bias x 2.2 s hold = 0.66 m
 CHECKED_ABOVE_M = 1.0
 NOISE_M = 0.4  # the running mean of a reading's unexplained jump that makes a laser noisy
 NOISE_JUMP_CAP_M = 1.0  # one jump counts at most this much: a single step (a wall, a stuck laser's first) is no noise
@@ -104,6 +111,7 @@ class HeightCrossCheck:
         self._disagree_since_s = np.full(n, np.nan)
         self._steady_value_m = np.full(n, np.nan)  # the raw reading the laser has stayed at
         self._steady_since_s = np.full(n, np.nan)
+        self._steady_alt_m = np.full(n, np.nan)  # PX4's altitude when the reading froze
         self._moved_m = np.zeros((2, n))  # climb since then: by PX4's velocity, and as commanded
         self._last_reading_m = np.full(n, np.nan)
         self._climb_since_reading_m = np.zeros(n)  # by PX4's velocity
@@ -129,7 +137,7 @@ class HeightCrossCheck:
                 f"laser reads {laser_m[i]:.2f} m, PX4's altitude {alt_m[i]:.2f} m (margin {self.margin_m:g} m)"
             )))
         climbed = -np.stack([motion.vel_down_m_s, motion.commanded_down_m_s]) * dt
-        found += self._stuck(now_s, np.where(checked, raw_m, np.nan), climbed)
+        found += self._stuck(now_s, np.where(checked, raw_m, np.nan), climbed, alt_m)
         found += self._noisy(np.where(checked, raw_m, np.nan), climbed[0], {d.vehicle for d in found})
         for d in found:
             self.distrusted[d.vehicle] = True
@@ -163,24 +171,32 @@ class HeightCrossCheck:
         ]
 
     def _stuck(
-        self, now_s: float, reading_m: NDArray[np.float64], climbed_m: NDArray[np.float64]
+        self, now_s: float, reading_m: NDArray[np.float64], climbed_m: NDArray[np.float64],
+        alt_m: NDArray[np.float64],
     ) -> list[LaserDistrust]:
-        """Lasers whose reading has not moved while the vehicle did, by PX4's account and by fleetctl's."""
+        """Lasers whose reading has not moved while the vehicle did: by PX4's velocity as commanded,
+        or by PX4's altitude whatever was commanded."""
         with np.errstate(invalid="ignore"):
             moved = ~(np.abs(reading_m - self._steady_value_m) <= STUCK_TOLERANCE_M)  # NaN on either side: moved
         self._steady_value_m = np.where(moved, reading_m, self._steady_value_m)
         self._steady_since_s = np.where(moved, now_s, self._steady_since_s)
+        self._steady_alt_m = np.where(moved, alt_m, self._steady_alt_m)
         self._moved_m = np.where(moved, 0.0, self._moved_m + np.nan_to_num(climbed_m))
         px4_m, commanded_m = self._moved_m
         held_s = now_s - self._steady_since_s
+        drift_m = alt_m - self._steady_alt_m
         with np.errstate(invalid="ignore"):
             commanded = np.abs(commanded_m) >= STUCK_COMMAND_M_S * held_s
             followed = (np.sign(px4_m) == np.sign(commanded_m)) & (np.abs(px4_m) > STUCK_CLIMB_M)
-            stuck = ~self.distrusted & (held_s >= STUCK_AFTER_S) & commanded & followed
-        return [
-            LaserDistrust(int(i), (
-                f"laser reads {self._steady_value_m[i]:.2f} m unchanged for {held_s[i]:.1f} s while PX4 "
-                f"{'climbed' if px4_m[i] > 0 else 'descended'} {abs(px4_m[i]):.2f} m as commanded"
-            ))
-            for i in np.flatnonzero(stuck)
-        ]
+            drifted = np.abs(drift_m) >= STUCK_DRIFT_M
+            stuck = ~self.distrusted & (held_s >= STUCK_AFTER_S) & ((commanded & followed) | drifted)
+        out = []
+        for i in np.flatnonzero(stuck):
+            if commanded[i] and followed[i]:
+                how = f"PX4 {'climbed' if px4_m[i] > 0 else 'descended'} {abs(px4_m[i]):.2f} m as commanded"
+            else:
+                how = f"PX4's altitude moved {drift_m[i]:+.2f} m"
+            out.append(LaserDistrust(int(i), (
+                f"laser reads {self._steady_value_m[i]:.2f} m unchanged for {held_s[i]:.1f} s while {how}"
+            )))
+        return out

@@ -10,7 +10,8 @@ import math
 import numpy as np
 
 from fleetctl.config import FleetConfig
-from fleetctl.control.goto import distance_to_goal_m, swarm_centre_deg
+from fleetctl.control.goal import Mode
+from fleetctl.control.goto import goal_outside_fence, swarm_centre_deg
 from fleetctl.control.step import LawState
 from fleetctl.flight import fanout
 from fleetctl.flight.inputs import mean_position_deg
@@ -48,7 +49,7 @@ class Launch:
             origin=origin,
             started=self._events.started_utc,
             vehicles=[v.id for v in self.vehicles],
-            goal=None if goal.mode != "goto" else {"lat": goal.lat_deg, "lon": goal.lon_deg},
+            goal=None if goal.mode is not Mode.GOTO else {"lat": goal.lat_deg, "lon": goal.lon_deg},
             **self.plan.header,
         )
         self._narrator.status_texts()
@@ -72,14 +73,12 @@ class Launch:
 
     def _check_goal_inside_geofence(self) -> None:
         goal = self.plan.goal
-        if goal.mode != "goto":
+        if goal.mode is not Mode.GOTO:
             return
         tel = [v.telemetry() for v in self.vehicles]
-        lat_c, lon_c = swarm_centre_deg([t.lat_deg for t in tel], [t.lon_deg for t in tel])
-        distance = distance_to_goal_m(lat_c, lon_c, goal.lat_deg, goal.lon_deg)
-        fence = self.config.safety.geofence_radius_m
-        if distance > fence:
-            message = f"the goal is {distance:.0f} m from the fleet, outside the geofence radius of {fence:g} m"
+        centre = swarm_centre_deg([t.lat_deg for t in tel], [t.lon_deg for t in tel])
+        message = goal_outside_fence(centre, (goal.lat_deg, goal.lon_deg), self.config.safety.geofence_radius_m)
+        if message is not None:
             self._events("error", message + "; not arming")
             raise MissionAborted(message)
 

@@ -3,7 +3,7 @@
 operator's screen.
 
 Against real PX4 with one vehicle killed, MAVSDK printed "Sending message failed" about 20 times a
-second (issue 11: 2,106 lines): the first line of each kind becomes an event at once, repeats
+second (2,106 lines): the first line of each kind becomes an event at once, repeats
 within ``window_s`` are counted and reported in one event when the window closes. Records arrive
 on the library's own threads, so the handler only appends to a lock-guarded buffer; the mission
 loop drains it once a tick.

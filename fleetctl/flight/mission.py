@@ -9,6 +9,9 @@ laws (``control/step.py``), send the commands and carry out failsafe decisions (
 through ``fanout.py``), write the tick (``recorder.py``), then let the phase say what comes next.
 Any exception while setpoints stream puts every vehicle in Hold, is logged, and propagates. The
 vehicles are seen only through the ``Vehicle`` protocol: this module never imports a backend.
+
+Over 300 lines: the phase machine is one state, each phase reading the tick's inputs and giving
+the fleet's orders; the laws, failsafes, orders and ending live in their own modules already.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from fleetctl.config import FleetConfig
+from fleetctl.config import FleetAction, FleetConfig
+from fleetctl.control.goal import Mode
 from fleetctl.control.lattice import load_assignment_solver
 from fleetctl.control.step import ControlOutput, LawState, climb_step, control_step
 from fleetctl.flight.control_params import control_params
@@ -30,6 +34,7 @@ from fleetctl.flight.events import EventLog, describe
 from fleetctl.flight.failsafe import FailsafeMonitor, SafetyInputs
 from fleetctl.flight.inputs import FleetInputs, TickInputs
 from fleetctl.flight.launch import Launch
+from fleetctl.flight.link_watch import LinkWatch
 from fleetctl.flight.narration import Narrator
 from fleetctl.flight.orders import FleetOrders
 from fleetctl.flight.phase import Phase
@@ -68,13 +73,14 @@ class Mission:
         self._period_s = 1.0 / config.mission.rate_hz
         self._events = EventLog(fleet.clock, log, on_event)
         self._narrator = Narrator(self._events, self.vehicles)
-        self._inputs = FleetInputs(self.vehicles, fleet.sensors, config, locate_target=plan.goal.mode == "track")
+        self._inputs = FleetInputs(self.vehicles, fleet.sensors, config, locate_target=plan.goal.mode is Mode.TRACK)
         self._recorder = TickRecorder(log, [v.id for v in self.vehicles], plan.goal, fleet.truth, on_tick)
         self._failsafes = FailsafeMonitor(config.safety, [v.id for v in self.vehicles])
         self._orders = FleetOrders(self.vehicles, self._events)
         self._laws: LawState | None = None
         self._start_frame: LocalFrame | None = None
         self._supervisor = OffboardSupervisor(self.vehicles, self._orders, self._events)
+        self._link_watch = LinkWatch(self.vehicles, self._events, config)
         self._arrived_since = math.nan
         self._mission_t0 = math.inf  # when the mission phase began
         self._interrupts_done = 0
@@ -123,7 +129,7 @@ class Mission:
             elif self.phase is not Phase.CONNECT:
                 await out_of_offboard_on_the_ground(self.vehicles, self._orders)
                 await wait_out_of_offboard(self.vehicles, self.fleet.clock)
-                hold_end = self.config.mission.end_action == "hold" and self.phase is Phase.MISSION
+                hold_end = self.config.mission.end_action == FleetAction.HOLD and self.phase is Phase.MISSION
                 self.vehicles_as_planned = report_final_states(
                     self.vehicles, self._events, self.config.safety.link_timeout_s, hold_end
                 )
@@ -148,8 +154,11 @@ class Mission:
             compute_ms = (time.perf_counter() - tick_t0) * 1000.0
             late_ms = max(0.0, now - schedule.scheduled_s) * 1000.0
             sent = self._laws if self.phase.streams_setpoints else None
-            self._recorder.record(now - self._events.t_start, self.phase, inputs, output, sent, late_ms, compute_ms)
+            self._recorder.record(
+                now - self._events.t_start, self.phase, inputs, output, sent, late_ms=late_ms, compute_ms=compute_ms
+            )
             self._narrator.status_texts()
+            self._link_watch.watch(now)
             self._narrator.library_lines(self.fleet.library_logs)
             if self.fleet.watchdog is not None:
                 self.fleet.watchdog.kick()
@@ -190,7 +199,7 @@ class Mission:
         if self.phase is not Phase.MISSION:
             return None
         output, self._laws = control_step(state, self._laws, self._params, self.plan.goal, self._period_s)
-        tracking = output.tracking_ranges_ok if self.plan.goal.mode == "track" else None
+        tracking = output.tracking_ranges_ok if self.plan.goal.mode is Mode.TRACK else None
         if not await self._apply_failsafes(now, inputs, tracking):
             await self._orders.send(output.command_ned_m_s, output.yaw_deg, state.active)
             await self._orders.stop_where(inputs.unresolved)
@@ -215,7 +224,7 @@ class Mission:
             self._end_reason = self._mission_over(now, output)
             if self._end_reason:
                 self._events("info", f"mission ended ({self._end_reason}); end action: {mc.end_action}")
-                if mc.end_action == "hold":
+                if mc.end_action == FleetAction.HOLD:
                     await self._orders.hold(self._commandable(inputs))
                     return self._end_reason
                 await self._land_fleet(now, inputs)
@@ -239,7 +248,7 @@ class Mission:
         """"arrived" (goto: within the arrival radius for arrival_hold_s), "duration", or ""."""
         mc = self.config.mission
         arrived = ""
-        if self.plan.goal.mode == "goto" and output is not None:
+        if self.plan.goal.mode is Mode.GOTO and output is not None:
             if output.goal_distance_m <= mc.arrival_radius_m:
                 self._arrived_since = now if math.isnan(self._arrived_since) else self._arrived_since
                 arrived = "arrived" if now - self._arrived_since >= mc.arrival_hold_s else ""
@@ -268,11 +277,11 @@ class Mission:
         )
         decisions = self._failsafes.check(view)
         fleet_action = await self._orders.carry_out(decisions)
-        if not fleet_action:
+        if fleet_action == FleetAction.CONTINUE:
             return False
-        kind = next(d.kind for d in decisions if d.fleet_action)
+        kind = next(d.kind for d in decisions if d.fleet_action != FleetAction.CONTINUE)
         self._end_reason = self._end_reason or f"failsafe: {kind}"
-        if fleet_action == "land":
+        if fleet_action == FleetAction.LAND:
             self._events("warning", f"failsafe ({kind}): landing every vehicle")
             await self._land_fleet(now, inputs)
         else:

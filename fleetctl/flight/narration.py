@@ -88,10 +88,11 @@ class Narrator:
     def status_texts(self) -> None:
         """Every autopilot's texts since the last call, each an event naming its vehicle; the
         recent ones kept (:attr:`recent_texts`) for the failsafes to read PX4's reasons in."""
-        for v, recent in zip(self.vehicles, self.recent_texts, strict=True):
-            for text in v.drain_status_texts():
-                self.events.status_text(v.id, text)
-                recent.append(text)
+        with self.events.batch():
+            for v, recent in zip(self.vehicles, self.recent_texts, strict=True):
+                for text in v.drain_status_texts():
+                    self.events.status_text(v.id, text)
+                    recent.append(text)
 
     def px4_fence_breaches(self, now_s: float) -> list[Px4FenceViolation | None]:
         """Per vehicle, the breach of PX4's own fence it reported in the last :data:`PX4_REASON_S`."""
@@ -116,8 +117,9 @@ class Narrator:
     def watchdog_trips(self, watchdog: Watchdog | None) -> None:
         if watchdog is None:
             return
-        for trip in watchdog.drain():
-            self.events(trip.level, f"watchdog: {trip.text}", trip.vehicle_id)
+        with self.events.batch():
+            for trip in watchdog.drain():
+                self.events(trip.level, f"watchdog: {trip.text}", trip.vehicle_id)
 
     def _pairs(self, pairs: np.ndarray, shown: int = 6) -> str:
         names = [f"{self.vehicles[i].id}-{self.vehicles[j].id}" for i, j in pairs]

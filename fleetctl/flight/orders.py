@@ -10,12 +10,18 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from fleetctl.config.actions import FleetAction, VehicleAction
 from fleetctl.flight import fanout
 from fleetctl.flight.events import EventLog
 from fleetctl.flight.failsafe import Failsafe
 from fleetctl.vehicle import Vehicle
 
 __all__ = ["FleetOrders"]
+
+# PX4 v1.15 refuses a mode whose requirements fail with this text (commander's
+# UserModeIntention::change); Hold (AUTO_LOITER) needs a global position (ModeUtil/mode_requirements.cpp)
+PX4_MODE_UNAVAILABLE = "is currently not available"
+_FLEET_ACTION_RANK = {FleetAction.CONTINUE: 0, FleetAction.HOLD: 1, FleetAction.LAND: 2}  # the stronger wins
 
 
 class FleetOrders:
@@ -27,6 +33,7 @@ class FleetOrders:
         self.landing = np.zeros(n, bool)  # told to land
         self.commanded_s = np.full(n, -np.inf)  # when each was last told to hold or land
         self.commanded_down_m_s = np.zeros(n)  # the vertical velocity last sent (0: none, or a stop)
+        self._failures_said: set[tuple[str, str, str]] = set()  # (vehicle, action, reason): said once
 
     async def send(self, command: NDArray[np.float64], yaw: NDArray[np.float64], active: NDArray[np.bool_]) -> None:
         """Velocity setpoints (NED, m/s) and yaw (deg) to the ``active`` vehicles.
@@ -82,28 +89,37 @@ class FleetOrders:
         for v in vehicles:
             self.commanded_s[self.vehicles.index(v)] = now
 
-    async def carry_out(self, decisions: Sequence[Failsafe]) -> str:
+    async def carry_out(self, decisions: Sequence[Failsafe]) -> FleetAction:
         """Log each failsafe decision and do what it says to its vehicle; returns what the fleet
-        must do now ("land" beats "hold"), "" for nothing. The caller moves the phase on."""
-        fleet_action = ""
-        for d in decisions:
-            vehicle = None if d.vehicle is None else self.vehicles[d.vehicle]
-            self.events(d.level, d.text, vehicle.id if vehicle else None, kind=d.kind)
-            if d.release and vehicle is not None:
-                self.released[self.vehicles.index(vehicle)] = True
-                await self.stop([vehicle])
-            if d.vehicle_action == "land" and vehicle is not None:
-                await self.land([vehicle])
-            elif d.vehicle_action == "hold" and vehicle is not None:
-                await self.hold([vehicle])
-            if d.fleet_action == "land" or (d.fleet_action == "hold" and fleet_action != "land"):
-                fleet_action = d.fleet_action
+        must do now (land beats hold beats continue). The caller moves the phase on."""
+        fleet_action = FleetAction.CONTINUE
+        with self.events.batch():  # many vehicles failing alike: one line for the operator
+            for d in decisions:
+                vehicle = None if d.vehicle is None else self.vehicles[d.vehicle]
+                self.events(d.level, d.text, vehicle.id if vehicle else None, kind=d.kind)
+                if d.release and vehicle is not None:
+                    self.released[self.vehicles.index(vehicle)] = True
+                    await self.stop([vehicle])
+                if d.vehicle_action is VehicleAction.LAND and vehicle is not None:
+                    await self.land([vehicle])
+                elif d.vehicle_action is VehicleAction.HOLD and vehicle is not None:
+                    await self.hold([vehicle])
+                fleet_action = max(fleet_action, d.fleet_action, key=_FLEET_ACTION_RANK.__getitem__)
         return fleet_action
 
     def report(self, result: fanout.FleetResult) -> None:
-        """An error event per vehicle that failed a fleet action."""
+        """An event per vehicle that failed a fleet action, once for each reason (a Hold is retried,
+        ``supervision.py``). PX4 refusing Hold because it has no position is said as that."""
         for r in result.failed:
-            self.events("error", f"{result.action} failed: {r.error.reason if r.error else '?'}", r.vehicle_id)
+            reason = r.error.reason if r.error else "?"
+            if (r.vehicle_id, result.action, reason) in self._failures_said:
+                continue
+            self._failures_said.add((r.vehicle_id, result.action, reason))
+            if result.action == "hold" and PX4_MODE_UNAVAILABLE in reason:
+                self.events("warning", "PX4 refuses Hold without a position (GNSS lost?): PX4's own failsafe flies "
+                            "it; Hold is asked again while it stays in Offboard", r.vehicle_id, kind="hold_refused")
+            else:
+                self.events("error", f"{result.action} failed: {reason}", r.vehicle_id)
 
 
 async def _zero_setpoint(v: Vehicle) -> None:

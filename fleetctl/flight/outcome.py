@@ -3,15 +3,19 @@
 Printed alone on stdout (everything else goes to stderr), so ``fleetctl track --sim --json | jq``
 works. Fields:
 
-- ``command``, ``backend`` (``sim`` | ``mavsdk``), ``flight_log`` (its path, or null when no
-  flight began), ``exit_code``;
+- ``command``, ``backend`` (``sim`` | ``mavsdk``), ``flight_log`` (its path; a refused
+  flight's records the attempt; null when no log could be written), ``exit_code``;
 - ``end_reason``: the mission's (``duration``, ``arrived``, ``interrupted``, ``landed``, ``climb
   timeout``, ``failsafe: ...``, ``landing timeout``), or ``aborted`` (``message`` says why),
-  ``connect failed`` (``message`` too), ``preflight failed``, ``not armed``;
+  ``link held``, ``connect failed``, ``preflight failed``, ``not armed`` (``message`` too);
 - ``vehicles``: each vehicle's last known state: ``id``, ``linked`` (its position or heartbeats
   still come: ``flight/inputs.py``), ``position`` (a valid position within the link timeout),
   ``armed``, ``in_air``, ``mode``, ``alt_rel_m``, ``battery_pct``, ``lat``, ``lon``;
-  and ``every_vehicle_landed_and_disarmed``;
+  and ``every_vehicle_landed_and_disarmed`` (null when no vehicle's state is known: a flight
+  refused before it connected);
+- ``refused``: true for a flight refused before it began (``link held``, ``connect failed``,
+  ``preflight failed``, ``not armed``; ``message`` says why, and ``flight_log`` records the
+  attempt: ``flight/refusal.py``);
 - ``summary``: the end-of-flight numbers (``fleetctl.analysis.metrics.FlightSummary``'s fields,
   units in their names), null when no mission was flown; for goto its ``goto`` holds
   ``time_to_arrive_s`` (null: not arrived), ``final_distance_m``, ``path_length_m`` and the rest;
@@ -85,8 +89,9 @@ def flight_outcome(
         "exit_code": exit_code,
         "flight_log": str(flight_log) if flight_log is not None else None,
         "vehicles": states,
-        "every_vehicle_landed_and_disarmed": bool(states)
-        and all(landed_and_disarmed(s["linked"], s["armed"], s["in_air"]) for s in states),
+        "every_vehicle_landed_and_disarmed": (
+            all(landed_and_disarmed(s["linked"], s["armed"], s["in_air"]) for s in states) if states else None
+        ),
         "summary": summary_fields(summary) if summary is not None else None,
         "ulogs": [str(p) for p in ulogs],
     }

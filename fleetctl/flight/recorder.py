@@ -6,7 +6,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from fleetctl.control.step import ControlOutput, Goal, LawState
+from fleetctl.control.goal import Goal, Mode
+from fleetctl.control.step import ControlOutput, LawState
 from fleetctl.estimation.localization import estimate_record
 from fleetctl.flight.inputs import TickInputs
 from fleetctl.flight.tick_record import tick_record
@@ -37,6 +38,7 @@ class TickRecorder:
         inputs: TickInputs,
         output: ControlOutput | None,
         sent: LawState | None,
+        *,
         late_ms: float,
         compute_ms: float,
     ) -> None:
@@ -53,9 +55,9 @@ class TickRecorder:
             late_ms=late_ms,
             compute_ms=compute_ms,
         )
-        if output is not None and self.goal.mode == "goto":
+        if output is not None and self.goal.mode is Mode.GOTO:
             record["goal_distance"] = rounded(output.goal_distance_m, 3)
-        if self.goal.mode == "track":
+        if self.goal.mode is Mode.TRACK:
             record["track_law"] = output.tracking_law if output is not None else None
             record["track_distrust"] = (output.tracking_distrust or None) if output is not None else None
         if self.truth is not None:
@@ -66,6 +68,6 @@ class TickRecorder:
 
     def _estimate(self, inputs: TickInputs) -> dict[str, float | None] | None:
         """The body's estimate the laws saw this tick, as the log's ``target_estimate``."""
-        if inputs.origin_frame is None or self.goal.mode != "track":
+        if inputs.origin_frame is None or self.goal.mode is not Mode.TRACK:
             return None
         return estimate_record(inputs.target_estimate, inputs.origin_frame)

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.config import SafetyConfig
+from fleetctl.config.actions import FleetAction
 from fleetctl.control.geometry import pair_indices
 from fleetctl.flight.failsafe_decision import Failsafe
 
@@ -55,7 +56,7 @@ class SeparationGuard:
                         "separation_floor",
                         f"{pair} are {d:.2f} m apart, below the floor "
                         f"of {s.separation_floor_m:g} m: every vehicle holds",
-                        fleet_action="hold",
+                        fleet_action=FleetAction.HOLD,
                     )
                 )
             elif d < s.min_separation_m and self._once("close", i, j):

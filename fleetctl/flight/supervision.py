@@ -3,10 +3,10 @@
 MAVSDK resends the last offboard setpoint by itself at 20 Hz (SENSORS.md; MAVSDK
 ``offboard_impl.cpp``), so a vehicle still in Offboard that gets no new setpoints flies the old one
 on, unsupervised: after its release from the formation, or when its link comes back from a freeze
-that swallowed the Hold (real PX4 SITL, SIGSTOP then SIGCONT: issue 11). So every vehicle that is
+that swallowed the Hold (real PX4 SITL, SIGSTOP then SIGCONT). So every vehicle that is
 linked, in Offboard and not flown by fleetctl this tick gets a zero-velocity setpoint and Hold (or
-Land while the fleet lands), again every ``RETRY_S`` while it stays in Offboard; while the fleet
-lands, every vehicle in the air and not in a pilot's mode is told to land with it.
+Land while the fleet lands), again every ``RETRY_S`` while it stays in Offboard (said once); while
+the fleet lands, every vehicle in the air and not in a pilot's mode is told to land with it.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ class OffboardSupervisor:
         self._pilot_said = np.zeros(n, bool)
         self._no_position_said = np.zeros(n, bool)
         self._released_before = np.zeros(n, bool)  # released on an earlier tick than this one
+        self._unflown_said = [""] * n  # the action "in Offboard without fleetctl's setpoints" was said with
 
     async def watch(self, now: float, inputs: TickInputs, flown: NDArray[np.bool_], fleet_landing: bool) -> None:
         """``flown``: the vehicles that got fleetctl's setpoints this tick. A link lost from the
@@ -54,12 +55,15 @@ class OffboardSupervisor:
                 if not self._was_lost[i] and not released_now[i]:
                     self.events("warning", f"link lost; last seen {t.mode}, {t.alt_rel_m:.1f} m high", v.id)
                 self._was_lost[i] = True
+                self._unflown_said[i] = ""
                 continue
             self._tell_position(i, inputs, released_now[i])
             back = "link back, " if self._was_lost[i] else ""
             if back:
                 self.events("info", f"link back: {t.mode}, {'armed' if t.armed else 'disarmed'}", v.id)
                 self._was_lost[i] = False
+            if t.mode is not FlightMode.OFFBOARD:
+                self._unflown_said[i] = ""
             if flown[i] or now - self.orders.commanded_s[i] < RETRY_S:
                 continue
             if t.mode is FlightMode.MANUAL:
@@ -68,7 +72,9 @@ class OffboardSupervisor:
                     self._pilot_said[i] = True
             elif t.mode is FlightMode.OFFBOARD and t.armed:  # disarmed in Offboard: PX4 after a landing
                 action = "Land" if fleet_landing else "Hold"
-                self.events("warning", f"{back}in Offboard without fleetctl's setpoints: commanding {action}", v.id)
+                if self._unflown_said[i] != action:  # the retries every RETRY_S are not said again
+                    self.events("warning", f"{back}in Offboard without fleetctl's setpoints: commanding {action}", v.id)
+                    self._unflown_said[i] = action
                 await (self.orders.land if fleet_landing else self.orders.hold)([v])
             elif fleet_landing and t.armed and t.in_air and t.mode is not FlightMode.LAND:
                 self.events("info", f"in {t.mode}, in the air: landing it with the fleet", v.id)

@@ -33,29 +33,10 @@ def tick_record(
     r = rounded
     laser = state.height_m.tolist()  # a Python float each: round() and the encoder take them as they are
     active = state.active.tolist()
-    vehicles = []
-    for i, (vid, t) in enumerate(zip(ids, telemetry, strict=True)):
-        cmd = None
-        if commands is not None and active[i]:
-            c, yaw = commands.command_ned_m_s[i].tolist(), float(commands.yaw.setpoint_deg[i])
-            cmd = {"vn": r(c[0], 3), "ve": r(c[1], 3), "vd": r(c[2], 3), "yaw": r(yaw, 2)}
-        vn, ve, vd = t.vel_ned_m_s
-        vehicles.append(
-            {
-                "id": vid,
-                "lat": r(t.lat_deg, 8),
-                "lon": r(t.lon_deg, 8),
-                "alt": r(t.alt_rel_m, 3),
-                "laser": r(laser[i], 3),
-                "heading": r(t.heading_deg, 2),
-                "vn": r(vn, 3),
-                "ve": r(ve, 3),
-                "vd": r(vd, 3),
-                "mode": str(t.mode),
-                "armed": t.armed,
-                "cmd": cmd,
-            }
-        )
+    vehicles = [
+        _vehicle_record(vid, t, laser[i], _command_record(commands, i) if active[i] else None)
+        for i, (vid, t) in enumerate(zip(ids, telemetry, strict=True))
+    ]
     i_idx, j_idx = pair_indices(len(ids))
     pairs = state.pair_range_m[i_idx, j_idx]
     seen = np.flatnonzero(np.isfinite(pairs))  # N (N - 1) / 2 pairs: not one by one (N = 64: 2016)
@@ -75,4 +56,33 @@ def tick_record(
         "gnss_fallback": [] if output is None else np.argwhere(np.triu(output.gnss_fallback, 1)).tolist(),
         "active": active,
         "loop": {"late_ms": round(late_ms, 3), "compute_ms": round(compute_ms, 3)},
+    }
+
+
+def _command_record(commands: LawState | None, i: int) -> dict[str, float | None] | None:
+    """Vehicle ``i``'s ``cmd``: the velocity and yaw sent to it, None when none went out this tick."""
+    if commands is None:
+        return None
+    r = rounded
+    c, yaw = commands.command_ned_m_s[i].tolist(), float(commands.yaw.setpoint_deg[i])
+    return {"vn": r(c[0], 3), "ve": r(c[1], 3), "vd": r(c[2], 3), "yaw": r(yaw, 2)}
+
+
+def _vehicle_record(vid: str, t: Telemetry, laser_m: float, cmd: dict[str, float | None] | None) -> dict[str, Any]:
+    """One entry of the tick's ``vehicles``: what PX4 reported, the laws' height, what was sent."""
+    r = rounded
+    vn, ve, vd = t.vel_ned_m_s
+    return {
+        "id": vid,
+        "lat": r(t.lat_deg, 8),
+        "lon": r(t.lon_deg, 8),
+        "alt": r(t.alt_rel_m, 3),
+        "laser": r(laser_m, 3),
+        "heading": r(t.heading_deg, 2),
+        "vn": r(vn, 3),
+        "ve": r(ve, 3),
+        "vd": r(vd, 3),
+        "mode": str(t.mode),
+        "armed": t.armed,
+        "cmd": cmd,
     }

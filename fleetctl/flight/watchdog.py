@@ -141,7 +141,7 @@ class Watchdog:
         """Every vehicle's zero velocity and Hold go out before any answer is awaited: one slow
         link must not delay the others'."""
         stamp = self._clock()
-        why = f"watchdog: no completed tick for {stale_s:.2f} s"
+        why = f"no completed tick for {stale_s:.2f} s"
         started = [(v, _start_halt(v)) for v in self.vehicles]
         deadline = time.monotonic() + HALT_ANSWER_S
         for vehicle, halt in started:

@@ -25,8 +25,8 @@ from dataclasses import replace
 
 from fleetctl.config import FleetConfig
 from fleetctl.config.px4_fence import FenceBand, GfAction, Px4FenceBands, px4_fence_bands
+from fleetctl.control.goal import Goal, Mode
 from fleetctl.control.goto import distance_to_goal_m, swarm_centre_deg
-from fleetctl.control.step import Goal
 from fleetctl.formation_geometry import formation_extent_m
 from fleetctl.preflight.checks import Check, VehicleSnapshot
 from fleetctl.vehicle import Telemetry
@@ -88,7 +88,7 @@ def px4_fence_checks(
 def _goal_need_m(config: FleetConfig, telemetry: Telemetry, goal: Goal | None) -> float:
     """How far from its home a goto takes the vehicle: to the goal, plus its place in the formation
     about it (the formation's radius at rest); 0 for other missions or without a position."""
-    if goal is None or goal.mode != "goto" or not telemetry.is_valid:
+    if goal is None or goal.mode is not Mode.GOTO or not telemetry.is_valid:
         return 0.0
     sw = config.swarm
     _, radius = formation_extent_m(len(config.vehicle_ids), sw.law, sw.a, sw.b, sw.c, sw.spacing_m)

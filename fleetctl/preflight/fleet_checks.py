@@ -2,8 +2,10 @@
 
 Formation: the shape of ``[swarm] law`` at rest (:func:`fleetctl.formation_geometry.formation_extent_m`):
 the potential's regular N-gon at equilibrium (eq. 4.9/4.10), circumradius R = d_1 / (2 sin(pi / N))
-(d_1 its side), or the lattice law's template; it is flown around the start centre, so its radius
-must be inside ``[safety] geofence_radius_m``, and ``[swarm] h_des`` below ``[safety] max_altitude_m``.
+(d_1 its side), or the lattice law's template; it is flown around the start centre. That its radius
+is inside ``[safety] geofence_radius_m`` and ``[swarm] h_des`` below ``[safety] max_altitude_m`` are
+load-time rules (``config/rules.py``: a fleet file that breaks them does not load); preflight says
+how much room the formation has, and warns when it fills more than 80 % of the fence.
 
 Link budget, from SENSORS.md "Links" (mavlink.io serialization; SiK radio defaults; PX4
 mavlink_main.cpp): a SET_POSITION_TARGET_LOCAL_NED is 65 bytes on the wire and a HEARTBEAT 21; MAVSDK
@@ -24,6 +26,7 @@ import numpy as np
 
 from fleetctl.config import FleetConfig
 from fleetctl.control.geometry import gnss_distance_matrix_m
+from fleetctl.control.goal import Mode
 from fleetctl.formation_geometry import formation_extent_m
 from fleetctl.geo import LocalFrame
 from fleetctl.preflight.vehicle_checks import Check, Status, VehicleSnapshot
@@ -47,7 +50,7 @@ NETWORK_SCHEMES = ("udp", "tcp")  # MAVSDK's udpin://, udpout://, tcpin://, tcpo
 
 
 def fleet_checks(
-    config: FleetConfig, mode: str, connected: Sequence[str], snaps: Mapping[str, VehicleSnapshot]
+    config: FleetConfig, mode: Mode, connected: Sequence[str], snaps: Mapping[str, VehicleSnapshot]
 ) -> list[Check]:
     return [
         vehicles_check(config, mode, connected),
@@ -57,13 +60,13 @@ def fleet_checks(
     ]
 
 
-def vehicles_check(config: FleetConfig, mode: str, connected: Sequence[str]) -> Check:
+def vehicles_check(config: FleetConfig, mode: Mode, connected: Sequence[str]) -> Check:
     n, total = len(connected), len(config.vehicles)
     have = f"{n} of {total} configured vehicles connected"
     missing = [v.id for v in config.vehicles if v.id not in connected]
     if missing:
         have += f" (missing: {', '.join(missing)})"
-    if mode == "track" and n < config.track.min_vehicles:
+    if mode == Mode.TRACK and n < config.track.min_vehicles:
         return Check(
             None,
             "vehicles",
@@ -88,15 +91,6 @@ def formation_check(config: FleetConfig) -> Check:
     else:
         shape = f"the {n}-vehicle formation at equilibrium (eq. 4.10): side {side:.2f} m, radius {radius:.2f} m"
     fence = f"[safety] geofence_radius_m = {s.geofence_radius_m:g} m"
-    if radius >= s.geofence_radius_m:
-        return Check(None, "formation", "fail", f"{shape}, does not fit inside {fence}")
-    if sw.h_des >= s.max_altitude_m:
-        return Check(
-            None,
-            "formation",
-            "fail",
-            f"[swarm] h_des = {sw.h_des:g} m is not below [safety] max_altitude_m = {s.max_altitude_m:g} m",
-        )
     status: Status = "warn" if radius > 0.8 * s.geofence_radius_m else "pass"
     room = ": little room inside the fence" if status == "warn" else ""
     return Check(

@@ -28,7 +28,8 @@ __all__ = ["frame_ports"]
 def frame_ports(config: FleetConfig, sampler: SensorSampler, on_ground: Mapping[str, bool]) -> list[PortStatus]:
     """A row for every configured laser (but ``"mavlink"``) and UWB module; lasers first, as SerialSensors."""
     lasers = [
-        _port(v.id, i, "laser", v.laser, sampler.laser, sampler.t_s, _reading(sampler, i, on_ground.get(v.id, True)))
+        _port(v.id, i, "laser", v.laser, sampler.laser, sampler.t_s,
+              laser=_reading(sampler, i, on_ground.get(v.id, True)))
         for i, v in enumerate(config.vehicles)
         if v.laser and v.laser != MAVLINK_LASER
     ]
@@ -37,8 +38,9 @@ def frame_ports(config: FleetConfig, sampler: SensorSampler, on_ground: Mapping[
 
 
 def _port(
-    vid: str, i: int, kind: str, url: str, arrivals: Arrivals, t_s: float, laser: LaserReading | None = None
+    vid: str, i: int, kind: str, url: str, arrivals: Arrivals, t_s: float, *, laser: LaserReading | None = None
 ) -> PortStatus:
+    """Vehicle ``i``'s port row from the readings ``arrivals`` counted by ``t_s``; ``laser``: its newest."""
     counters = PortCounters(bytes=0, frames=int(arrivals.count[i]), checksum_errors=0, resyncs=0, reconnects=0,
                             open_failures=0)
     age_s = t_s - float(arrivals.last_s[i])

@@ -5,7 +5,9 @@ frame every :data:`SAMPLE_PERIOD_S` on the given clock for ``[preflight] listen_
 ``settle_s`` longer while a vehicle still reports what it waits for (a moment of "not armable" is
 waited out, not failed), and reads the PX4 parameters meanwhile
 (``get_param``: the profile's, PX4's fence, then COM_ARM_ODID; a PX4 without it fails only after MAVSDK's
-retries, about 3 s). Each new VIBRATION a vehicle reports is kept. On the wall clock that is
+retries, about 3 s). A vehicle whose link the driver measures is listened to until that
+measure spans ``link_checks.LINK_JUDGE_S`` (within ``settle_s``). Each new VIBRATION a vehicle
+reports is kept. On the wall clock that is
 real listening; on the simulator's clock each sleep steps the World, so the simulated fleet is heard
 as it would be, at the CPU's pace.
 """
@@ -22,6 +24,7 @@ import numpy as np
 from fleetctl.clock import Clock
 from fleetctl.config import FleetConfig, PreflightConfig
 from fleetctl.preflight.frame_ports import frame_ports
+from fleetctl.preflight.link_checks import LINK_JUDGE_S, measuring
 from fleetctl.preflight.params import FENCE_PARAMS, PARAMS, READ_ONLY
 from fleetctl.preflight.sampling import SensorSampler
 from fleetctl.preflight.vehicle_checks import VehicleSnapshot
@@ -74,6 +77,9 @@ async def listen(
                 if status.vibration is not None and status.vibration not in shaken[vid][-1:]:
                     shaken[vid].append(status.vibration)
             settling = {vid: s.waiting_for for vid, s in heard.items() if s.waiting_for}  # a report may be on its way
+            measured = (f"{LINK_JUDGE_S:g} s of its link",)  # the link is judged over LINK_JUDGE_S
+            for vid in (vid for vid, s in heard.items() if measuring(s.link_quality)):
+                settling[vid] = (*settling.get(vid, ()), *measured)
             if t >= start + pf.listen_s and (not settling or t >= start + pf.listen_s + pf.settle_s):
                 break
             if t >= start + pf.listen_s and on_settle is not None:

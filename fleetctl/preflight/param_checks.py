@@ -3,7 +3,7 @@ and PX4's real offboard-loss behaviour (``params.py`` holds the meanings and the
 
 ``COM_OBL_RC_ACT`` 0-2 (Position, Altitude, Stabilized) hand the vehicle to a pilot's sticks when
 offboard is lost, that is when fleetctl dies or its link does. Without one PX4 v1.15 descends
-without position control ("Matching flight task was not able to run", issue 11, measured on PX4
+without position control ("Matching flight task was not able to run", measured on PX4
 SITL). So those values fail, whatever the profile lists, unless a pilot's stick input is live:
 SYS_STATUS reports the RC receiver healthy (PX4 does so for an RC radio or a MAVLink joystick)
 and ``COM_RC_IN_MODE`` is not 4 (PX4 ignores every stick). With a pilot, a value outside the

@@ -6,7 +6,7 @@ From PX4 commander_params.yaml and navigator_params.c (SENSORS.md "PX4 offboard"
 - ``COM_OBL_RC_ACT``: what PX4 does then: 0 Position (default), 1 Altitude, 2 Stabilized,
   3 Return, 4 Land, 5 Hold, 6 Terminate, 7 Disarm. 0-2 hand the vehicle to a pilot's sticks
   (failsafe.cpp ``fromOffboardLossActParam``: FallbackPosCtrl / AltCtrl / Stab): with no pilot,
-  PX4 v1.15 descends without position control (issue 11). A fleet flown without RC uses 4 or 5.
+  PX4 v1.15 descends without position control (measured on PX4 SITL). A fleet flown without RC uses 4 or 5.
 - ``NAV_DLL_ACT``: on ground-station data-link loss: 0 Disabled (default), 1 Hold, 2 Return,
   3 Land, 5 Terminate, 6 Lockdown. In offboard, a lost link also stops the setpoints, so
   ``COM_OBL_RC_ACT`` covers the flight itself; 0 is accepted by default.

@@ -1,4 +1,5 @@
-"""``fleetctl params apply -c FLEET.toml [--yes]``: set the ``[preflight]`` profile and PX4's fence on every vehicle.
+"""What ``fleetctl params apply -c FLEET.toml [--yes]`` does (``commands/params.py``): set the
+``[preflight]`` profile and PX4's fence on every vehicle.
 
 For each vehicle of the fleet file and each parameter the profile checks
 (:func:`~fleetctl.preflight.params.profiled`), the value PX4 holds now and the one the profile
@@ -18,26 +19,23 @@ from __future__ import annotations
 
 import asyncio
 import math
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
 from rich.text import Text
 
-from fleetctl.config import ConfigError, FleetConfig, PreflightConfig, load_config
+from fleetctl.config import FleetConfig, PreflightConfig
 from fleetctl.config.px4_fence import FENCE_ACTION_OF, FenceBand, GfAction, Px4FenceBands
-from fleetctl.drivers.mavsdk.link_claims import claim_links
 from fleetctl.preflight.fence_checks import vehicle_fence_bands
 from fleetctl.preflight.listening import read_params
 from fleetctl.preflight.params import FENCE_PARAMS, VALUE_NAMES, expected, profiled
 from fleetctl.vehicle import ConnectError, Vehicle, VehicleError
 
 __all__ = [
-    "Change", "apply_profile", "params_apply", "params_apply_command", "plan_changes", "plan_fence_changes",
+    "Change", "apply_profile", "params_apply", "plan_changes", "plan_fence_changes",
     "render_changes",
 ]
 
@@ -193,31 +191,6 @@ async def params_apply(
         return 1 if any(not c.ok for c in changes) else 0
     finally:
         await asyncio.gather(*(v.close() for v in vehicles), return_exceptions=True)
-
-
-def params_apply_command(config_path: Path | None, yes: bool, *, console: Console | None = None) -> int:
-    """``fleetctl params apply``: its own event loop; asks on the terminal unless ``yes``."""
-    if config_path is None:
-        raise ConfigError("params apply needs a fleet file (--config FILE)")
-    config = load_config(config_path)
-    if not config.vehicles:
-        raise ConfigError(f"{config_path}: no [[vehicles]] to set parameters on")
-    out = console or Console(highlight=False)
-
-    def confirm(needed: list[Change]) -> bool:
-        if yes:
-            return True
-        if not sys.stdin.isatty():
-            out.print("fleetctl: refusing to change parameters without --yes (no terminal to confirm on)",
-                      markup=False)
-            return False
-        vehicles = sorted({c.vehicle for c in needed})
-        out.print(f"About to set {len(needed)} parameters on {len(vehicles)} vehicles ({', '.join(vehicles)}).",
-                  markup=False)
-        return input("Type 'apply' to set them: ").strip().lower() == "apply"
-
-    with claim_links(config, "fleetctl params apply"):  # one fleetctl per fleet: LinkHeld before connecting
-        return asyncio.run(params_apply(config, confirm, out))
 
 
 def _value(name: str, value: int | float | str) -> str:

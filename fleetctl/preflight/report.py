@@ -26,7 +26,8 @@ def render_checks(
     """The checks as a table titled with their counts; ``rows``: only these rows (the counts
     still of every check, so that a table of the warnings does not say "0 pass")."""
     counts = {s: sum(c.status == s for c in checks) for s in ("pass", "warn", "fail")}
-    table = Table(title=f"{title}: {counts['pass']} pass, {counts['warn']} warn, {counts['fail']} fail")
+    heading = f"{title}: {counts['pass']} pass, {counts['warn']} warn, {counts['fail']} fail"
+    table = Table(title=heading, min_width=len(heading))  # the counts on one line, also over few rows
     table.add_column("vehicle", no_wrap=True)
     table.add_column("check", no_wrap=True)
     table.add_column("status", no_wrap=True)

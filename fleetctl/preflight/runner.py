@@ -37,10 +37,11 @@ from rich.table import Table
 
 from fleetctl.clock import Clock, WallClock
 from fleetctl.config import FleetConfig, PreflightConfig
-from fleetctl.control.step import Goal
+from fleetctl.control.goal import Goal, Mode
 from fleetctl.drivers.system_ids import system_id_clashes
 from fleetctl.preflight.fence_checks import px4_fence_checks
 from fleetctl.preflight.fleet_checks import fleet_checks
+from fleetctl.preflight.link_checks import link_checks
 from fleetctl.preflight.listening import listen
 from fleetctl.preflight.report import checks_json, preflight_exit_code, render_checks
 from fleetctl.preflight.sensor_checks import sensor_checks
@@ -64,7 +65,7 @@ __all__ = [
     "run_preflight",
 ]
 
-MODES = ("hover", "goto", "track")
+MODES = tuple(Mode)  # the strings the CLI takes: "hover", "goto", "track"
 
 
 @dataclass
@@ -91,7 +92,7 @@ async def run_preflight(
     config: FleetConfig,
     vehicles: Sequence[Vehicle],
     sensors: SensorSource | None,
-    mode: str,
+    mode: Mode,
     *,
     clock: Clock | None = None,
     preflight: PreflightConfig | None = None,
@@ -111,6 +112,7 @@ async def run_preflight(
     """
     if mode not in MODES:
         raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    mode = Mode(mode)
     pf = preflight or config.preflight
     ids = [v.id for v in config.vehicles]
     strangers = [v.id for v in vehicles if v.id not in ids]
@@ -130,6 +132,7 @@ async def run_preflight(
     checks += px4_fence_checks(config, snaps, goal)  # PX4's own fence against fleetctl's and a goto's goal
     checks += sensor_checks(config, pf, mode, snaps, heard.ports, heard.sampler)
     checks += fleet_checks(config, mode, [i for i in ids if i in snaps], snaps)
+    checks += link_checks(config, snaps)  # the link as heard: loss, gaps, the radio's budget
     order = {vid: k for k, vid in enumerate(ids)}
     return sorted(checks, key=lambda c: order.get(c.vehicle, len(ids)) if c.vehicle else len(ids))
 

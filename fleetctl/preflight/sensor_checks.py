@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.config import FleetConfig, PreflightConfig
+from fleetctl.control.goal import Mode
 from fleetctl.preflight.sampling import SensorSampler
 from fleetctl.preflight.vehicle_checks import Check, Status, VehicleSnapshot, worst
 from fleetctl.sensors.base import LaserReading, LaserStatus
@@ -29,7 +30,7 @@ __all__ = ["sensor_checks"]
 def sensor_checks(
     config: FleetConfig,
     pf: PreflightConfig,
-    mode: str,
+    mode: Mode,
     snaps: Mapping[str, VehicleSnapshot],
     ports: Sequence[PortStatus] | None,
     sampler: SensorSampler,
@@ -53,18 +54,20 @@ def sensor_checks(
             )
         else:
             out.append(
-                _serial_laser_check(v.id, v.laser, by_port.get(("laser", i)), ports is None, on_ground, pf, timeout)
+                _serial_laser_check(
+                    v.id, v.laser, by_port.get(("laser", i)), ports is None, on_ground, pf=pf, timeout_s=timeout
+                )
             )
         if v.uwb:
             port = by_port.get(("uwb", i))
-            out.append(_uwb_check(config, i, port, ports is None, fresh, medians, pf, timeout))
-            if mode == "track":
+            unopened = ports is None
+            out.append(_uwb_check(config, i, port, unopened, fresh=fresh, medians=medians, pf=pf, timeout_s=timeout))
+            if mode == Mode.TRACK:
                 out.append(_tag_check(config, i, fresh, medians))
     if not any(v.uwb for v in config.vehicles):
-        status: Status = "fail" if mode == "track" else "warn"
-        why = (
-            "track needs every vehicle's range to the tag" if mode == "track" else "formation distances from GNSS only"
-        )
+        tracking = mode == Mode.TRACK
+        status: Status = "fail" if tracking else "warn"
+        why = "track needs every vehicle's range to the tag" if tracking else "formation distances from GNSS only"
         out.append(Check(None, "uwb", status, f"no UWB module configured (uwb = URL): {why}"))
     else:
         out += _pair_checks(config, ids, medians, sampler.median_gnss_m(), pf)
@@ -88,7 +91,14 @@ def _port_problem(url: str, port: PortStatus | None, unopened: bool, min_rate_hz
 
 
 def _serial_laser_check(
-    vid: str, url: str, port: PortStatus | None, unopened: bool, on_ground: bool, pf: PreflightConfig, timeout_s: float
+    vid: str,
+    url: str,
+    port: PortStatus | None,
+    unopened: bool,
+    on_ground: bool,
+    *,
+    pf: PreflightConfig,
+    timeout_s: float,
 ) -> Check:
     if problem := _port_problem(url, port, unopened, pf.laser_min_rate_hz, timeout_s):
         return Check(vid, "laser", "fail", problem)
@@ -138,11 +148,14 @@ def _uwb_check(
     i: int,
     port: PortStatus | None,
     unopened: bool,
+    *,
     fresh: NDArray[np.bool_],
     medians: NDArray[np.float64],
     pf: PreflightConfig,
     timeout_s: float,
 ) -> Check:
+    """Vehicle ``i``'s UWB module: its port, and a fresh range to every peer (``fresh``, ``medians``:
+    the sampler's, N x N+1, the tag last)."""
     v = config.vehicles[i]
     if problem := _port_problem(v.uwb, port, unopened, pf.uwb_min_rate_hz, timeout_s):
         return Check(v.id, "uwb", "fail", problem)

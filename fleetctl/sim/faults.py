@@ -9,15 +9,18 @@ some seconds after it starts). ``end_s = inf``: for good.
 :class:`WorldFaults` applies a schedule where the World's outputs are made, so the simulator and
 the emulator both fly it: the lasers (``sim/sensors.py`` and the emulator's DISTANCE_SENSOR), the
 UWB modules (``sim/sensors.py``), GNSS (``SimGnss``: NaN, and the emulator sends no
-GLOBAL_POSITION_INT), the battery (``World.battery_pct``), the autopilot model (takeover, GNSS-loss
+GLOBAL_POSITION_INT; or offset), the battery (``World.battery_pct``), the autopilot model (takeover, GNSS-loss
 failsafe, refusals, reboot: here, each physics step), the link (``drivers/sim.py`` and the
 emulator fall silent) and the control loop (``SimClock``: a stall). A lying sensor is the sensor
 lying: the World's positions stay the truth.
 
 Values by kind: laser stuck at ``value`` m; laser offset by ``value`` m; laser and UWB noise of
 sigma ``value`` m; UWB stuck at ``value`` m (every range of the vehicle's module); UWB offset by
-``value`` m; battery drains at :data:`DRAIN_PCT_S` down to ``value`` %; a reboot keeps the link
-silent ``value`` s (the boot); a loop stall lasts ``value`` s. The others take no value.
+``value`` m; GNSS offset by ``value`` m horizontally towards ``bearing_deg`` (from north,
+clockwise) from its start: a wrong RTK base position, a fix locked on a reflection (the laws that
+steer by GNSS move the true vehicle the other way); battery drains at :data:`DRAIN_PCT_S` down to
+``value`` %; a reboot keeps the link silent ``value`` s (the boot); a loop stall lasts ``value``
+s. The others take no value.
 
 Refusals (:attr:`FaultKind.DENY_ARM`, :attr:`FaultKind.DENY_OFFBOARD`) act the whole flight:
 their times are ignored, since they act before the first arm that the times count from.
@@ -55,6 +58,7 @@ class FaultKind(StrEnum):
     UWB_NOISE = "uwb_noise"
     UWB_SILENT = "uwb_silent"
     GNSS_LOST = "gnss_lost"
+    GNSS_OFFSET = "gnss_offset"
     BATTERY_DRAIN = "battery_drain"
     PILOT_TAKEOVER = "pilot_takeover"
     DENY_OFFBOARD = "deny_offboard"
@@ -75,13 +79,15 @@ class FaultKind(StrEnum):
 
 @dataclass(frozen=True, slots=True)
 class Fault:
-    """One fault: ``kind`` on vehicle ``vehicle`` (its index) from ``start_s`` to ``end_s``."""
+    """One fault: ``kind`` on vehicle ``vehicle`` (its index) from ``start_s`` to ``end_s``;
+    ``bearing_deg`` only of a GNSS offset."""
 
     kind: FaultKind
     vehicle: int
     start_s: float
     end_s: float = math.inf
     value: float = math.nan
+    bearing_deg: float = math.nan
 
     def active(self, t_s: float) -> bool:
         return self.start_s <= t_s < self.end_s
@@ -91,13 +97,22 @@ class Fault:
         d["kind"] = str(self.kind)
         d["end_s"] = None if math.isinf(self.end_s) else self.end_s
         d["value"] = None if math.isnan(self.value) else self.value
+        if math.isnan(self.bearing_deg):
+            del d["bearing_deg"]
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Fault:
         end, value = d.get("end_s"), d.get("value")
         return cls(FaultKind(d["kind"]), int(d["vehicle"]), float(d["start_s"]),
-                   math.inf if end is None else float(end), math.nan if value is None else float(value))
+                   math.inf if end is None else float(end), math.nan if value is None else float(value),
+                   float(d.get("bearing_deg", math.nan)))
+
+    @property
+    def offset_ned_m(self) -> NDArray[np.float64]:
+        """A GNSS offset's vector (north, east, down; m): horizontal."""
+        b = math.radians(self.bearing_deg)
+        return np.array([self.value * math.cos(b), self.value * math.sin(b), 0.0])
 
 
 @dataclass(frozen=True, slots=True)
@@ -256,6 +271,11 @@ class WorldFaults:
 
     def gnss_lost(self, n: int, world_t_s: float) -> NDArray[np.bool_]:
         return np.array([self.active(FaultKind.GNSS_LOST, i, world_t_s) is not None for i in range(n)])
+
+    def gnss_offset_ned_m(self, n: int, world_t_s: float) -> NDArray[np.float64]:
+        """(n, 3): what each vehicle's GNSS fix is off by now (north, east, down; m)."""
+        faults = [self.active(FaultKind.GNSS_OFFSET, i, world_t_s) for i in range(n)]
+        return np.array([np.zeros(3) if f is None else f.offset_ned_m for f in faults])
 
     # --- the control loop ----------------------------------------------------------------
 

@@ -22,14 +22,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SCENARIOS", "STARTS", "BodyMotion", "make_body_motion", "start_positions"]
+__all__ = ["SCENARIOS", "STARTS", "BodyMotion", "Scenario", "Start", "make_body_motion", "start_positions"]
 
 SCENARIOS = ("hover", "line", "broken", "random", "circle")
 STARTS = ("square", "line", "far")
+Scenario = StrEnum("Scenario", SCENARIOS)  # type: ignore[misc]
+Start = StrEnum("Start", STARTS)  # type: ignore[misc]
 
 
 @dataclass

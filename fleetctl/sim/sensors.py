@@ -57,7 +57,8 @@ class SimGnss:
             white = self.rng.normal(0.0, 1.0, size=self.error_ned_m.shape) * self.sigma
             self.error_ned_m = phi * self.error_ned_m + math.sqrt(1 - phi * phi) * white
             noisy = self.world.pos_ned_m + self.error_ned_m
-            if self.world.faults.any:  # a vehicle whose GNSS is lost has no position (sim/faults.py)
+            if self.world.faults.any:  # a GNSS offset, or lost: no position (sim/faults.py)
+                noisy = noisy + self.world.faults.gnss_offset_ned_m(len(noisy), t)
                 noisy[self.world.faults.gnss_lost(len(noisy), t)] = np.nan
             lat, lon, h = self.frame.to_geodetic(noisy[:, 0], noisy[:, 1], noisy[:, 2])
             self._fix = (lat, lon, h - self.frame.alt0_m)

@@ -1,7 +1,9 @@
 """The simulated World: N multicopters, the reference body, and time.
 
-Vehicle model (per vehicle, vectorised): the velocity follows the autopilot's velocity target as
-a first-order lag with time constant ``velocity_tau_s``, its change limited to ``max_accel_m_s2``;
+Vehicle model (per vehicle, vectorised), ``[sim] vehicle``: ``first-order`` (the default), the
+velocity follows the autopilot's velocity target as a first-order lag with time constant
+``velocity_tau_s``, its change limited to ``max_accel_m_s2``; ``px4-sih`` or ``px4-generic``, PX4's
+velocity loop on a body with mass and drag (``sim/px4_vehicle.py``), stepped at ``physics_dt_s``;
 the heading follows the yaw target the same way, rate-limited; the ground is at down = 0 and a
 vehicle on it cannot sink. Positions are local NED metres from the simulation origin.
 
@@ -20,6 +22,7 @@ from numpy.typing import NDArray
 from fleetctl.config import SimConfig
 from fleetctl.sim.autopilot import AutopilotParams, SimAutopilot
 from fleetctl.sim.faults import WorldFaults
+from fleetctl.sim.px4_vehicle import Px4Vehicle, sim_px4_params
 from fleetctl.sim.scenarios import BodyMotion
 
 __all__ = ["World"]
@@ -50,6 +53,8 @@ class World:
         self.body_pos_ned_m = np.array([0.0, 0.0, -body_altitude_m]) if body else None
         self.airborne_s = np.zeros(n)
         self.faults = WorldFaults()  # injected faults (sim/faults.py); none unless a schedule is given
+        px4 = sim_px4_params(sim)
+        self.px4 = Px4Vehicle(px4, n) if px4 is not None else None  # None: the first-order law
 
     def set_faults(self, faults: WorldFaults) -> None:
         """Fly ``faults`` from now on (its refusals already hold for the next command)."""
@@ -92,14 +97,11 @@ class World:
             targets[i], yaw_targets[i] = ap.velocity_target(pos[i])
         armed = np.array([ap.armed for ap in self.autopilots])
 
-        # first-order velocity response (1 - e^{-dt/tau} is exact for a constant target) with
-        # the acceleration limit applied to the horizontal and vertical change separately
-        alpha = 1.0 - math.exp(-dt / self.sim.velocity_tau_s)
-        dv = alpha * (targets - self.vel_ned_m_s)
-        max_dv = self.sim.max_accel_m_s2 * dt
-        dv[:, :2] = _clip_norm(dv[:, :2], max_dv)
-        dv[:, 2] = _clip(dv[:, 2], max_dv)
-        vel = np.where(armed[:, None], self.vel_ned_m_s + dv, 0.0)
+        if self.px4 is not None:
+            self.px4.reset(~armed, self.vel_ned_m_s)
+            vel = np.where(armed[:, None], self.px4.step(self.vel_ned_m_s, targets, dt), 0.0)
+        else:
+            vel = np.where(armed[:, None], self.vel_ned_m_s + self._first_order_change(targets, dt), 0.0)
 
         new_pos = pos + vel * dt
         down = np.where(armed, new_pos[:, 2], 0.0)  # a disarmed vehicle rests on the ground (disarm in air is refused)
@@ -121,6 +123,16 @@ class World:
         if self.body is not None and self.body_pos_ned_m is not None:
             self.body_pos_ned_m = self.body_pos_ned_m + self.body.velocity_ned_m_s(self.t_s + dt / 2) * dt
         self.t_s += dt
+
+    def _first_order_change(self, targets: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
+        # first-order velocity response (1 - e^{-dt/tau} is exact for a constant target) with
+        # the acceleration limit applied to the horizontal and vertical change separately
+        alpha = 1.0 - math.exp(-dt / self.sim.velocity_tau_s)
+        dv = alpha * (targets - self.vel_ned_m_s)
+        max_dv = self.sim.max_accel_m_s2 * dt
+        dv[:, :2] = _clip_norm(dv[:, :2], max_dv)
+        dv[:, 2] = _clip(dv[:, 2], max_dv)
+        return dv
 
     def body_velocity_ned_m_s(self) -> NDArray[np.float64] | None:
         return None if self.body is None else self.body.velocity_ned_m_s(self.t_s)

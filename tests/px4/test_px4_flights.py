@@ -1,4 +1,4 @@
-"""fleetctl against real PX4 v1.15 SITL (SIH): the flights and the fault rows of issue 11.
+"""fleetctl against real PX4 v1.15 SITL (SIH): the flights and the fault rows.
 
 Each test flies the shared fleet of four (conftest.py) with ``fleetctl`` as a user runs it, then
 asserts from the flight log and from PX4's own state (``px4-listener``: armed, landed, mode,
@@ -23,11 +23,13 @@ import itertools
 import json
 import math
 import os
+import select
 import signal
 import subprocess
 import sys
 import time
 import warnings
+from collections.abc import Iterator
 from datetime import datetime
 from pathlib import Path
 
@@ -56,6 +58,8 @@ from fleetctl.geo import LocalFrame
 from fleetctl.sitl.launcher import home_e7
 from fleetctl.sitl.px4_links import API_PORT_BASE
 
+RADIO_OFFSET = 10000  # fleetctl listens this far above each vehicle's port, behind the radio
+LOSSY_LINK = "delay=50ms,jitter=20ms,loss=5%,reorder,seed=1"
 SIH_STALLED = r"No valid data from"  # PX4's own words when its simulated sensors stop (conftest.py)
 pytestmark = [pytest.mark.px4, pytest.mark.xdist_group("px4"), pytest.mark.flaky(reruns=1, only_rerun=[SIH_STALLED])]
 
@@ -235,24 +239,55 @@ def test_sitl_turns_off_the_api_link_streams_fleetctl_does_not_read(px4):
 # --- flights ------------------------------------------------------------------------------------------
 
 
+@contextlib.contextmanager
+def through_a_radio(px4: SitlFleet, config: Path, link: str) -> Iterator[tuple[Path, list[str]]]:
+    """``fleetctl radio`` between PX4 and fleetctl, as an operator rehearses a field link: yields
+    the fleet file that flies through it and, once stopped (SIGTERM), the lines of what it did."""
+    relayed = config.with_name(config.stem + "-radio.toml")
+    said: list[str] = []
+    radio = subprocess.Popen(px4.command("radio", str(config), "--link", link, "--offset", str(RADIO_OFFSET),
+                                         "--write-config", str(relayed)),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        assert radio.stderr is not None
+        ready, _, _ = select.select([radio.stderr], [], [], 60.0)  # a radio that hangs fails this test, not CI
+        first = radio.stderr.readline() if ready else ""  # "radio ...: px4-0 14540 -> 24540, ..."
+        assert first.startswith("radio "), f"fleetctl radio did not start within 60 s: {first!r}"
+        yield relayed, said
+    finally:
+        radio.send_signal(signal.SIGTERM)
+        err = radio.communicate(timeout=30)[1]
+        said += err.splitlines()
+
+
 def test_hover_with_preflight_forms_the_square_from_gnss_and_px4_lands_every_vehicle(px4, tmp_path):
-    """While it flies, a second ``fleetctl hover`` on the same fleet file is refused before it
-    connects, naming the first (link_claims.py), and the first flies on to land every vehicle."""
+    """Through a field-like radio link (50 +- 20 ms, 5 % lost, datagrams overtaking each other:
+    docs/radio.md): while it flies, a second ``fleetctl hover`` on the same fleet file is refused
+    before it connects, naming the first (link_claims.py), and the first flies on to land every vehicle."""
     log = tmp_path / "hover.jsonl"
-    config = px4.fleet_file("hover", safety=SAFETY)
-    first = start_checked_hover(px4, config, log)
+    with through_a_radio(px4, px4.fleet_file("hover", safety=SAFETY), LOSSY_LINK) as (config, radio_said):
+        first = start_checked_hover(px4, config, log)
+        hover(px4, first, config, log, tmp_path)
+    lost = [line for line in radio_said if " down:" in line]
+    assert len(lost) == 4 and all(" 0 lost" not in line for line in lost), radio_said  # the link did lose
+
+
+def hover(px4: SitlFleet, first: subprocess.Popen, config: Path, log: Path, tmp_path: Path) -> None:
+    """The hover test's flight, second fleetctl and judgement, ``first`` flying ``config``."""
     second = px4.fleetctl("hover", "-c", str(config), "--yes", "--log", str(tmp_path / "second.jsonl"), timeout_s=60)
     assert second.returncode == 1, second.stderr[-3000:]
     named = [line for line in second.stderr.splitlines() if f"is held by fleetctl hover (pid {first.pid})" in line]
     assert len(named) == 1 and "one fleetctl per fleet" in named[0], second.stderr[-3000:]
-    assert not (tmp_path / "second.jsonl").exists() and "connecting to" not in second.stderr
+    assert "connecting to" not in second.stderr
+    refused = read_flight_log(tmp_path / "second.jsonl")  # the attempt's log: its refusal, no tick
+    assert refused.header.get("refused") and not refused.ticks, refused.header
     first.wait(timeout=300)
     result = subprocess.CompletedProcess(first.args, first.returncode, *px4.output("hover"))
     assert result.returncode == 0, result.stderr[-3000:]
     flight = read_flight_log(log)
     assert flight.header["preflight"].startswith("passed"), flight.header["preflight"]  # not skipped
     ticks = mission_ticks(flight)
-    # PX4's laser, asked for at 5 Hz, stays fresh, and the laws use it, not PX4's altitude above home
+    # PX4's laser, asked for at 10 Hz, stays fresh, and the laws use it, not PX4's altitude above home
     assert not [e for e in flight.events if e["text"].startswith("laser stale")], flight.events
     assert all(np.mean([t["vehicles"][i]["laser"] != t["vehicles"][i]["alt"] for t in ticks]) > 0.9 for i in range(4))
     frame = LocalFrame(flight.header["origin"]["lat"], flight.header["origin"]["lon"])

@@ -10,9 +10,10 @@ from typing import Any
 import pytest
 from rich.console import Console
 
+from fleetctl.commands.sensors import run_sensors_command
 from fleetctl.config import default_config
 from fleetctl.config.preflight import PreflightConfig
-from fleetctl.monitor import MAVLINK_NOTE, render_table, run_sensors_command, watch_sensors
+from fleetctl.monitor import MAVLINK_NOTE, render_table, watch_sensors
 from tests.sensors.emulated import SensorEmulatorProcess, closed_port, config_of, true_ranges_m
 
 LASER_MIN_HZ, UWB_MIN_HZ = PreflightConfig().laser_min_rate_hz, PreflightConfig().uwb_min_rate_hz  # preflight's pass

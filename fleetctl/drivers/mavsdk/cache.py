@@ -62,9 +62,13 @@ class TelemetryCache:
     """
 
     MAX_TEXTS = 200
+    MAX_ARRIVALS = 1500  # position arrivals kept: 60 s at 25 Hz, the link meter's longest window
+    MAX_ROUND_TRIPS = 20
 
     def __init__(self, now: Callable[[], float]) -> None:
         self._now = now
+        self.position_arrivals: deque[float] = deque(maxlen=self.MAX_ARRIVALS)  # link_quality.py
+        self.round_trips_s: deque[float] = deque(maxlen=self.MAX_ROUND_TRIPS)  # commands' answers
         self._values: dict[str, Any] = {}
         self._stamps: dict[str, float] = {}
         self.status_texts: deque[StatusText] = deque(maxlen=self.MAX_TEXTS)
@@ -79,8 +83,15 @@ class TelemetryCache:
                 self.status_texts.append(text)
                 self.texts_received += 1
             return
+        now = self._now()
         self._values[stream] = value
-        self._stamps[stream] = self._now()
+        self._stamps[stream] = now
+        if stream == "position":
+            self.position_arrivals.append(now)
+
+    def now(self) -> float:
+        """The clock the stamps are on."""
+        return self._now()
 
     def texts_after(self, cursor: int) -> tuple[list[StatusText], int]:
         """The texts put after the first ``cursor`` ever received (those still kept), and the new cursor."""

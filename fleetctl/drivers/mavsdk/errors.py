@@ -1,4 +1,4 @@
-"""mavsdk's errors become fleetctl's at the driver edge (the hierarchy is in ``drivers/base.py``).
+"""mavsdk's errors become fleetctl's at the driver edge (the hierarchy is in ``vehicle.py``).
 
 ``ActionError``, ``OffboardError``, ``ParamError`` and ``TelemetryError`` (mavsdk >= 4,
 ``mavsdk/plugins/*/``) each carry a ``result`` enum. Mapping by the result's name:

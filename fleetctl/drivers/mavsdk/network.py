@@ -1,7 +1,7 @@
 """One ``Mavsdk`` for the whole fleet: a connection per vehicle URL, the vehicles told apart by
 their MAVLink system ids, and optionally a ground station the fleet is forwarded to.
 
-One instance, not one per vehicle (issue 12): every instance brings its own threads (the io
+One instance, not one per vehicle: every instance brings its own threads (the io
 context, the callback thread: 201 threads at N = 64) and its own hand-over of each callback into
 Python, and a process with 32 or more instances aborts at exit (docs/mavsdk-fleet.md, "The native
 crash"). MAVSDK sends a message aimed at a system only on the connection that system was heard on

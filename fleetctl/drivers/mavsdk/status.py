@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 from fleetctl.drivers.mavsdk.cache import TelemetryCache
+from fleetctl.link_quality import LinkQuality
 from fleetctl.vehicle import RECENT_TEXTS_S, FixType, GnssStatus, Health, VehicleStatus, Vibration
 
 __all__ = ["READY_CHECKS", "gnss_status", "health", "readiness", "remote_id", "sensors", "vehicle_status",
@@ -83,7 +84,9 @@ def readiness(cache: TelemetryCache) -> list[str]:
     return waiting + [text for attr, text in READY_CHECKS if not getattr(flags, attr)]
 
 
-def vehicle_status(cache: TelemetryCache, link: str, system_id: int | None, autopilot: str | None) -> VehicleStatus:
+def vehicle_status(
+    cache: TelemetryCache, link: str, system_id: int | None, autopilot: str | None, quality: LinkQuality | None = None
+) -> VehicleStatus:
     tel = cache.snapshot()
     report, info = cache.get("health"), cache.get("gps_info")
     return VehicleStatus(
@@ -101,4 +104,5 @@ def vehicle_status(cache: TelemetryCache, link: str, system_id: int | None, auto
         sensors=sensors(cache.get("sys_status")),
         vibration=vibration(cache.get("vibration")),
         remote_id=remote_id(cache.get("odid_arm_status")),
+        link_quality=quality,
     )

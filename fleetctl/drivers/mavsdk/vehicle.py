@@ -13,10 +13,12 @@ src/mavsdk/plugins/offboard/offboard_impl.cpp):
 - ``offboard.stop()`` and ``action.hold()`` put PX4 in Hold.
 - A freshly booted PX4 is not armable for a while and may deny the first arm: :meth:`arm` waits
   for readiness (``health``: global position, home position, armable) and retries.
+- MAVSDK sends a command again after 0.5 s without its answer, three times; a denial is final:
+  ``commands.py`` says when fleetctl tries again on top of that, and when a lost answer is done.
 
-The dead-man path (:meth:`MavsdkVehicle.emergency_halt`) must not need the event loop, so it
-calls the synchronous plugins that the asyncio wrappers hold (their ``_plugin`` attribute: the
-same C++ plugin instances, so the zero setpoint replaces the one MAVSDK keeps resending).
+The dead-man path (:meth:`MavsdkVehicle.emergency_halt`, ``halt.py``) must not need the event loop.
+Setpoints and subscriptions use the synchronous plugins that the asyncio wrappers hold (their
+``_plugin`` attribute: the same C++ plugin instances).
 """
 
 from __future__ import annotations
@@ -27,14 +29,16 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
 
-from mavsdk.asyncio.plugins.action import ActionError, ActionResult
+from mavsdk.asyncio.plugins.action import ActionError
 from mavsdk.asyncio.plugins.offboard import OffboardError, VelocityNedYaw
 from mavsdk.asyncio.plugins.param import ParamError
 from mavsdk.asyncio.plugins.telemetry import TelemetryError
 
 from fleetctl.drivers.mavsdk import params
 from fleetctl.drivers.mavsdk.cache import TelemetryCache
+from fleetctl.drivers.mavsdk.commands import Retry, command_until
 from fleetctl.drivers.mavsdk.errors import translate
+from fleetctl.drivers.mavsdk.halt import emergency_halt
 from fleetctl.drivers.mavsdk.link import (
     VIBRATION_HZ,
     VIBRATION_ID,
@@ -45,8 +49,8 @@ from fleetctl.drivers.mavsdk.link import (
 )
 from fleetctl.drivers.mavsdk.network import MavsdkNetwork
 from fleetctl.drivers.mavsdk.status import readiness, vehicle_status
+from fleetctl.link_quality import LinkQuality, link_quality
 from fleetctl.vehicle import (
-    CommandRejected,
     CommandTimeout,
     ConnectError,
     FlightMode,
@@ -58,6 +62,7 @@ from fleetctl.vehicle import (
 __all__ = ["MavsdkVehicle"]
 
 MAVSDK_ERRORS = (ActionError, OffboardError, ParamError, TelemetryError)
+LINK_WINDOW_S = 10.0  # the link meter's window: preflight's connect and listen, or the last 10 s of a flight
 
 
 class MavsdkVehicle:
@@ -95,6 +100,7 @@ class MavsdkVehicle:
         self._unsubscribe: Callable[[], None] | None = None
         self._setpoint: VelocityNedYaw | None = None
         self._texts_cursor = 0  # drain_status_texts' place in the cache's texts
+        self._metered_from = math.inf  # position arrivals count for the link meter from here (rates raised)
 
     @property
     def id(self) -> str:
@@ -117,6 +123,7 @@ class MavsdkVehicle:
             )
             if (refused := await set_message_rate(link, VIBRATION_ID, VIBRATION_HZ)) is not None:
                 self.warnings.append(refused)  # preflight then hears VIBRATION at PX4's own rate, or not
+            self._metered_from = self.cache.now()
             while missing := self.cache.missing():
                 if loop.time() > deadline:
                     raise ConnectError(
@@ -142,12 +149,19 @@ class MavsdkVehicle:
     def telemetry(self) -> Telemetry:
         return self.cache.snapshot()
 
+    def link_quality(self, window_s: float = LINK_WINDOW_S) -> LinkQuality | None:
+        """The link over the last ``window_s`` (since the position rate was raised, at most), from
+        the position arrivals and the commands' answers (``fleetctl/link_quality.py``)."""
+        now = self.cache.now()
+        return link_quality(tuple(self.cache.position_arrivals), self.position_rate_hz, now,
+                            min(window_s, now - self._metered_from), tuple(self.cache.round_trips_s))
+
     def readiness(self) -> list[str]:
         """What the vehicle still waits for before it can arm (empty when ready)."""
         return readiness(self.cache)
 
     def status(self) -> VehicleStatus:
-        return vehicle_status(self.cache, self.url, self.system_id, self.autopilot)
+        return vehicle_status(self.cache, self.url, self.system_id, self.autopilot, self.link_quality())
 
     def drain_status_texts(self) -> list[StatusText]:
         """Status texts received since the last call, oldest first (for the flight log).
@@ -181,20 +195,12 @@ class MavsdkVehicle:
     async def arm(self) -> None:
         await self.wait_ready(self.ready_timeout_s)
         action = self._connected().action
-        for attempt in range(1, self.arm_attempts + 1):
-            try:
-                await self._bounded(action.arm())
-                return
-            except ActionError as exc:
-                error = translate(self._id, "arm", exc, await self._reason())
-                if not isinstance(error, CommandRejected) or attempt == self.arm_attempts:
-                    if attempt > 1:
-                        error.args = (f"{error.args[0]} (after {attempt} attempts)",)
-                    raise error from exc
-            await asyncio.sleep(self.arm_retry_delay_s)
+        retry = Retry(self.arm_attempts, refusals=True, delay_s=self.arm_retry_delay_s)
+        await command_until(lambda: self._call("arm", action.arm()), lambda: self.telemetry().armed, retry)
 
     async def disarm(self) -> None:
-        await self._call("disarm", self._connected().action.disarm())
+        action = self._connected().action
+        await command_until(lambda: self._call("disarm", action.disarm()), lambda: not self.telemetry().armed, Retry())
 
     async def set_velocity_ned(
         self, north_m_s: float, east_m_s: float, down_m_s: float, yaw_deg: float
@@ -211,59 +217,39 @@ class MavsdkVehicle:
 
     async def start_offboard(self) -> None:
         offboard = self._connected().offboard
-        if self._setpoint is not None:  # MAVSDK may have stopped resending it: set it again
-            await self._call("set velocity", offboard.set_velocity_ned(self._setpoint))
-        await self._call("start offboard", offboard.start())
+
+        async def start() -> None:
+            if self._setpoint is not None:  # MAVSDK may have stopped resending it: set it again
+                await self._call("set velocity", offboard.set_velocity_ned(self._setpoint))
+            await self._call("start offboard", offboard.start())
+
+        await command_until(start, lambda: self._in(FlightMode.OFFBOARD), Retry())
 
     async def stop_offboard(self) -> None:
-        await self._call("stop offboard", self._connected().offboard.stop())
+        offboard = self._connected().offboard
+        await command_until(lambda: self._call("stop offboard", offboard.stop()), lambda: self._in(FlightMode.HOLD),
+                            Retry())
 
     async def hold(self) -> None:
-        await self._call("hold", self._connected().action.hold())
+        action = self._connected().action
+        await command_until(lambda: self._call("hold", action.hold()), lambda: self._in(FlightMode.HOLD), Retry())
 
     async def land(self) -> None:
-        await self._call("land", self._connected().action.land())
+        action = self._connected().action
+        await command_until(lambda: self._call("land", action.land()), lambda: self._in(FlightMode.LAND), Retry())
 
     def emergency_halt(self) -> Future[bool]:
-        """Zero velocity, then Hold, from any thread, without the event loop (the watchdog).
-
-        Acts only on a vehicle in offboard (or whose MAVSDK offboard stream is active): a vehicle
-        in Hold, Land or Return is flying on its own and is left alone. Sends both at once
-        (``hold_async``): the future is done when PX4 answers the Hold, True, or a VehicleError.
-        """
-        answer: Future[bool] = Future()
-        link = self._link
-        if link is None:
-            answer.set_result(False)
-            return answer
-        offboard_sync, action_sync = link.offboard._plugin, link.action._plugin  # noqa: SLF001 - see module doc
-        try:
-            active = offboard_sync.is_active()
-        except (OffboardError, RuntimeError):
-            active = False
-        if not active and self.telemetry().mode is not FlightMode.OFFBOARD:
-            answer.set_result(False)
-            return answer
-        heading = self.telemetry().heading_deg
-        yaw = self._setpoint.yaw_deg if self._setpoint is not None else heading
-        zero = VelocityNedYaw(0.0, 0.0, 0.0, yaw if math.isfinite(yaw) else 0.0)
-        try:
-            offboard_sync.set_velocity_ned(zero)
+        """Zero velocity, then Hold, from any thread, without the event loop (the watchdog):
+        ``halt.py``, on a vehicle in offboard only; done when PX4 answers the Hold."""
+        answer, zero = emergency_halt(self._id, self._link, self.telemetry(), self._setpoint)
+        if zero is not None:
             self._setpoint = zero
-        except (OffboardError, RuntimeError) as exc:
-            answer.set_exception(translate(self._id, "emergency zero velocity", exc))
-            return answer
-
-        def on_hold(result: ActionResult, _: Any) -> None:
-            if result is ActionResult.SUCCESS:
-                answer.set_result(True)
-            else:
-                answer.set_exception(translate(self._id, "emergency hold", ActionError(result, "hold()")))
-
-        action_sync.hold_async(on_hold)
         return answer
 
     # --- helpers -------------------------------------------------------------------------
+
+    def _in(self, mode: FlightMode) -> bool:
+        return self.telemetry().mode is mode
 
     def _connected(self) -> MavsdkLink:
         if self._link is None:
@@ -271,10 +257,15 @@ class MavsdkVehicle:
         return self._link
 
     async def _bounded(self, call: Any) -> Any:
+        """``call`` within the command timeout; the time an answer took is the link meter's."""
+        loop = asyncio.get_running_loop()
+        sent = loop.time()
         try:
-            return await asyncio.wait_for(call, self.command_timeout_s)
+            answer = await asyncio.wait_for(call, self.command_timeout_s)
         except TimeoutError as exc:
             raise CommandTimeout(self._id, f"no answer within {self.command_timeout_s:g} s") from exc
+        self.cache.round_trips_s.append(loop.time() - sent)
+        return answer
 
     async def _call(self, what: str, call: Any) -> None:
         try:

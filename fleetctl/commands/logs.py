@@ -1,4 +1,4 @@
-"""``fleetctl logs pull F``: the options (``cli.py`` registers :func:`pull`) and what it prints.
+"""``fleetctl logs pull F``: PX4's own flight logs of a time window (``flight/ulog_pull.py``), and what it prints.
 
 Exit codes: 0 every vehicle gave at least one log of the window; 1 a vehicle did not answer, or
 had none; 2 bad arguments (a bad time, a fleet file without vehicles, an unreadable flight log).
@@ -21,6 +21,7 @@ __all__ = ["pull", "pull_command"]
 
 
 def pull(
+    *,
     config: Annotated[Path, typer.Argument(help="The fleet file (TOML) of the vehicles.", dir_okay=False)],
     since: Annotated[
         str | None,

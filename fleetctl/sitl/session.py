@@ -1,4 +1,5 @@
-"""``fleetctl sitl``: N real PX4 SITL (SIH) vehicles on loopback, until Ctrl-C or SIGTERM.
+"""A ``fleetctl sitl`` session (``commands/sitl.py``): N real PX4 SITL (SIH) vehicles on loopback,
+until Ctrl-C or SIGTERM.
 
 It is what a PX4 user does with PX4's ``Tools/simulation/sitl_multiple_run.sh``, made for fleetctl:
 start the instances (``launcher.py``), show each one's boot until it is armable
@@ -17,31 +18,21 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
-import shutil
 import signal
-import socket
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from fleetctl.config import ConfigError
+from fleetctl.sim.scenarios import Scenario
 from fleetctl.sitl.fleet_file import fleet_toml
-from fleetctl.sitl.launcher import (
-    SitlError,
-    SitlVehicle,
-    find_px4_build,
-    home_e7,
-    pick_instances,
-    start_vehicles,
-    stop_vehicles,
-)
+from fleetctl.sitl.launcher import SitlVehicle, home_e7, start_vehicles, stop_vehicles
 from fleetctl.sitl.px4_links import UNREAD_API_STREAMS
 from fleetctl.sitl.readiness import TRIMMED_STREAMS, UWB_STREAMS, GcsLink, open_gcs_link
 from fleetctl.sitl.uwb import UwbServer
 
-__all__ = ["SitlOptions", "run_sitl_command"]
+__all__ = ["SitlOptions", "SitlSession", "Say"]
 
 SUMMARY_EVERY_S = 10.0
 TAG_TRUTH = "tag.jsonl"  # in the working folder: the UWB tag's path while armed (sitl/uwb.py)
@@ -50,64 +41,22 @@ SETTLE_S = 3.0  # armable this long without a break: EKF2's checks flap for a wh
 
 @dataclass(frozen=True, slots=True)
 class SitlOptions:
+    """What ``fleetctl sitl`` was asked for (its options, ``commands/sitl.py``)."""
+
     vehicles: int = 4
     px4: Path | None = None
     write_config: Path | None = None
     uwb: bool = False
     base_instance: int | None = None  # None: the lowest free instances
     uwb_port: int = 7101
-    scenario: str = "line"  # the UWB tag's motion
+    scenario: Scenario = Scenario.line  # type: ignore[attr-defined]  # the UWB tag's motion
     seed: int = 1
     timeout_s: float = 120.0  # for every vehicle to become armable
     workdir: Path | None = None  # kept; default a temporary folder, removed at the end
     px4_logs: bool = True  # False: stop PX4's logger once armable (about 0.25 MB/s of ULog each)
 
 
-def run_sitl_command(options: SitlOptions) -> int:
-    try:
-        build = find_px4_build(options.px4)
-        instances = pick_instances(options.vehicles, options.base_instance)
-    except SitlError as exc:
-        raise ConfigError(f"sitl: {exc}") from None
-    target = options.write_config
-    if target is not None and not target.expanduser().resolve().parent.is_dir():
-        raise ConfigError(f"sitl: --write-config {target}: its folder does not exist")
-    say = _Say()
-    for instance in instances:
-        if not _udp_free(14540 + instance):
-            say(f"warning: UDP 127.0.0.1:{14540 + instance} is taken (another ground station or emulator?); "
-                "run fleetctl sitl and fleetctl inside one `unshare --net` to keep fleets apart")
-    if options.workdir is not None:
-        root = options.workdir.expanduser().resolve()
-        if root.exists() and any(root.iterdir()):
-            raise ConfigError(f"sitl: --workdir {root}: expected an empty or new folder")
-        root.mkdir(parents=True, exist_ok=True)
-    else:
-        root = Path(tempfile.mkdtemp(prefix="fleetctl-sitl-"))
-    plural = "s" if options.vehicles > 1 else ""
-    say(f"starting {options.vehicles} PX4 SITL (SIH) vehicle{plural} from {build}, "
-        f"instance{plural} {', '.join(map(str, instances))}, in {root}")
-    code: int | None = None
-    try:
-        code = asyncio.run(_Session(options, build, instances, root, say).run())
-        return code
-    finally:
-        if code == 1:
-            say(f"PX4's working directories (px4.log, parameters, flight logs) are kept in {root}")
-        elif options.workdir is None:
-            shutil.rmtree(root, ignore_errors=True)
-
-
-def _udp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
-class _Say:
+class Say:
     """One progress line on stderr, stamped with the time since the start."""
 
     def __init__(self) -> None:
@@ -117,8 +66,10 @@ class _Say:
         print(f"[{time.monotonic() - self.t0:6.1f} s] {text}", file=sys.stderr, flush=True)
 
 
-class _Session:
-    def __init__(self, options: SitlOptions, build: Path, instances: list[int], root: Path, say: _Say) -> None:
+class SitlSession:
+    """The fleet from its start to its stop: boot, publish its fleet file, serve its UWB ranges."""
+
+    def __init__(self, options: SitlOptions, build: Path, instances: list[int], root: Path, say: Say) -> None:
         self.options, self.build, self.instances, self.root, self.say = options, build, instances, root, say
         self.vehicles: list[SitlVehicle] = []
         self.links: list[GcsLink] = []

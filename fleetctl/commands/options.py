@@ -1,12 +1,10 @@
-"""The options of every flying command (``hover``, ``goto``, ``track``) and the factory that makes
-each command from them; ``cli.py`` registers the commands. Here rather than in ``cli.py``, which
-is held to the module size limit. The enums and option types are shared with ``preflight`` and
-``emulate``.
+"""The options more than one command takes: the flying commands' (``hover``, ``goto``, ``track``,
+``fly.py``), some shared with ``preflight``, ``emulate`` and ``params``. Each is an ``Annotated``
+type that a command names for a keyword-only parameter.
 """
 
 from __future__ import annotations
 
-import inspect
 import math
 from enum import StrEnum
 from pathlib import Path
@@ -14,23 +12,32 @@ from typing import Annotated, Any
 
 import typer
 
-from fleetctl.control.step import Goal
-from fleetctl.flight.run import fly_command
+from fleetctl.sim.scenarios import Scenario, Start
 
 __all__ = [
     "ConfigOpt",
+    "DurationOpt",
     "EndAction",
+    "EndOpt",
+    "ForwardOpt",
+    "JsonOpt",
+    "LogOpt",
+    "NoStatusOpt",
+    "PullLogsOpt",
+    "RealtimeOpt",
     "Scenario",
     "SeedOpt",
+    "SetOpt",
+    "SimOpt",
+    "SkipPreflightOpt",
     "Start",
     "StartOpt",
     "TakeOverOpt",
-    "flight_command",
+    "YesOpt",
+    "degrees_within",
     "scenario_opt",
 ]
 
-Scenario = StrEnum("Scenario", "hover line broken random circle")
-Start = StrEnum("Start", "square line far")
 EndAction = StrEnum("EndAction", "land hold")
 
 
@@ -39,6 +46,8 @@ ConfigOpt = Annotated[
     typer.Option("--config", "-c", help="Fleet file (TOML).", dir_okay=False, show_default="the built-in defaults"),
 ]
 SimOpt = Annotated[bool, typer.Option("--sim", help="Fly the built-in simulator, no hardware.")]
+
+
 def finite(value: float | None) -> float | None:
     """typer's range check lets ``inf`` and ``nan`` through; a flight needs a number."""
     if value is not None and not math.isfinite(value):
@@ -56,6 +65,16 @@ DurationOpt = Annotated[
 LogOpt = Annotated[
     Path | None,
     typer.Option("--log", help="Flight log path.", dir_okay=False, show_default="flights/<UTC time>-<mode>.jsonl"),
+]
+SetOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        metavar="SECTION.KEY=VALUE",
+        help="A fleet-file key for this flight, over the file's (repeatable), validated as the file is; VALUE is "
+        "TOML: --set swarm.h_des=4 --set track.law=thesis --set preflight.nav_dll_act=[0,1].",
+        show_default=False,
+    ),
 ]
 YesOpt = Annotated[bool, typer.Option("--yes", "-y", help="Arm real vehicles without asking.")]
 StartOpt = Annotated[Start, typer.Option("--start", help="Simulator: where the vehicles start.")]
@@ -109,31 +128,13 @@ TakeOverOpt = Annotated[
 
 
 def scenario_opt() -> Any:
+    """``--scenario``: a new ``typer.Option`` for each command (their defaults differ)."""
     return typer.Option("--scenario", help="Simulator: the reference body's motion (thesis 5.2).")
 
 
-def _flight_options(
-    config: ConfigOpt = None,
-    sim: SimOpt = False,
-    duration: DurationOpt = None,
-    log: LogOpt = None,
-    yes: YesOpt = False,
-    scenario: Annotated[Scenario, scenario_opt()] = Scenario.hover,
-    start: StartOpt = Start.square,
-    seed: SeedOpt = 1,
-    realtime: RealtimeOpt = False,
-    end_action: EndOpt = None,
-    skip_preflight: SkipPreflightOpt = False,
-    as_json: JsonOpt = False,
-    no_status: NoStatusOpt = False,
-    pull_logs: PullLogsOpt = False,
-    forward: ForwardOpt = None,
-    take_over: TakeOverOpt = False,
-) -> None:
-    """The options of every flying command: only its signature is used (see flight_command)."""
+def degrees_within(what: str, limit: float) -> Any:
+    """A typer callback: ``what`` (a latitude, a longitude) within +-``limit`` degrees, finite."""
 
-
-def _degrees_within(what: str, limit: float) -> Any:
     def check(value: float) -> float:
         if not (math.isfinite(value) and -limit <= value <= limit):  # NaN fails every comparison
             raise typer.BadParameter(f"expected {what} in -{limit:g}..{limit:g} degrees, got {value}")
@@ -142,33 +143,3 @@ def _degrees_within(what: str, limit: float) -> Any:
     return check
 
 
-_GOAL_POINT = [
-    inspect.Parameter(
-        name,
-        inspect.Parameter.POSITIONAL_OR_KEYWORD,
-        annotation=Annotated[float, typer.Argument(help=text, callback=_degrees_within(what, limit))],
-    )
-    for name, what, text, limit in (
-        ("lat", "a latitude", "Goal latitude, degrees.", 90.0),
-        ("lon", "a longitude", "Goal longitude, degrees.", 180.0),
-    )
-]
-
-
-def flight_command(mode: str, default_scenario: Scenario, doc: str) -> Any:
-    """``hover``, ``goto`` and ``track``: the same options (typer reads them from the signature
-    given here), a different goal; ``goto`` takes its point first."""
-    takes_point = mode == "goto"
-
-    def command(**options: Any) -> int:
-        goal = Goal(mode, options.pop("lat"), options.pop("lon")) if takes_point else Goal(mode)
-        options["scenario"] = options["scenario"].value
-        options["start"] = options["start"].value
-        options["end_action"] = options["end_action"].value if options["end_action"] else None
-        return fly_command(goal, **options)
-
-    options = inspect.signature(_flight_options, eval_str=True).parameters.values()
-    params = [p.replace(default=default_scenario) if p.name == "scenario" else p for p in options]
-    command.__signature__ = inspect.Signature([*(_GOAL_POINT if takes_point else ()), *params])  # type: ignore[attr-defined]
-    command.__doc__ = doc
-    return command

@@ -1,0 +1,30 @@
+"""A simulated radio link between PX4 and fleetctl: delay, jitter, loss in bursts, reordering and a
+(shared) bandwidth limit, seeded, each direction apart, counting what it did.
+
+``spec.py`` the parameter objects and the one-line spec; ``channel.py`` the model, sans I/O;
+``relay.py`` the UDP relay; ``session.py`` routes from a fleet file and :func:`run_radio`.
+"""
+
+from fleetctl.sim.radio.channel import Air, Channel, ChannelCounts
+from fleetctl.sim.radio.relay import RadioRelay, Route, open_relay
+from fleetctl.sim.radio.session import RadioRouteError, counts_text, fleet_routes, relayed_fleet_text, run_radio
+from fleetctl.sim.radio.spec import Direction, RadioLink, RadioSpec, RadioSpecError, parse_radio_spec
+
+__all__ = [
+    "Air",
+    "Channel",
+    "ChannelCounts",
+    "Direction",
+    "RadioLink",
+    "RadioRelay",
+    "RadioRouteError",
+    "RadioSpec",
+    "RadioSpecError",
+    "Route",
+    "counts_text",
+    "fleet_routes",
+    "open_relay",
+    "parse_radio_spec",
+    "relayed_fleet_text",
+    "run_radio",
+]
