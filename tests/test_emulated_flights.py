@@ -255,8 +255,8 @@ async def test_target_lost_over_the_real_uwb_decoders_holds_the_fleet(tmp_path):
 async def test_the_mission_waits_for_px4_to_become_armable_and_survives_a_denied_first_arm(tmp_path):
     """Real PX4 has a position long before it is armable (30-40 s after boot) and may deny the
     first arm: the driver waits for readiness and retries (``ready_timeout_s``). Armable
-    20 s after start, the first arm denied; before its fix the mission cut arming short at 5 s."""
-    startup = StartupModel(settle_s=20.0, first_arm_denied=True, position_s=0.5)
+    10 s after start, the first arm denied; before its fix the mission cut arming short at 5 s."""
+    startup = StartupModel(settle_s=10.0, first_arm_denied=True, position_s=0.5)
     with Px4EmulatorProcess(4, "hover", seed=2, startup=startup) as emu:
         result, log = await fly(emu, tmp_path, duration_s=3.0)
         waited_s = emu.state().t_s
@@ -265,4 +265,4 @@ async def test_the_mission_waits_for_px4_to_become_armable_and_survives_a_denied
     texts = [e["text"] for e in log.events]
     assert "armed and in offboard; climbing" in texts
     assert log.events[-1]["text"] == "every vehicle landed and disarmed"
-    assert waited_s > 20.0  # it did wait for the estimator
+    assert waited_s > 10.0  # it did wait for the estimator

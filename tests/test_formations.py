@@ -386,7 +386,8 @@ def assert_formation_held(log, window_s=30.0):
     assert nn.min() >= 0.8 * SPACING
 
 
-@pytest.mark.parametrize(("n", "seed"), [(8, 1), (8, 2), (8, 3), (16, 1), (16, 2), (16, 3), (32, 2), (64, 3)])
+# one seed a size here; seeds 1-3 of every size fly in ``python -m bench.formations`` (docs/results.md, "any N")
+@pytest.mark.parametrize(("n", "seed"), [(8, 1), (16, 2), (32, 2), (64, 3)])
 def test_hover_from_far_holds_the_spacing(tmp_path_factory, n, seed):
     log = flight(tmp_path_factory, n, seed=seed, duration_s=45.0 if n == 64 else 60.0)  # 64: ~0.7 s a second
     assert len(log.ticks[0]["vehicles"]) == n

@@ -341,8 +341,10 @@ def test_goto_40_m_north_with_a_negative_longitude_arrives_and_lands_there(px4, 
     assert np.hypot(*landed) <= 2.5, landed  # PX4's own positions: the fleet came down at the goal
 
 
-@pytest.mark.parametrize("law", ["thesis", "feedforward"])
-def test_track_follows_the_uwb_tag_with_ranges_from_px4s_positions(px4, tmp_path, law):
+def test_track_follows_the_uwb_tag_with_ranges_from_px4s_positions(px4, tmp_path):
+    """The feed-forward law, which reads PX4's own velocity estimate; the thesis law on PX4 flies in
+    ``python -m bench.px4_tracking`` (both laws, three scenarios), not here: CI's 15 minutes."""
+    law = "feedforward"
     log = tmp_path / "track.jsonl"
     config = px4.fleet_file("track", uwb=True, safety=SAFETY, track={"law": law})
     result = fly(px4, log, "track", "-c", str(config), "--yes", "--duration", "20")
