@@ -51,7 +51,7 @@ DELAYS_S = (0.1, 0.2, 0.3)  # the late true velocities flown on ``broken``
 def true_body_velocity(world: World, delay_s: float = 0.0) -> Iterator[None]:
     """Every tick's estimate gets the body's true velocity ``delay_s`` before the world's time
     (acceleration 0); before the world's start, its first velocity."""
-    body, body_estimate = world.body, FleetInputs._body_estimate
+    body, body_estimate = world.tag.motion if world.tag is not None else None, FleetInputs._body_estimate
     assert body is not None
 
     def with_truth(self: FleetInputs, estimate, active):  # noqa: ANN001, ANN202

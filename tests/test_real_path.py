@@ -1,5 +1,6 @@
 """The real path as an operator rehearses it: `fleetctl emulate` in one process, `fleetctl track
---config` in another, through mavsdk, MAVLink over UDP, pyserial and the sensor decoders."""
+--config` in another, through mavsdk, MAVLink over UDP, pyserial and the sensor decoders, then
+`fleetctl report --body-path` against the tag's true path the emulator wrote."""
 
 import json
 import re
@@ -13,6 +14,9 @@ import numpy as np
 import pytest
 from emulator_support import free_base_port
 
+from fleetctl.analysis.arrays import tracking_error_m
+from fleetctl.analysis.body_path import read_body_path
+from fleetctl.analysis.flight_report import analyze
 from fleetctl.config import load_config
 from fleetctl.flightlog import read_flight_log
 
@@ -50,7 +54,7 @@ def test_track_an_emulated_fleet_through_the_real_drivers(emulated_fleet, tmp_pa
     fleet_file, emulator = emulated_fleet
     log = tmp_path / "real.jsonl"
     out = subprocess.run(
-        [sys.executable, "-m", "fleetctl", "track", "--config", str(fleet_file), "--yes", "--duration", "12",
+        [sys.executable, "-m", "fleetctl", "track", "--config", str(fleet_file), "--yes", "--duration", "20",
          "--log", str(log)],
         capture_output=True, text=True, timeout=120,
     )
@@ -69,7 +73,7 @@ def test_track_an_emulated_fleet_through_the_real_drivers(emulated_fleet, tmp_pa
     # busy machine may cost it ticks (the schedule skips them rather than falling behind: 141 of 240
     # seen with the suite and a busy core on a slow machine), and the rate is measured in bench/
     times = np.array([t["t"] for t in mission])
-    assert times[-1] - times[0] >= 12.0 - 0.5
+    assert times[-1] - times[0] >= 20.0 - 0.5
     assert np.diff(times).max() < load_config(fleet_file).safety.watchdog_timeout_s
     last = mission[-1]
     assert len(last["uwb"]["pairs"]) == 6 and all(r is not None for r in last["uwb"]["target"])
@@ -82,6 +86,30 @@ def test_track_an_emulated_fleet_through_the_real_drivers(emulated_fleet, tmp_pa
     late = np.array([t["loop"]["late_ms"] for t in ticks])
     assert np.median(late) < 25.0  # on schedule (timing itself is measured in bench/, not here)
     assert emulator.poll() is None
+    _judged_by_the_tags_true_path(log, fleet_file.with_name("emulated-tag.jsonl"), tmp_path)
+
+
+def _judged_by_the_tags_true_path(log, truth, tmp_path):
+    """The tag waited for the takeoff amid the fleet, and the flight followed it: the README's
+    `fleetctl report LOG --body-path emulated-tag.jsonl` (the file `emulate --write-config
+    emulated.toml` writes beside it)."""
+    out = subprocess.run(
+        [sys.executable, "-m", "fleetctl", "report", str(log), "--body-path", str(truth), "--out",
+         str(tmp_path / "report")], capture_output=True, text=True, timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    assert f"the path in {truth} (at started + t)" in out.stdout
+    assert "tracking error, last 6.6 s" in out.stdout  # the steady state: a 20 s mission's last third
+    report = analyze(read_flight_log(log), body=read_body_path(truth))
+    first = tracking_error_m(report.whole)[0]
+    # the tag starts moving (1 m/s, "line") as the fleet arms, amid it: the first tick, about 1 s
+    # later, finds it 1.2-1.4 m from the centre (2026-12-25, two flights); it was 56 m before the
+    # tag waited for the takeoff
+    assert first < 2.5
+    # 4.7-4.9 m behind at the mission's start (it walked on through the 3.5 s climb), caught up
+    # within 13 s; measured over the last 6.6 s: mean 0.040 m, final 0.060 m (2026-12-25)
+    assert report.summary.tracking_error_mean_m < 0.5
+    assert report.summary.tracking_error_final_m < 0.5
 
 
 def test_real_vehicles_are_not_armed_without_yes_or_a_terminal(emulated_fleet, tmp_path):

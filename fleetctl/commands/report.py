@@ -30,8 +30,8 @@ class ReportRequest:
     """A report of the flight log ``flight``: the figures as ``fmt`` at ``dpi`` (and with ``csv`` the
     ticks as CSV) in ``out_dir`` (None: ``<log stem>-report/`` beside the log); time axes over the
     mission, or with ``whole_flight`` every phase. ``body_path``: the body's true path from outside
-    the log (``fleetctl sitl --uwb``'s ``tag.jsonl``), for the tracking and localization errors (in
-    place of the simulator's truth if the log has it)."""
+    the log (``fleetctl sitl --uwb``'s ``tag.jsonl``, ``fleetctl emulate``'s ``--tag-truth``), for the
+    tracking and localization errors (in place of the simulator's truth if the log has it)."""
 
     flight: Path
     out_dir: Path | None = None
@@ -55,7 +55,8 @@ def report(
     body_path: Annotated[
         Path | None,
         typer.Option("--body-path", dir_okay=False,
-                     help="The body's true path (fleetctl sitl --uwb's tag.jsonl): tracking errors against it."),
+                     help="The body's true path (fleetctl sitl --uwb's tag.jsonl, fleetctl emulate's --tag-truth): "
+                          "tracking errors against it."),
     ] = None,
 ) -> int:
     """Metrics, paper-ready figures and CSV of a recorded flight."""

@@ -17,8 +17,9 @@ import numpy as np
 from fleetctl.config import FleetConfig
 from fleetctl.geo import LocalFrame
 from fleetctl.sim.clock import SimClock
-from fleetctl.sim.scenarios import make_body_motion, start_positions
+from fleetctl.sim.scenarios import start_positions
 from fleetctl.sim.sensors import SimGnss, SimSensors
+from fleetctl.sim.tag import Tag
 from fleetctl.sim.world import World
 
 __all__ = ["SimWorld", "build_sim_world"]
@@ -49,15 +50,19 @@ def _ned(p: np.ndarray) -> dict[str, float]:
 
 
 def build_sim_world(
-    config: FleetConfig, scenario: str, start: str, seed: int, realtime: bool = False
+    config: FleetConfig, scenario: str, start: str, seed: int, realtime: bool = False, *,
+    tag_waits_for_fleet: bool = False,
 ) -> SimWorld:
-    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
-    start_rng, body_rng, gnss_rng, sensor_rng = streams
+    """``tag_waits_for_fleet``: the body's clock runs only while any vehicle is armed (``sim/tag.py``;
+    the emulator's), else from t = 0 (``--sim``'s)."""
+    start_seed, body_seed, gnss_seed, sensor_seed = np.random.SeedSequence(seed).spawn(4)
+    start_rng, gnss_rng, sensor_rng = (np.random.default_rng(s) for s in (start_seed, gnss_seed, sensor_seed))
     n = len(config.vehicle_ids)
     pos = start_positions(start, n, start_rng)
     headings = start_rng.uniform(0.0, 360.0, size=n)
-    body = make_body_motion(scenario, body_rng, tick_s=1.0 / config.mission.rate_hz)
-    world = World(config.sim, pos, headings, body, body_altitude_m=config.target.altitude_m)
+    tag = Tag(scenario, body_seed, 1.0 / config.mission.rate_hz, altitude_m=config.target.altitude_m,
+              waits_for_fleet=tag_waits_for_fleet)
+    world = World(config.sim, pos, headings, tag)
     sim = config.sim
     frame = LocalFrame(sim.origin_lat, sim.origin_lon, sim.origin_alt_m)
     return SimWorld(

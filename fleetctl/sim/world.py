@@ -1,4 +1,4 @@
-"""The simulated World: N multicopters, the reference body, and time.
+"""The simulated World: N multicopters, the reference body (``sim/tag.py``), and time.
 
 Vehicle model (per vehicle, vectorised), ``[sim] vehicle``: ``first-order`` (the default), the
 velocity follows the autopilot's velocity target as a first-order lag with time constant
@@ -23,7 +23,7 @@ from fleetctl.config import SimConfig
 from fleetctl.sim.autopilot import AutopilotParams, SimAutopilot
 from fleetctl.sim.faults import WorldFaults
 from fleetctl.sim.px4_vehicle import Px4Vehicle, sim_px4_params
-from fleetctl.sim.scenarios import BodyMotion
+from fleetctl.sim.tag import Tag
 
 __all__ = ["World"]
 
@@ -38,10 +38,11 @@ class World:
         sim: SimConfig,
         start_pos_ned_m: NDArray[np.float64],
         start_heading_deg: NDArray[np.float64],
-        body: BodyMotion | None,
-        body_altitude_m: float = 0.0,
+        tag: Tag | None,
         autopilot: AutopilotParams | None = None,
     ) -> None:
+        """``tag``: the reference body (None, or one not :attr:`~Tag.present`: none), moved with the
+        World on its own clock (:meth:`Tag.follow_fleet`)."""
         self.sim = sim
         self.t_s = 0.0
         self.pos_ned_m = np.array(start_pos_ned_m, dtype=float)
@@ -49,8 +50,7 @@ class World:
         self.heading_deg = np.mod(np.array(start_heading_deg, dtype=float), 360.0)
         n = len(self.pos_ned_m)
         self.autopilots = [SimAutopilot(params=autopilot or AutopilotParams()) for _ in range(n)]
-        self.body = body
-        self.body_pos_ned_m = np.array([0.0, 0.0, -body_altitude_m]) if body else None
+        self.tag = tag if tag is not None and tag.present else None
         self.airborne_s = np.zeros(n)
         self.faults = WorldFaults()  # injected faults (sim/faults.py); none unless a schedule is given
         px4 = sim_px4_params(sim)
@@ -60,6 +60,15 @@ class World:
         """Fly ``faults`` from now on (its refusals already hold for the next command)."""
         self.faults = faults
         faults.apply(self)
+
+    @property
+    def body_pos_ned_m(self) -> NDArray[np.float64] | None:
+        """Where the reference body is (NED metres), None without one."""
+        return None if self.tag is None else self.tag.pos_ned_m
+
+    def fleet_centre_ne_m(self) -> NDArray[np.float64]:
+        """The vehicles' mean north and east."""
+        return self.pos_ned_m[:, :2].mean(axis=0)
 
     @property
     def n_vehicles(self) -> int:
@@ -120,8 +129,8 @@ class World:
             max_step = self.sim.max_yaw_rate_deg_s * dt
             self.heading_deg[steer] = np.mod(self.heading_deg[steer] + _clip(beta * err, max_step), 360.0)
 
-        if self.body is not None and self.body_pos_ned_m is not None:
-            self.body_pos_ned_m = self.body_pos_ned_m + self.body.velocity_ned_m_s(self.t_s + dt / 2) * dt
+        if self.tag is not None:
+            self.tag.follow_fleet(dt, armed, self.fleet_centre_ne_m)
         self.t_s += dt
 
     def _first_order_change(self, targets: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
@@ -133,9 +142,6 @@ class World:
         dv[:, :2] = _clip_norm(dv[:, :2], max_dv)
         dv[:, 2] = _clip(dv[:, 2], max_dv)
         return dv
-
-    def body_velocity_ned_m_s(self) -> NDArray[np.float64] | None:
-        return None if self.body is None else self.body.velocity_ned_m_s(self.t_s)
 
 
 def _clip_norm(v: NDArray[np.float64], max_norm: float) -> NDArray[np.float64]:

@@ -10,17 +10,16 @@ drifts from the truth by up to a metre or two, and the ranges then disagree with
 real module would see); a vehicle whose position is older than ``STALE_S`` (PX4 killed or frozen)
 sends nothing and is not ranged to.
 
-The tag starts on the ground at the centre of the homes and moves as a simulator scenario's body
-does (``sim/scenarios.py``: line, broken, random, circle; ``hover``: no tag). Its clock runs while
-any vehicle is armed, so it waits for the fleet's takeoff; once every vehicle is disarmed again
-its clock goes back to zero and it moves to the centre of the fleet as it landed, so every flight
-meets the same tag amid the fleet, as the first one did (a fleet that landed 60 m down the line
-does not have to fly back to the homes first).
+The tag (``sim/tag.py``, the simulator's) starts on the ground at the centre of the homes and moves
+as a simulator scenario's body does (line, broken, random, circle; ``hover``: no tag), on the clock
+of a rehearsal: it runs while any vehicle is armed, so it waits for the fleet's takeoff, and once
+every vehicle is disarmed again the tag goes back to its first tick at the centre of the fleet as
+it landed (a fleet that landed 60 m down the line does not have to fly back to the homes first).
 
 With ``truth_path`` the tag's path is written there while any vehicle is armed, a JSON line per
-range frame (flushed as written): ``wall_s`` (``time.time()``, the flight log's clock), the tag's
-own clock ``t_s``, ``lat``, ``lon`` (degrees) and ``vn``, ``ve`` (m/s). It is the truth a track
-flight against PX4 is judged by (``python -m bench.px4_tracking``, ``tests/px4``).
+range frame (``sim/tag.py``'s :class:`TagTruthFile`: ``wall_s``, ``t_s``, ``lat``, ``lon``, ``vn``,
+``ve``). It is the truth a track flight against PX4 is judged by (``fleetctl report --body-path``,
+``python -m bench.px4_tracking``, ``tests/px4``).
 
 The bytes are ``sensors/linktrack.py``'s encoder (through ``sim/emulate/uwb_stream.py``), served
 by ``sim/emulate/sensor_ports.py``, as ``fleetctl emulate`` serves its modules.
@@ -29,12 +28,10 @@ by ``sim/emulate/sensor_ports.py``, as ``fleetctl emulate`` serves its modules.
 from __future__ import annotations
 
 import asyncio
-import json
 import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TextIO
 
 import numpy as np
 
@@ -44,42 +41,13 @@ from fleetctl.sensors.base import SensorFrame
 from fleetctl.sensors.linktrack import NODEFRAME3_ID
 from fleetctl.sim.emulate.sensor_ports import EmulatedPort, close_ports, deliver, open_ports
 from fleetctl.sim.emulate.uwb_stream import UwbStreams
-from fleetctl.sim.scenarios import BodyMotion, make_body_motion
+from fleetctl.sim.tag import Tag, TagTruthFile
 from fleetctl.sitl.readiness import Position
 
-__all__ = ["STALE_S", "Tag", "UwbServer"]
+__all__ = ["STALE_S", "UwbServer"]
 
 STALE_S = 0.5
 LOOPBACK = "127.0.0.1"
-
-
-class Tag:
-    """The reference body: a scenario's motion from a start point, its clock running while ``moving``."""
-
-    def __init__(self, scenario: str, seed: int, tick_s: float) -> None:
-        self.scenario, self.seed, self.tick_s = scenario, seed, tick_s
-        self.motion: BodyMotion | None = None
-        self.t_s = 0.0
-        self.pos_ned_m = np.zeros(3)
-        self.reset()
-
-    @property
-    def present(self) -> bool:
-        return self.motion is not None
-
-    def reset(self, start_ne_m: Sequence[float] = (0.0, 0.0)) -> None:
-        """Back to the scenario's first tick, standing at ``start_ne_m`` (the server's frame)."""
-        self.motion = make_body_motion(self.scenario, np.random.default_rng(self.seed), self.tick_s)
-        self.t_s = 0.0
-        self.pos_ned_m = np.array([float(start_ne_m[0]), float(start_ne_m[1]), 0.0])
-
-    def advance(self, dt_s: float) -> None:
-        """Move for ``dt_s`` in steps of at most one tick."""
-        while self.motion is not None and dt_s > 1e-9:
-            step = min(dt_s, self.tick_s)
-            self.pos_ned_m = self.pos_ned_m + self.motion.velocity_ned_m_s(self.t_s) * step
-            self.t_s += step
-            dt_s -= step
 
 
 class UwbServer:
@@ -102,20 +70,19 @@ class UwbServer:
         self.host = host
         self.rate_hz = config.sim.uwb_rate_hz
         self.sigma_m = config.sim.uwb_sigma_m
-        self.tag_altitude_m = config.target.altitude_m
         lat0 = float(np.mean([h[0] for h in homes]))
         lon0 = float(np.mean([h[1] for h in homes]))
         self.frame = LocalFrame(lat0, lon0)
         self.streams = UwbStreams(self.n, node_ids, target_node, NODEFRAME3_ID)
         self.ports = [EmulatedPort("uwb", i, base_port + i if base_port else 0) for i in range(self.n)]
-        self.tag = Tag(scenario, seed, 1.0 / config.mission.rate_hz)
+        self.tag = Tag(scenario, seed, 1.0 / config.mission.rate_hz, altitude_m=config.target.altitude_m,
+                       waits_for_fleet=True)
         self._rng = np.random.default_rng([seed, 0x55574221])
         self._servers: list[asyncio.Server] = []
         self._last_s: float | None = None
         self._next_s = -math.inf
-        self._was_armed = False
         self.truth_path = truth_path
-        self._truth: TextIO | None = None
+        self._truth: TagTruthFile | None = None
 
     def url(self, index: int) -> str:
         return f"socket://{self.host}:{self.ports[index].port}"
@@ -124,7 +91,7 @@ class UwbServer:
         """Bind every port; one that cannot be bound closes the others and raises OSError naming it."""
         self._servers = await open_ports(self.ports, self.host)
         if self.truth_path is not None:
-            self._truth = self.truth_path.open("a", encoding="utf-8")
+            self._truth = TagTruthFile(self.truth_path, self.frame)
         return self
 
     async def stop(self) -> None:
@@ -136,20 +103,17 @@ class UwbServer:
 
     def update(self, positions: Sequence[Position | None], armed: Sequence[bool], now_s: float) -> int:
         """Move the tag to ``now_s`` and, once per ``1 / rate_hz``, send every module's ranges; frames sent."""
-        any_armed = any(armed)
-        if self._was_armed and not any_armed:
-            self.tag.reset(self.fleet_centre_ne_m(positions, now_s))
-        if any_armed and self._was_armed and self._last_s is not None:  # from the first armed moment on
-            self.tag.advance(now_s - self._last_s)
-        self._was_armed, self._last_s = any_armed, now_s
+        dt_s = 0.0 if self._last_s is None else now_s - self._last_s
+        self.tag.follow_fleet(dt_s, armed, lambda: self.fleet_centre_ne_m(positions, now_s))
+        self._last_s = now_s
         if now_s < self._next_s:
             return 0
         self._next_s = max(self._next_s + 1.0 / self.rate_hz, now_s)
         sent = 0
         for i, payload in self.streams.new_frames(self.ranges(positions, now_s), now_s):
             sent += deliver(self.ports[i], b"", payload, payload)
-        if any_armed:
-            self._write_truth()
+        if any(armed) and self._truth is not None:
+            self._truth.write(self.tag, time.time())
         return sent
 
     def fleet_centre_ne_m(self, positions: Sequence[Position | None], now_s: float) -> tuple[float, float]:
@@ -159,16 +123,6 @@ class UwbServer:
             return (0.0, 0.0)
         ned = self.frame.to_ned([p.lat_deg for p in fresh], [p.lon_deg for p in fresh])
         return (float(np.mean(ned[:, 0])), float(np.mean(ned[:, 1])))
-
-    def _write_truth(self) -> None:
-        if self._truth is None or self.tag.motion is None:
-            return
-        lat, lon, _ = self.frame.to_geodetic(*self.tag.pos_ned_m)
-        v = self.tag.motion.velocity_ned_m_s(self.tag.t_s)
-        record = {"wall_s": round(time.time(), 4), "t_s": round(self.tag.t_s, 4), "lat": round(float(lat), 8),
-                  "lon": round(float(lon), 8), "vn": round(float(v[0]), 4), "ve": round(float(v[1]), 4)}
-        self._truth.write(json.dumps(record) + "\n")
-        self._truth.flush()
 
     def ranges(self, positions: Sequence[Position | None], now_s: float) -> SensorFrame:
         """Every fresh vehicle's ranges to the other fresh vehicles and to the tag, stamped ``now_s``."""
@@ -182,7 +136,7 @@ class UwbServer:
         rows = [i for i, p in enumerate(positions) if p is not None]
         pos[rows, :2] = ned[:, :2]
         pos[rows, 2] = [-(p.relative_alt_m if p.ground_m is None else p.ground_m) for p in known]
-        pos[self.n] = self.tag.pos_ned_m + np.array([0.0, 0.0, -self.tag_altitude_m])
+        pos[self.n] = self.tag.pos_ned_m
         reachable = np.append(fresh, self.tag.present)
         true = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)[: self.n]
         noisy = np.abs(true + self._rng.normal(0.0, self.sigma_m, size=true.shape))

@@ -19,6 +19,7 @@ from fleetctl.sensors.serial_port import SerialReader
 from fleetctl.sim.emulate.sensor_emulator import SensorEmulator, SensorEmulatorOptions, hold_in_air
 from fleetctl.sim.scenarios import BodyMotion, start_positions
 from fleetctl.sim.sensors import SimSensors
+from fleetctl.sim.tag import Tag
 from fleetctl.sim.world import World
 from tests.child_process import ServedChild
 
@@ -32,9 +33,10 @@ def still_sensors(n: int = 3, *, nlos_prob: float = 0.0, height_m: float = 5.0, 
     """
     rng = np.random.default_rng(seed)
     sim = replace(SimConfig(), uwb_nlos_prob=nlos_prob)
-    body = BodyMotion("circle", rng, circle_speed_m_s=0.0)
-    world = World(sim, start_positions("square", n, rng), np.zeros(n), body)
-    world.body_pos_ned_m = BODY_NED_M.copy()
+    tag = Tag("circle", seed, 0.05)
+    tag.motion = BodyMotion("circle", rng, circle_speed_m_s=0.0)
+    tag.pos_ned_m = BODY_NED_M.copy()
+    world = World(sim, start_positions("square", n, rng), np.zeros(n), tag)
     hold_in_air(world, height_m)
     return SimSensors(world, np.random.default_rng(seed + 1))
 

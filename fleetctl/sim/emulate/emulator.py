@@ -7,7 +7,11 @@ wherever it replies from, as PX4 does. The emulator binds to 127.0.0.1 only.
 
 The World is the one ``--sim`` uses (``build_sim_world``), stepped to the wall clock by one
 thread that also serves every vehicle's socket, so the emulator keeps running while the caller's
-asyncio loop is blocked (the watchdog test relies on it). Start it in-process with
+asyncio loop is blocked (the watchdog test relies on it). Its reference body (the UWB tag,
+``sim/tag.py``) keeps a rehearsal's clock: it waits for the takeoff, moves while any vehicle is
+armed and, once every one is disarmed, goes back to its start amid the fleet, as ``fleetctl sitl
+--uwb``'s does; with ``tag_truth`` its path is written there while any vehicle is armed, at the
+control rate (20 Hz), for ``fleetctl report --body-path``. Start it in-process with
 ``Emulator(...).start()`` (or ``with Emulator(...) as emu:``), stop it with ``stop()``; the
 CLI runs :func:`run_emulator`.
 """
@@ -22,6 +26,7 @@ import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -32,6 +37,7 @@ from fleetctl.sim.emulate.mavlink_vehicle import MavlinkVehicle
 from fleetctl.sim.emulate.px4_state import StartupModel, VehicleFaults
 from fleetctl.sim.faults import FaultSchedule, WorldFaults
 from fleetctl.sim.fleet import SimWorld, build_sim_world
+from fleetctl.sim.tag import TagTruthFile
 from fleetctl.vehicle import FlightMode
 
 __all__ = [
@@ -77,9 +83,10 @@ class Emulator:
         autopilot: AutopilotParams | None = None,
         config: FleetConfig | None = None,
         schedule: FaultSchedule | None = None,
+        tag_truth: Path | None = None,
     ) -> None:
         """``faults``: per-vehicle link faults of the emulator's own; ``schedule``: the World's
-        faults (``sim/faults.py``), as ``--sim`` flies them."""
+        faults (``sim/faults.py``), as ``--sim`` flies them; ``tag_truth``: where the tag's path goes."""
         if vehicles < 1:
             raise ValueError(f"vehicles: expected an integer >= 1, got {vehicles}")
         if not 1024 <= base_port <= 65535 - vehicles + 1:
@@ -87,7 +94,11 @@ class Emulator:
         config = config or FleetConfig()
         config = replace(config, vehicles=(), sim=replace(config.sim, vehicles=vehicles))
         self.base_port = base_port
-        self.fleet: SimWorld = build_sim_world(config, scenario, start, seed)
+        self.fleet: SimWorld = build_sim_world(config, scenario, start, seed, tag_waits_for_fleet=True)
+        self.tag_truth = tag_truth
+        self._truth: TagTruthFile | None = None
+        self._truth_period_s = 1.0 / config.mission.rate_hz
+        self._next_truth_s = -math.inf
         if schedule is not None:
             self.fleet.world.set_faults(WorldFaults(schedule))
         if autopilot is not None:
@@ -129,6 +140,8 @@ class Emulator:
         if self._thread is not None:
             raise RuntimeError("emulator already started")
         self._wall0 = time.monotonic() - self.world.t_s
+        if self.tag_truth is not None and self.world.tag is not None:
+            self._truth = TagTruthFile(self.tag_truth, self.fleet.frame)
         self._thread = threading.Thread(target=self._run, name="fleetctl-emulator", daemon=True)
         self._thread.start()
         return self
@@ -140,6 +153,8 @@ class Emulator:
             self._thread.join(timeout_s)
         for v in self.vehicles:
             v.close()
+        if self._truth is not None and not self.running:
+            self._truth.close()
 
     @property
     def running(self) -> bool:
@@ -188,6 +203,7 @@ class Emulator:
                     self.world.step_to(t)
                     for v in self.vehicles:
                         v.tick(t)
+                    self._record_tag(t)
                 due = min(v.next_due_s() for v in self.vehicles)
                 wait = min(MAX_WAIT_S, max(0.0, due - self.now_s()))
                 readable, _, _ = select.select(list(socks), [], [], wait)
@@ -201,6 +217,14 @@ class Emulator:
             self.error = exc
         finally:
             self._stop.set()
+
+    def _record_tag(self, t_s: float) -> None:
+        """The tag's truth line, once a control period while any vehicle is armed."""
+        if self._truth is None or t_s < self._next_truth_s or self.world.tag is None:
+            return
+        if any(ap.armed for ap in self.world.autopilots):
+            self._next_truth_s = max(self._next_truth_s + self._truth_period_s, t_s)
+            self._truth.write(self.world.tag, time.time())
 
 
 def emulated_fleet_toml(vehicles: int, base_port: int) -> str:
@@ -233,6 +257,7 @@ async def run_emulator(
     faults: Mapping[int, VehicleFaults] | None = None,
     config: FleetConfig | None = None,
     on_start: Callable[[Emulator], None] | None = None,
+    tag_truth: Path | None = None,
 ) -> None:
     """Run an emulator until ``stop`` is set (or the task is cancelled), then stop it.
 
@@ -241,7 +266,7 @@ async def run_emulator(
     """
     emulator = Emulator(
         vehicles, base_port, scenario, seed, start=start, startup=startup, faults=faults,
-        config=config,
+        config=config, tag_truth=tag_truth,
     )
     emulator.start()
     try:
