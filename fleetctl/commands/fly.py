@@ -140,7 +140,7 @@ def fly(goal: Goal, options: FlyOptions) -> int:
     if options.take_over:
         raise ConfigError("--take-over is for real vehicles: the simulator's are never flown by anyone else")
     simulated = SimFlight(goal, duration_s, options.log, scenario=options.scenario, start=options.start,
-                          seed=options.seed, realtime=options.realtime)
+                          seed=options.seed, realtime=options.realtime, skip_preflight=options.skip_preflight)
     return asyncio.run(fly_sim(fleet, simulated, screen))
 
 

@@ -86,7 +86,8 @@ RealtimeOpt = Annotated[
     ),
 ]
 SkipPreflightOpt = Annotated[
-    bool, typer.Option("--skip-preflight", help="Real vehicles: fly without the preflight checks (logged).")
+    bool, typer.Option("--skip-preflight", help="Fly without the preflight checks (the simulator's: fence, start "
+                       "area, goal); recorded in the log.")
 ]
 EndOpt = Annotated[
     EndAction | None,

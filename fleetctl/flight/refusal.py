@@ -1,5 +1,5 @@
-"""A real flight refused before it began: its links held by another fleetctl, no vehicle
-connected, preflight failed, or arming not confirmed. Nothing was armed; the outcome (``--json``)
+"""A flight refused before it began: its links held by another fleetctl, no vehicle connected,
+preflight failed (a simulated flight's too), or arming not confirmed. Nothing was armed; the outcome (``--json``)
 says it was refused and why, and a flight log records the attempt: its header (``refused``: the
 reason), each preflight check that warned or failed, and the refusal, as events at t = 0, so that
 ``fleetctl report`` shows what stopped it.
@@ -19,7 +19,7 @@ from fleetctl.flight.outcome import flight_outcome
 from fleetctl.flightlog import FlightLogWriter
 from fleetctl.preflight.checks import Check
 
-__all__ = ["Refusal", "refused_flight"]
+__all__ = ["Refusal", "preflight_refusal", "refused_flight"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,15 +33,23 @@ class Refusal:
     checks: Sequence[Check] = ()
 
 
-def refused_flight(config: FleetConfig, goal: Goal, path: Path, refusal: Refusal) -> tuple[int, dict[str, Any]]:
+def preflight_refusal(checks: Sequence[Check]) -> Refusal:
+    """A failed preflight's refusal: its message every failed check, ``fleet start area: ...``."""
+    failed = "; ".join(f"{c.vehicle or 'fleet'} {c.name}: {c.detail}" for c in checks if c.status == "fail")
+    return Refusal("preflight failed", failed, checks)
+
+
+def refused_flight(
+    config: FleetConfig, goal: Goal, path: Path, refusal: Refusal, backend: str = "mavsdk"
+) -> tuple[int, dict[str, Any]]:
     """Exit code 1 and the outcome of the refusal, its flight log written to ``path`` (the outcome's
     ``flight_log`` is null when the log could not be written: one already there, an unwritable folder)."""
     logged: Path | None = path
     try:
         with FlightLogWriter(path) as log:
             log.header(
-                mode=goal.mode, backend="mavsdk", config=config.as_dict(), origin={},
-                vehicles=[v.id for v in config.vehicles],
+                mode=goal.mode, backend=backend, config=config.as_dict(), origin={},
+                vehicles=list(config.vehicle_ids),
                 goal=None if goal.mode is not Mode.GOTO else {"lat": goal.lat_deg, "lon": goal.lon_deg},
                 refused=refusal.reason,
             )
@@ -54,5 +62,5 @@ def refused_flight(config: FleetConfig, goal: Goal, path: Path, refusal: Refusal
                        "text": f"refused before arming ({refusal.reason}): {refusal.message}"})
     except OSError:  # FileExistsError included: the refusal is still said, on stdout and stderr
         logged = None
-    outcome = flight_outcome(goal.mode, "mavsdk", refusal.reason, 1, flight_log=logged, message=refusal.message)
+    outcome = flight_outcome(goal.mode, backend, refusal.reason, 1, flight_log=logged, message=refusal.message)
     return 1, {**outcome, "refused": True}

@@ -1,8 +1,10 @@
 """Running one flight for the command line: build the backend, run the mission, print the summary.
 
-``fly_sim`` builds the simulated fleet of a :class:`SimFlight`; ``fly_real`` runs preflight on the
-fleet file's vehicles, asks before arming (unless a :class:`RealFlight`'s ``yes``) and adds the
-dead-man watchdog. ``commands/fly.py`` turns the options into either. Both then go through
+``fly_sim`` builds the simulated fleet of a :class:`SimFlight` and runs the preflight checks that
+mean something in the simulator (``preflight/sim_flight.py``); ``fly_real``
+runs preflight on the fleet file's vehicles, asks before arming (unless a :class:`RealFlight`'s
+``yes``) and adds the dead-man watchdog. Either refuses a failed preflight before arming
+(``refusal.py``), unless ``skip_preflight``. ``commands/fly.py`` turns the options into either. Both then go through
 :func:`run_mission`: the flight log, the live status, Ctrl-C and SIGTERM, the exit code.
 """
 
@@ -28,7 +30,7 @@ from fleetctl.flight.exit_codes import flight_exit_code
 from fleetctl.flight.library_logs import LibraryLogs, captured_library_logs
 from fleetctl.flight.mission import FleetHandle, FlightPlan, Mission, MissionAborted
 from fleetctl.flight.outcome import flight_outcome, outcome_json, vehicle_states
-from fleetctl.flight.refusal import Refusal, refused_flight
+from fleetctl.flight.refusal import Refusal, preflight_refusal, refused_flight
 from fleetctl.flight.status import print_event, summary_table
 from fleetctl.flightlog import FlightLogWriter, default_log_path, read_flight_log
 from fleetctl.sim.scenarios import Scenario, Start
@@ -50,8 +52,8 @@ class Screen:
 @dataclass(frozen=True, slots=True)
 class SimFlight:
     """What to fly in the simulator: the goal for ``duration_s`` of mission, the log's path (None:
-    ``flights/<UTC time>-<mode>.jsonl``), the body's motion, the vehicles' start, the seed, and
-    ``realtime`` (wall-clock speed) or lockstep."""
+    ``flights/<UTC time>-<mode>.jsonl``), the body's motion, the vehicles' start, the seed,
+    ``realtime`` (wall-clock speed) or lockstep, and ``skip_preflight``."""
 
     goal: Goal
     duration_s: float
@@ -60,6 +62,7 @@ class SimFlight:
     start: Start = Start.square  # type: ignore[attr-defined]
     seed: int = 1
     realtime: bool = False
+    skip_preflight: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,15 +80,33 @@ class RealFlight:
 
 
 async def fly_sim(config: FleetConfig, flight: SimFlight, screen: Screen = Screen()) -> int:
+    """Build the simulated fleet, check it (a failure refuses, as a real flight's), fly it."""
     from fleetctl.drivers.sim import build_sim_fleet
+    from fleetctl.preflight.report import preflight_exit_code, preflight_verdict, preflight_view
+    from fleetctl.preflight.sim_flight import sim_flight_checks
 
+    path = flight.log_path or default_log_path(flight.goal.mode)
+    if path.exists():
+        raise ConfigError(_EXISTING_LOG.format(path=path))
     fleet = build_sim_fleet(config, flight.scenario, flight.start, flight.seed, realtime=flight.realtime)
+    verdict = "skipped"
+    if not flight.skip_preflight:
+        checks = sim_flight_checks(config, fleet, flight.goal)
+        verdict = preflight_verdict(checks)
+        err = Console(stderr=True, highlight=False, soft_wrap=True)
+        if verdict != "passed":  # warnings or failures: said; all passed: nothing (the quick start's output)
+            err.print(preflight_view(checks, "fleetctl preflight --sim"))
+        if preflight_exit_code(checks):
+            err.print("fleetctl: preflight failed: not arming", markup=False)
+            code, outcome = refused_flight(config, flight.goal, path, preflight_refusal(checks), "sim")
+            _emit(screen, outcome)
+            return code
     origin = {"lat": config.sim.origin_lat, "lon": config.sim.origin_lon}
     handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", origin=origin, truth=fleet.truth)
     world = {"scenario": str(flight.scenario), "start": str(flight.start), "seed": flight.seed,
              "realtime": flight.realtime}
-    plan = FlightPlan(flight.goal, flight.duration_s, header={"sim": world})
-    code, outcome = await run_mission(config, handle, plan, flight.log_path, screen, lockstep=not flight.realtime)
+    plan = FlightPlan(flight.goal, flight.duration_s, header={"sim": world, "preflight": verdict})
+    code, outcome = await run_mission(config, handle, plan, path, screen, lockstep=not flight.realtime)
     _emit(screen, outcome)
     return code
 
@@ -130,7 +151,8 @@ async def _fly_claimed(
     from fleetctl.clock import WallClock
     from fleetctl.drivers.mavsdk.connect import connect_fleet
     from fleetctl.flight.watchdog import Watchdog
-    from fleetctl.preflight.runner import FleetLinks, preflight_fleet, preflight_verdict, preflight_view
+    from fleetctl.preflight.report import preflight_verdict, preflight_view
+    from fleetctl.preflight.runner import FleetLinks, preflight_fleet
     from fleetctl.sensors.fleet_sensors import SerialSensors
     from fleetctl.vehicle import ConnectError
 
@@ -154,8 +176,7 @@ async def _fly_claimed(
         err.print(preflight_view(checks))
         if kept is None:
             err.print("fleetctl: preflight failed: not arming", markup=False)
-            failed = "; ".join(f"{c.vehicle or 'fleet'} {c.name}: {c.detail}" for c in checks if c.status == "fail")
-            return refused_flight(config, goal, log_path, Refusal("preflight failed", failed, checks))
+            return refused_flight(config, goal, log_path, preflight_refusal(checks))
         links, extra["preflight"] = kept, preflight_verdict(checks)
     async with links:
         ids = [v.id for v in links.vehicles]

@@ -1,4 +1,5 @@
-"""Fleet-wide preflight checks: enough vehicles, the formation inside the geofence, the links' budget.
+"""Fleet-wide preflight checks: enough vehicles, the formation inside the geofence, where the vehicles
+stand, a goto's goal inside the geofence, the links' budget.
 
 Formation: the shape of ``[swarm] law`` at rest (:func:`fleetctl.formation_geometry.formation_extent_m`):
 the potential's regular N-gon at equilibrium (eq. 4.9/4.10), circumradius R = d_1 / (2 sin(pi / N))
@@ -26,7 +27,8 @@ import numpy as np
 
 from fleetctl.config import FleetConfig
 from fleetctl.control.geometry import gnss_distance_matrix_m
-from fleetctl.control.goal import Mode
+from fleetctl.control.goal import Goal, Mode
+from fleetctl.control.goto import distance_to_goal_m, goal_outside_fence, swarm_centre_deg
 from fleetctl.formation_geometry import formation_extent_m
 from fleetctl.geo import LocalFrame
 from fleetctl.preflight.vehicle_checks import Check, Status, VehicleSnapshot
@@ -34,6 +36,8 @@ from fleetctl.preflight.vehicle_checks import Check, Status, VehicleSnapshot
 __all__ = [
     "SIK_BUDGET_B_S",
     "fleet_checks",
+    "goal_check",
+    "start_area_checks",
     "link_budget_checks",
     "serial_link",
     "vehicle_demand_b_s",
@@ -55,7 +59,8 @@ def fleet_checks(
     return [
         vehicles_check(config, mode, connected),
         formation_check(config),
-        *start_area_checks(config, snaps),
+        *start_area_checks(config, {vid: (sn.telemetry.lat_deg, sn.telemetry.lon_deg)
+                                    for vid, sn in snaps.items() if sn.telemetry.is_valid}),
         *link_budget_checks(config),
     ]
 
@@ -101,55 +106,58 @@ def formation_check(config: FleetConfig) -> Check:
     )
 
 
-def start_area_checks(config: FleetConfig, snaps: Mapping[str, VehicleSnapshot]) -> list[Check]:
-    """The vehicles where they stand: inside the fence around their centre, not too close together."""
-    placed = [(vid, s.telemetry) for vid, s in snaps.items() if s.telemetry.is_valid]
-    if not placed:
+def start_area_checks(config: FleetConfig, positions: Mapping[str, tuple[float, float]]) -> list[Check]:
+    """The vehicles where they stand (``positions``: latitude and longitude of each one with a valid
+    position): inside the fence around their centre, not too close together."""
+    if not positions:
         return []
-    lat = np.array([t.lat_deg for _, t in placed])
-    lon = np.array([t.lon_deg for _, t in placed])
+    ids = list(positions)
+    lat = np.array([positions[vid][0] for vid in ids])
+    lon = np.array([positions[vid][1] for vid in ids])
     ne = LocalFrame(float(lat.mean()), float(lon.mean())).to_ned(lat, lon)[:, :2]
     s = config.safety
-    far = [
-        f"{vid} {r:.1f} m"
-        for (vid, _), r in zip(placed, np.linalg.norm(ne, axis=1), strict=True)
-        if r > s.geofence_radius_m
-    ]
+    radii = np.linalg.norm(ne, axis=1)
+    far = [f"{vid} {r:.1f} m" for vid, r in zip(ids, radii, strict=True) if r > s.geofence_radius_m]
     if far:
-        return [
-            Check(
-                None,
-                "start area",
-                "fail",
-                f"outside [safety] geofence_radius_m = {s.geofence_radius_m:g} m of the start centre: {', '.join(far)}",
-            )
-        ]
+        return [Check(None, "start area", "fail",
+                      f"outside [safety] geofence_radius_m = {s.geofence_radius_m:g} m of the start centre: "
+                      f"{_some(far, len(ids))}")]
     pair = gnss_distance_matrix_m(lat, lon)
-    i, j = np.triu_indices(len(placed), 1)
+    i, j = np.triu_indices(len(ids), 1)
     closest = float(pair[i, j].min()) if len(i) else math.inf
-    close = [(float(pair[a, b]), f"{placed[a][0]}-{placed[b][0]} {pair[a, b]:.2f} m")
+    close = [(float(pair[a, b]), f"{ids[a]}-{ids[b]} {pair[a, b]:.2f} m")
              for a, b in zip(i, j, strict=True) if pair[a, b] < s.min_separation_m]
     if any(d < s.separation_floor_m for d, _ in close):
-        return [
-            Check(
-                None,
-                "start area",
-                "fail",
-                f"closer than [safety] separation_floor_m = "
-                f"{s.separation_floor_m:g} m: {', '.join(t for _, t in close)}",
-            )
-        ]
+        return [Check(None, "start area", "fail",
+                      f"closer than [safety] separation_floor_m = {s.separation_floor_m:g} m: "
+                      f"{_some([t for _, t in close], len(i))}")]
     if close:
-        return [
-            Check(
-                None,
-                "start area",
-                "warn",
-                f"closer than [safety] min_separation_m = {s.min_separation_m:g} m: {', '.join(t for _, t in close)}",
-            )
-        ]
+        return [Check(None, "start area", "warn",
+                      f"closer than [safety] min_separation_m = {s.min_separation_m:g} m: "
+                      f"{_some([t for _, t in close], len(i))}")]
     spread = f"closest pair {closest:.1f} m apart" if math.isfinite(closest) else "one vehicle"
     return [Check(None, "start area", "pass", f"every vehicle inside the fence of the start centre; {spread}")]
+
+
+def _some(named: Sequence[str], of: int, shown: int = 6) -> str:
+    """``named``, or at a fleet's scale its first few and how many more (of ``of``)."""
+    if len(named) <= shown:
+        return ", ".join(named)
+    return f"{', '.join(named[:shown])} and {len(named) - shown} more ({len(named)} of {of})"
+
+
+def goal_check(config: FleetConfig, goal: Goal, positions: Mapping[str, tuple[float, float]]) -> list[Check]:
+    """A goto's goal against ``[safety] geofence_radius_m`` about the fleet's centre where it stands
+    (``control/goto.py``'s rule, as the flight applies it before arming); none for other missions."""
+    if goal.mode is not Mode.GOTO or not positions:
+        return []
+    centre = swarm_centre_deg([p[0] for p in positions.values()], [p[1] for p in positions.values()])
+    fence_m = config.safety.geofence_radius_m
+    if message := goal_outside_fence(centre, (goal.lat_deg, goal.lon_deg), fence_m):
+        return [Check(None, "goal", "fail", f"{message} ([safety] geofence_radius_m)")]
+    distance = distance_to_goal_m(centre[0], centre[1], goal.lat_deg, goal.lon_deg)
+    return [Check(None, "goal", "pass", f"the goal is {distance:.0f} m from the fleet, inside the geofence "
+                                        f"radius of {fence_m:g} m")]
 
 
 def vehicle_demand_b_s(rate_hz: float) -> tuple[float, float]:

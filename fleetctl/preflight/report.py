@@ -15,7 +15,7 @@ from rich.text import Text
 
 from fleetctl.preflight.vehicle_checks import Check
 
-__all__ = ["checks_json", "preflight_exit_code", "render_checks"]
+__all__ = ["checks_json", "preflight_exit_code", "preflight_verdict", "preflight_view", "render_checks"]
 
 _STYLE = {"pass": "green", "warn": "yellow", "fail": "bold red"}
 
@@ -46,3 +46,20 @@ def checks_json(checks: Sequence[Check]) -> dict[str, Any]:
 
 def preflight_exit_code(checks: Sequence[Check]) -> int:
     return 1 if any(c.status == "fail" for c in checks) else 0
+
+
+def preflight_view(checks: Sequence[Check], every: str = "fleetctl preflight") -> Table | str:
+    """What a flight shows of its preflight: the checks that did not pass (``every``: the command that
+    lists them all), or one line if all did."""
+    shown = [c for c in checks if c.status != "pass"]
+    if not shown:
+        return f"preflight: all {len(checks)} checks pass"
+    return render_checks(checks, f"preflight (`{every}` lists every check)", rows=shown)
+
+
+def preflight_verdict(checks: Sequence[Check]) -> str:
+    """``passed``, ``passed with 2 warnings`` or ``failed``: the flight log's header says it."""
+    if preflight_exit_code(checks):
+        return "failed"
+    warnings = sum(c.status == "warn" for c in checks)
+    return f"passed with {warnings} warnings" if warnings else "passed"

@@ -33,8 +33,6 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from types import TracebackType
 
-from rich.table import Table
-
 from fleetctl.clock import Clock, WallClock
 from fleetctl.config import FleetConfig, PreflightConfig
 from fleetctl.control.goal import Goal, Mode
@@ -43,7 +41,13 @@ from fleetctl.preflight.fence_checks import px4_fence_checks
 from fleetctl.preflight.fleet_checks import fleet_checks
 from fleetctl.preflight.link_checks import link_checks
 from fleetctl.preflight.listening import listen
-from fleetctl.preflight.report import checks_json, preflight_exit_code, render_checks
+from fleetctl.preflight.report import (
+    checks_json,
+    preflight_exit_code,
+    preflight_verdict,
+    preflight_view,
+    render_checks,
+)
 from fleetctl.preflight.sensor_checks import sensor_checks
 from fleetctl.preflight.vehicle_checks import Check, vehicle_checks
 from fleetctl.sensors.base import SensorSource
@@ -189,22 +193,6 @@ async def preflight_fleet(
         return checks, links
     await links.close()
     return checks, None
-
-
-def preflight_view(checks: Sequence[Check]) -> Table | str:
-    """What a flight shows of its preflight: the checks that did not pass, or one line if all did."""
-    shown = [c for c in checks if c.status != "pass"]
-    if not shown:
-        return f"preflight: all {len(checks)} checks pass"
-    return render_checks(checks, "preflight (`fleetctl preflight` lists every check)", rows=shown)
-
-
-def preflight_verdict(checks: Sequence[Check]) -> str:
-    """``passed``, ``passed with 2 warnings`` or ``failed``: the flight log's header says it."""
-    if preflight_exit_code(checks):
-        return "failed"
-    warnings = sum(c.status == "warn" for c in checks)
-    return f"passed with {warnings} warnings" if warnings else "passed"
 
 
 def _connect_errors(exc: ConnectError) -> dict[str, str]:

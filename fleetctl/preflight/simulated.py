@@ -10,6 +10,9 @@ if it has ``[[vehicles]]`` (else ``v0``, ``v1``, ... of ``[sim] vehicles``), wit
 (``sim://laser/<id>``; a ``laser = "mavlink"`` stays PX4's DISTANCE_SENSOR, as the mission reads
 it) and a simulated UWB module (``sim://uwb/<id>``, node ids 1, 2, ... skipping the tag's unless
 given), because the simulator gives every vehicle both.
+
+A simulated flight (``hover|goto|track --sim``) runs fewer checks, and none of them listens:
+``sim_flight.py``.
 """
 
 from __future__ import annotations
