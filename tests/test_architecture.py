@@ -43,6 +43,7 @@ RANKS = {
     "analysis": 4,
     "preflight": 4,
     "monitor": 4,
+    "px4logs": 4,  # PX4's own logs: where they go, pulling them through drivers/mavsdk/logs.py
     "flight": 5,  # runs preflight before arming, and shows analysis's summary
     "sweep": 5.5,  # many simulated flights (flight/run.py) and their table; --set for commands/fly.py too
     "commands": 6,  # the command line's face, one module per command, over flight and the rest

@@ -1,4 +1,4 @@
-"""``fleetctl logs pull F``: PX4's own flight logs of a time window (``flight/ulog_pull.py``), and what it prints.
+"""``fleetctl logs pull F``: PX4's own flight logs of a time window (``px4logs/pull.py``), and what it prints.
 
 Exit codes: 0 every vehicle gave at least one log of the window; 1 a vehicle did not answer, or
 had none; 2 bad arguments (a bad time, a fleet file without vehicles, an unreadable flight log).
@@ -55,7 +55,7 @@ def pull_command(
     config_path: Path, since: str | None, until: str | None, flight: Path | None, out: Path | None,
     console: Console | None = None,
 ) -> int:
-    from fleetctl.flight.ulog_pull import PullWindow, default_out_dir, flight_window, parse_utc, pull_fleet_logs
+    from fleetctl.px4logs.pull import PullWindow, default_out_dir, flight_window, parse_utc, pull_fleet_logs
 
     err = console or Console(highlight=False, soft_wrap=True)
     if since is None and flight is None:

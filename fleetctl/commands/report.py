@@ -2,7 +2,7 @@
 CSV of a recorded flight.
 
 A file that is not a flight log raises :class:`fleetctl.flightlog.FlightLogError` (exit 2). PX4's
-own logs of the flight, pulled beside it (``analysis/ulogs.py``), are listed by path.
+own logs of the flight, pulled beside it (``px4logs/files.py``), are listed by path.
 """
 
 from __future__ import annotations
@@ -113,7 +113,7 @@ def run_report(request: ReportRequest, console: Console | None = None) -> int:
 
 def _print_ulogs(out: Console, path: Path, log: FlightLog) -> None:
     """The PX4 logs of this flight, pulled beside it (``fleetctl logs pull --flight``, ``--pull-logs``)."""
-    from fleetctl.analysis.ulogs import linked_ulogs, ulog_dir
+    from fleetctl.px4logs.files import linked_ulogs, ulog_dir
 
     ulogs = linked_ulogs(path)
     for p in ulogs:

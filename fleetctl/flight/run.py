@@ -121,7 +121,7 @@ async def fly_real(config: FleetConfig, flight: RealFlight, screen: Screen = Scr
     with captured_library_logs() as library_logs:
         code, outcome = await _fly_real(config, flight, path, library_logs, screen)
     if screen.pull_logs and outcome["flight_log"] is not None and not outcome.get("refused"):
-        from fleetctl.flight.ulog_pull import pull_after_flight
+        from fleetctl.px4logs.pull import pull_after_flight
 
         outcome["ulogs"] = [str(p) for p in await pull_after_flight(config, path, outcome)]
     _emit(screen, outcome)

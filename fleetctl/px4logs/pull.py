@@ -23,7 +23,7 @@ from typing import Any
 
 from rich.console import Console
 
-from fleetctl.analysis.ulogs import ulog_dir, ulog_name
+from fleetctl.px4logs.files import ulog_dir, ulog_name
 from fleetctl.config import ConfigError, FleetConfig
 from fleetctl.flightlog import read_flight_log
 from fleetctl.vehicle import VehicleError
