@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     if not fits:
         print(f"error: {args.log}: no vehicle was sent commands for {MIN_TICKS} consecutive ticks", file=sys.stderr)
         return 2
-    print(markdown_table(list(FIT_COLUMNS), fit_rows(fits), left=1))
+    print(markdown_table([c.replace("\n", " ") for c in FIT_COLUMNS], fit_rows(fits), left=1))
     section = sim_section(fits, str(args.log))
     print()
     print(section, end="")

@@ -1,7 +1,8 @@
 """``fleetctl radio`` and ``fleetctl identify`` as an operator runs them: the relayed fleet file,
 datagrams through the radio both ways, what it did on SIGTERM; a fit written as a [sim] section the
-fleet file loader takes; bad input as one line and exit 2."""
+fleet file loader takes, its table within 80 columns; bad input as one line and exit 2."""
 
+import io
 import signal
 import socket
 import subprocess
@@ -10,8 +11,12 @@ import time
 from pathlib import Path
 
 import pytest
+from rich.console import Console
 
+from fleetctl.analysis.vehicle_fit import FITTED, VehicleFit, sim_section
+from fleetctl.commands.identify import fit_table
 from fleetctl.config import load_config
+from fleetctl.sim.px4_vehicle import Px4Params
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -85,6 +90,23 @@ def test_identify_writes_a_sim_section_the_fleet_file_takes(tmp_path):
     config = load_config(out)
     assert config.sim.vehicle == "px4-sih"
     assert 0.3 <= config.sim.mpc_xy_vel_p_acc <= 10.0  # within the fit's bounds, a number the loader took
+
+
+def test_identify_fits_80_columns_with_units_in_the_header(tmp_path):
+    params = Px4Params(mpc_xy_vel_p_acc=4.063, mpc_xy_vel_i_acc=0.0698, sih_kdv=0.001, attitude_tau_s=0.02)
+    fits = [VehicleFit(f"px4-{i}", params, 0.002, 0.022, 471, 23.6) for i in range(4)]  # as a 20 s hover's
+    out = io.StringIO()
+    Console(file=out, width=80, highlight=False).print(fit_table(fits, "20261225T130904Z-hover.jsonl"))
+    table = out.getvalue().splitlines()
+    assert max(len(line) for line in table) <= 80 and "…" not in out.getvalue()  # nothing cut
+    header = " ".join(table[2:4])
+    assert all(unit in header for unit in ("1/s", "1/s²", "kg/s", "lag", "m/s", "RMS"))
+    assert "│ px4-0   │ 4.063 │ 0.070 │ 0.001 │    0.020 │   0.002 │   0.022 │     24 │" in table
+    assert all(key in out.getvalue().replace("\n", " ") for key in FITTED)  # the legend names the [sim] keys
+    section = sim_section(fits, "f.jsonl")
+    assert max(len(line) for line in section.splitlines()) <= 80
+    (tmp_path / "sim.toml").write_text(section)
+    assert load_config(tmp_path / "sim.toml").sim.mpc_xy_vel_p_acc == pytest.approx(4.063)
 
 
 def test_identify_refuses_what_is_not_a_flight_log(tmp_path):

@@ -25,7 +25,10 @@ from fleetctl.flightlog import FlightLog
 from fleetctl.sim.px4_vehicle import PRESETS, Px4Params, SimVehicle
 from fleetctl.sim.vehicle_replay import Replay, replay_velocity
 
-__all__ = ["FITTED", "FIT_COLUMNS", "MIN_TICKS", "VehicleFit", "fit_flight", "fit_rows", "fit_vehicle", "sim_section"]
+__all__ = [
+    "FITTED", "FIT_COLUMNS", "FIT_LEGEND", "MIN_TICKS", "VehicleFit", "fit_flight", "fit_rows", "fit_vehicle",
+    "sim_section",
+]
 
 FITTED = ("mpc_xy_vel_p_acc", "mpc_xy_vel_i_acc", "sih_kdv", "attitude_tau_s")
 BOUNDS = {"mpc_xy_vel_p_acc": (0.3, 10.0), "mpc_xy_vel_i_acc": (0.01, 5.0), "sih_kdv": (0.001, 5.0),
@@ -116,21 +119,29 @@ def _vector(values: dict) -> tuple[float, float, float]:
     return (as_float(values.get("vn")), as_float(values.get("ve")), as_float(values.get("vd")))
 
 
-FIT_COLUMNS = ("vehicle", *FITTED, "fit RMS (m/s)", "px4-sih RMS (m/s)", "ticks")
+# Short, with their units (PX4's own: src/modules/mc_pos_control/multicopter_position_control_gain_params.c,
+# "corrective acceleration in m/s^2 per m/s velocity error" and "per m velocity integral"), so that the
+# table fits 80 columns; FIT_LEGEND names the [sim] keys below it
+FIT_COLUMNS = ("vehicle", "vel P\n1/s", "vel I\n1/s²", "drag\nkg/s", "tilt lag\ns", "fit RMS\nm/s",
+               "preset\nRMS m/s", "fitted\ns")
+FIT_LEGEND = (
+    "vel P, vel I: mpc_xy_vel_p_acc, mpc_xy_vel_i_acc; drag: sih_kdv (N/(m/s), sih_mass 1 kg); tilt lag: "
+    "attitude_tau_s; RMS: |logged - modelled velocity|, horizontal, with the fit and with the px4-sih preset"
+)
 
 
 def fit_rows(fits: list[VehicleFit]) -> list[list[str]]:
     """A row of :data:`FIT_COLUMNS` per vehicle: its fitted parameters and how well they fit."""
     return [[f.vehicle_id, *(f"{getattr(f.params, k):.3f}" for k in FITTED), f"{f.rms_m_s:.3f}",
-             f"{f.start_rms_m_s:.3f}", f"{f.ticks} ({f.duration_s:.0f} s)"] for f in fits]
+             f"{f.start_rms_m_s:.3f}", f"{f.duration_s:.0f}"] for f in fits]
 
 
 def sim_section(fits: list[VehicleFit], source: str) -> str:
     """A ``[sim]`` section flying the fleet's median fit, each vehicle's fit in a comment above it."""
     lines = [f"# fitted by fleetctl/analysis/vehicle_fit.py to {source}"]
-    for f in fits:
-        values = ", ".join(f"{k} {getattr(f.params, k):.3g}" for k in FITTED)
-        lines.append(f"# {f.vehicle_id}: {values}; RMS {f.rms_m_s:.3f} m/s over {f.ticks} ticks")
+    for f in fits:  # two lines a vehicle: each within 80 columns for an id of up to 8 characters
+        p, i, kdv, tau = (f"{k} {getattr(f.params, k):.3g}" for k in FITTED)
+        lines += [f"# {f.vehicle_id}: {p}, {i},", f"#   {kdv}, {tau}; RMS {f.rms_m_s:.3f} m/s over {f.ticks} ticks"]
     lines += ["[sim]", f'vehicle = "{SimVehicle.PX4_SIH}"']
     for k in FITTED:
         lines.append(f"{k} = {float(np.median([getattr(f.params, k) for f in fits])):.4g}")
