@@ -75,7 +75,9 @@ def test_report_with_a_body_path_gives_the_tracking_error_of_a_log_without_truth
     runner = CliRunner()
     plain = runner.invoke(app, ["report", str(bare), "--out", str(tmp_path / "r0")])
     assert plain.exit_code == 0, plain.output
-    assert "tracking error" not in plain.output and "no truth of the body in the log" in plain.output
+    assert "tracking error, " not in plain.output and "no truth of the body in the log" in plain.output
+    # no number, and the way to one (an emulated or PX4 flight's end-of-flight table says the same)
+    assert "unknown: no truth of the body in the log (fleetctl report LOG --body-path TRUTH.jsonl" in plain.output
     judged = runner.invoke(
         app, ["report", str(bare), "--out", str(tmp_path / "r1"), "--body-path", str(tmp_path / "tag.jsonl")]
     )

@@ -92,6 +92,7 @@ class FlightSummary:
     localization_settle_s: float = 20.0  # the localization error after this much (else the whole mission)
     localization_settled: bool = True  # False: the mission was shorter, its error is over all of it
     has_body_truth: bool = False  # the simulator's truth of the reference body is in the log
+    tracked: bool = False  # a track flight: a tracking error is asked for, truth or not
     goto: GotoResult | None = None  # goto flights: time to arrive, final distance, path length
     # a formation that changed (analysis/formation_error.py, analysis/departures.py): the pair
     # distance, side and altitude errors above are over the vehicles in the formation at each tick,
@@ -201,6 +202,7 @@ def summarize(
         settle_s=w.settle_s,
         localization_settle_s=w.localization_settle_s,
         has_body_truth=arr.target_ned_m is not None,
+        tracked=log.header.get("mode") == "track",
         goto=goto_result(log, arr),
         departures=tuple(departures(log, f.ids, float(t[0]))),
         formation_stretches=formation.stretches,

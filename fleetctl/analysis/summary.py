@@ -166,6 +166,9 @@ def summary_rows(s: FlightSummary, context: ReportContext | None = None) -> list
              _m(s.tracking_error_max_after_m) if s.settled else f"- (the mission lasted {s.mission_s:.1f} s)"),
             ("tracking error, final", _m(s.tracking_error_final_m)),
         ]
+    elif s.tracked:  # a real flight: the body's path is known only outside the log
+        rows.append(("tracking error", "unknown: no truth of the body in the log "
+                                       "(fleetctl report LOG --body-path TRUTH.jsonl judges it)"))
     rows += list(c.law_rows) if c is not None else []
     if math.isfinite(s.heading_error_mean_deg):
         rows.append((f"heading error, {w}",
