@@ -307,8 +307,9 @@ print(at_first_tick[0], sorted(m for m in sys.modules if m in ("scipy.optimize",
     ("flight", "loaded"),
     [
         (["hover"], []),  # the potential law: no scipy at all (about 47 MB less)
-        (["track"], ["scipy.special"]),  # the UWB fix's chi-square gate
+        (["track"], []),  # the UWB fix's chi-square gate is plain Python (estimation/chi_square.py)
         (["hover", "-c", "configs/sim-many.toml"], ["scipy.optimize", "scipy.special"]),  # the lattice's slots
+        # (scipy.optimize imports scipy.special itself)
     ],
 )
 def test_a_flight_loads_scipy_only_for_the_laws_that_need_it_and_before_the_first_tick(tmp_path, flight, loaded):

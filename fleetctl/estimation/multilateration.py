@@ -36,11 +36,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from fleetctl.estimation.chi_square import chi2_isf
 
 __all__ = ["Fix", "RangeModel", "load_gate_limits", "multilaterate"]
 
@@ -149,19 +150,15 @@ def _worst_range(
 
 
 def load_gate_limits(params: RangeModel, max_ranges: int) -> None:
-    """Compute the gate's limits for fixes of up to ``max_ranges`` ranges now, before the flight:
-    ``scipy.special`` costs about 23 MB and 0.1 s to import, which no tick should wait for and a
-    flight that locates nothing never needs."""
+    """Compute the gate's limits for fixes of up to ``max_ranges`` ranges now, before the flight
+    (``estimation/chi_square.py``, a few ms for N = 64), so that no tick waits for them."""
     for ranges in range(3, max(3, max_ranges) + 1):
         _chi2_quantile(ranges - 2, params.gate_false_alarm)
 
 
-@lru_cache(maxsize=64)
 def _chi2_quantile(dof: int, tail: float) -> float:
-    """x with P(chi-square(dof) > x) = tail."""
-    from scipy.special import chdtri  # loaded before a flight by load_gate_limits
-
-    return float(chdtri(dof, tail))
+    """x with P(chi-square(dof) > x) = tail (cached by ``chi2_isf``)."""
+    return chi2_isf(dof, tail)
 
 
 def _solve(
