@@ -84,45 +84,66 @@ class World:
 
     def _step(self, dt: float) -> None:
         # Several steps a tick (physics_dt_s), each a few small-array numpy calls, written for their
-        # per-call cost (np.where over fancy-indexed assignment, minimum/maximum over np.clip).
+        # per-call cost (np.where over fancy-indexed assignment, minimum/maximum over np.clip, the
+        # targets as one array of the autopilots' answers, and the ground's and the yaw's masks
+        # skipped while no vehicle needs them: the same arithmetic on the vehicles that do).
         if self.faults.any:
             self.faults.apply(self)
-        n = self.n_vehicles
-        pos = self.pos_ned_m
+        pos, t = self.pos_ned_m, self.t_s
         on_ground_before = (-pos[:, 2] < GROUND_EPS_M).tolist()  # on_ground(i) of every vehicle
-        targets = np.empty((n, 3))
-        yaw_targets = np.empty(n)
-        for i, ap in enumerate(self.autopilots):
-            ap.update(self.t_s, pos[i], on_ground_before[i])
-            targets[i], yaw_targets[i] = ap.velocity_target(pos[i])
-        armed = np.array([ap.armed for ap in self.autopilots])
+        answers = []
+        for ap, p, ground in zip(self.autopilots, pos, on_ground_before, strict=True):
+            ap.update(t, p, ground)
+            answers.append(ap.velocity_target(p))
+        targets = np.array([a[0] for a in answers], dtype=float).reshape(-1, 3)
+        yaw_targets = np.array([a[1] for a in answers], dtype=float)
+        armed_list = [ap.armed for ap in self.autopilots]
+        armed = np.array(armed_list, dtype=bool)
+        every_armed = all(armed_list)
 
         if self.px4 is not None:
             self.px4.reset(~armed, self.vel_ned_m_s)
-            vel = np.where(armed[:, None], self.px4.step(self.vel_ned_m_s, targets, dt), 0.0)
+            vel = self.px4.step(self.vel_ned_m_s, targets, dt)
         else:
-            vel = np.where(armed[:, None], self.vel_ned_m_s + self._first_order_change(targets, dt), 0.0)
+            vel = self.vel_ned_m_s + self._first_order_change(targets, dt)
+        if not every_armed:
+            vel = np.where(armed[:, None], vel, 0.0)
 
         new_pos = pos + vel * dt
-        down = np.where(armed, new_pos[:, 2], 0.0)  # a disarmed vehicle rests on the ground (disarm in air is refused)
-        grounded = down >= 0.0
-        new_pos[:, 2] = np.where(grounded, 0.0, down)
-        vel[:, 2] = np.where(grounded, np.minimum(vel[:, 2], 0.0), vel[:, 2])
-        at_rest = grounded & (vel[:, 2] >= 0) & ~armed
-        vel[:, :2] = np.where(at_rest[:, None], 0.0, vel[:, :2])
-        self.airborne_s += dt * (armed & ~grounded)
+        down = new_pos[:, 2] if every_armed else np.where(armed, new_pos[:, 2], 0.0)
+        grounded = down >= 0.0  # a disarmed vehicle rests on the ground (disarm in air is refused)
+        if every_armed and not grounded.any():  # all flying: nothing below touches them
+            self.airborne_s += dt
+        else:
+            new_pos[:, 2] = np.where(grounded, 0.0, down)
+            vel[:, 2] = np.where(grounded, np.minimum(vel[:, 2], 0.0), vel[:, 2])
+            at_rest = grounded & (vel[:, 2] >= 0) & ~armed
+            vel[:, :2] = np.where(at_rest[:, None], 0.0, vel[:, :2])
+            self.airborne_s += dt * (armed & ~grounded)
         self.pos_ned_m, self.vel_ned_m_s = new_pos, vel
-
-        steer = armed & np.isfinite(yaw_targets)
-        if steer.any():
-            err = (yaw_targets[steer] - self.heading_deg[steer] + 180.0) % 360.0 - 180.0
-            beta = 1.0 - math.exp(-dt / self.sim.yaw_tau_s)
-            max_step = self.sim.max_yaw_rate_deg_s * dt
-            self.heading_deg[steer] = np.mod(self.heading_deg[steer] + _clip(beta * err, max_step), 360.0)
+        self._steer(dt, armed, every_armed, yaw_targets)
 
         if self.body is not None and self.body_pos_ned_m is not None:
             self.body_pos_ned_m = self.body_pos_ned_m + self.body.velocity_ned_m_s(self.t_s + dt / 2) * dt
         self.t_s += dt
+
+    def _steer(
+        self, dt: float, armed: NDArray[np.bool_], every_armed: bool, yaw_targets: NDArray[np.float64]
+    ) -> None:
+        """The heading toward each armed vehicle's yaw target (NaN: keep it), first-order, rate-limited."""
+        finite = np.isfinite(yaw_targets)
+        steer = finite if every_armed else armed & finite
+        every = bool(steer.all())
+        if not every and not steer.any():
+            return
+        beta = 1.0 - math.exp(-dt / self.sim.yaw_tau_s)
+        max_step = self.sim.max_yaw_rate_deg_s * dt
+        if every:  # the same operations as below, without the masks
+            err = (yaw_targets - self.heading_deg + 180.0) % 360.0 - 180.0
+            np.mod(self.heading_deg + _clip(beta * err, max_step), 360.0, out=self.heading_deg)
+            return
+        err = (yaw_targets[steer] - self.heading_deg[steer] + 180.0) % 360.0 - 180.0
+        self.heading_deg[steer] = np.mod(self.heading_deg[steer] + _clip(beta * err, max_step), 360.0)
 
     def _first_order_change(self, targets: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
         # first-order velocity response (1 - e^{-dt/tau} is exact for a constant target) with
