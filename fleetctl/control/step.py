@@ -19,6 +19,7 @@ from fleetctl.control.feedforward import (
     correction_ranges,
     feedforward_tracking_ne,
 )
+from fleetctl.control.finite import nan_to_zero
 from fleetctl.control.gains import ControlParams, SwarmGains, TrackGains, YawGains, formation_pair_distances_m
 from fleetctl.control.geometry import bearing_matrix_deg, horizontal_distance_m, unit_vectors_ne
 from fleetctl.control.goal import Goal, Mode
@@ -114,7 +115,7 @@ def pair_distances_m(state: FleetState) -> tuple[NDArray[np.float64], NDArray[np
     uwb = horizontal_distance_m(state.pair_range_m, h[:, None], h[None, :])
     fallback = ~np.isfinite(uwb)
     np.fill_diagonal(fallback, False)
-    return np.where(fallback, state.gnss_distance_m, np.nan_to_num(uwb)), fallback
+    return np.where(fallback, state.gnss_distance_m, nan_to_zero(uwb)), fallback
 
 
 def control_step(

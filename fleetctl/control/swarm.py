@@ -12,6 +12,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from fleetctl.control.finite import nan_to_zero
 from fleetctl.formation_geometry import rest_pair_distances_m
 
 __all__ = [
@@ -46,7 +47,7 @@ def swarm_velocity_horizontal(
     n = len(dist_m)
     act = np.ones(n, bool) if active is None else np.asarray(active, bool)
     mask = act[:, None] & act[None, :] & ~np.eye(n, dtype=bool)
-    force = np.where(mask, pair_force(np.nan_to_num(dist_m), a, b, c), 0.0)
+    force = np.where(mask, pair_force(nan_to_zero(dist_m), a, b, c), 0.0)
     return np.einsum("ij,ijk->ik", force, unit_ne)
 
 

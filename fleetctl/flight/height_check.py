@@ -50,6 +50,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from fleetctl.control.finite import nan_to_zero
+
 __all__ = [
     "DISAGREE_PERSIST_S",
     "STUCK_AFTER_S",
@@ -154,7 +156,7 @@ class HeightCrossCheck:
         self, reading_m: NDArray[np.float64], climbed_m: NDArray[np.float64], told: set[int]
     ) -> list[LaserDistrust]:
         """Lasers whose readings jump more than the vehicle moves (each new reading against the last)."""
-        self._climb_since_reading_m += np.nan_to_num(climbed_m)
+        self._climb_since_reading_m += nan_to_zero(climbed_m)
         with np.errstate(invalid="ignore"):
             new = np.isfinite(reading_m) & (reading_m != self._last_reading_m)
             jump = np.minimum(np.abs(reading_m - self._last_reading_m - self._climb_since_reading_m), NOISE_JUMP_CAP_M)
@@ -181,7 +183,7 @@ class HeightCrossCheck:
         self._steady_value_m = np.where(moved, reading_m, self._steady_value_m)
         self._steady_since_s = np.where(moved, now_s, self._steady_since_s)
         self._steady_alt_m = np.where(moved, alt_m, self._steady_alt_m)
-        self._moved_m = np.where(moved, 0.0, self._moved_m + np.nan_to_num(climbed_m))
+        self._moved_m = np.where(moved, 0.0, self._moved_m + nan_to_zero(climbed_m))
         px4_m, commanded_m = self._moved_m
         held_s = now_s - self._steady_since_s
         drift_m = alt_m - self._steady_alt_m

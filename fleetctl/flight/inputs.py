@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fleetctl.config import FleetConfig
+from fleetctl.control.finite import nan_to_zero
 from fleetctl.control.geometry import gnss_distance_matrix_m, horizontal_distance_m
 from fleetctl.control.step import BodyEstimate, FleetState
 from fleetctl.estimation.localization import LocalizerParams, LocalizerState, TargetEstimate, estimate_target
@@ -148,7 +149,7 @@ class FleetInputs:
         state = FleetState(
             lat_deg=lat,
             lon_deg=lon,
-            height_m=np.nan_to_num(heights.laws_m),
+            height_m=nan_to_zero(heights.laws_m),
             heading_deg=np.array([t.heading_deg for t in tel]),
             pair_range_m=pairs_m,
             gnss_distance_m=gnss_m,
@@ -173,7 +174,7 @@ class FleetInputs:
         fresh = self.gate.fresh(now, self.safety.sensor_timeout_s)
         pairs_m = fused_pair_ranges(fresh[:, :n])
         gated = self.gate.rejections[:, :n] >= GATED_IN_A_ROW
-        found = tuple(self.uwb.update(PairRanges(pairs_m, gated | gated.T), gnss_m, np.nan_to_num(height_m)))
+        found = tuple(self.uwb.update(PairRanges(pairs_m, gated | gated.T), gnss_m, nan_to_zero(height_m)))
         out = self.uwb.distrusted
         laws_m = np.where(out[:, None] | out[None, :], np.nan, pairs_m) if out.any() else pairs_m
         return pairs_m, laws_m, np.where(out, np.nan, fresh[:, n]), found
