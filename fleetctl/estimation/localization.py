@@ -104,6 +104,11 @@ class TargetEstimate:
     manoeuvre_prob: float = math.nan  # the detector IMM's weight on its manoeuvre model
 
 
+# the 4 x 4 process noise is the 2 x 2 per-axis one times the 2 x 2 identity, built by indexing
+_AXIS = np.array([0, 0, 1, 1])
+_SAME_AXIS = np.kron(np.ones((2, 2)), np.eye(2))
+
+
 def estimate_target(
     state: LocalizerState,
     anchors_ne_m: ArrayLike,
@@ -188,7 +193,7 @@ def _predict(
     f = np.eye(4)
     f[0, 2] = f[1, 3] = dt
     q1 = params.accel_sigma_m_s2**2 * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
-    q = np.kron(q1, np.eye(2))  # order (n, e, vn, ve)
+    q = q1[_AXIS][:, _AXIS] * _SAME_AXIS  # np.kron(q1, np.eye(2)), the same products: order (n, e, vn, ve)
     cov = f @ state.cov_m @ f.T + q
     return state.pos_ne_m + dt * state.vel_ne_m_s, state.vel_ne_m_s.copy(), cov
 

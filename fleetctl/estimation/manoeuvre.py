@@ -106,6 +106,15 @@ def _models(dt: float, params: ManoeuvreParams) -> tuple[NDArray[np.float64], ND
     return f_all, q_all
 
 
+@functools.lru_cache(maxsize=8)
+def _transitions(models: int, stay_prob: float) -> NDArray[np.float64]:
+    """The Markov chain's matrix: stay with ``stay_prob``, else any other model alike; read-only, shared."""
+    trans = np.full((models, models), (1 - stay_prob) / (models - 1))
+    np.fill_diagonal(trans, stay_prob)
+    trans.flags.writeable = False
+    return trans
+
+
 def imm_step(state: ManoeuvreState, fix: Fix | None, t_s: float, params: ManoeuvreParams) -> ManoeuvreState:
     """One step: mix, predict to ``t_s``, and update with the fix (``None``: predict only)."""
     if state.x is None or state.cov is None or state.prob is None:
@@ -118,9 +127,8 @@ def imm_step(state: ManoeuvreState, fix: Fix | None, t_s: float, params: Manoeuv
         x = np.concatenate([fix.pos_ne_m, np.zeros(4)])
         m = len(_models(0.0, params)[0])
         return ManoeuvreState(t_s, np.stack([x] * m), np.stack([cov] * m), np.full(m, 1.0 / m))
-    p, mu = params.stay_prob, state.prob
-    trans = np.full((len(mu), len(mu)), (1 - p) / (len(mu) - 1))  # trans[i, j]: from model i to model j
-    np.fill_diagonal(trans, p)
+    mu = state.prob
+    trans = _transitions(len(mu), params.stay_prob)  # trans[i, j]: from model i to model j
     c = mu @ trans
     w = trans * mu[:, None] / c[None, :]  # w[i, j]: weight of model i in model j's mixed start
     x0 = w.T @ state.x
