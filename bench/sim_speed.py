@@ -57,6 +57,7 @@ RELAXED_FROM_N = 16
 @dataclass(frozen=True)
 class Flight:
     wall_s: float
+    cpu_s: float  # this process's CPU time (user + system): what a busy machine's other work does not inflate
     sim_s: float
     mission_s: float
     reason: str
@@ -77,41 +78,44 @@ def fly_once(case: Case, duration_s: float, seed: int, directory: Path) -> Fligh
     config = bench_config(case.vehicles)
     fleet = build_sim_fleet(config, case.scenario, "square", seed)
     path = directory / f"n{case.vehicles}-{case.mode}-s{seed}.jsonl"
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     with FlightLogWriter(path) as log:
         handle = FleetHandle(fleet.vehicles, fleet.sensors, fleet.clock, "sim", truth=fleet.truth)
         mission = Mission(handle, config, FlightPlan(Goal(case.mode), duration_s), log)
         result = asyncio.run(mission.run())
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     summary = summarize(read_flight_log(path))
-    return Flight(wall, fleet.world.t_s, summary.mission_s, result.reason, result.ticks,
+    return Flight(wall, cpu, fleet.world.t_s, summary.mission_s, result.reason, result.ticks,
                   summary.min_separation_m, path.stat().st_size / 1e6)
 
 
 def run(args: argparse.Namespace) -> Section:
     columns = ["N", "mode", "flights", "simulated s", "mission s", "wall s (median)", "simulated s per wall s",
-               "wall ms per tick", "end", "closest pair m", "log MB"]
+               "wall ms per tick", "CPU s (median)", "simulated s per CPU s", "end", "closest pair m", "log MB"]
     rows, data = [], {}
     with tempfile.TemporaryDirectory() as tmp:
         for case in CASES:
             repeats = case.repeats or args.repeats
             flights = [fly_once(case, args.duration, seed, Path(tmp)) for seed in range(1, repeats + 1)]
             wall = statistics.median(f.wall_s for f in flights)
+            cpu = statistics.median(f.cpu_s for f in flights)
             sim = statistics.median(f.sim_s for f in flights)
             ticks = statistics.median(f.ticks for f in flights)
             reasons = sorted({f.reason for f in flights})
-            data[f"{case.vehicles}-{case.mode}"] = {"speed": sim / wall, "wall_ms_per_tick": 1000 * wall / ticks}
+            data[f"{case.vehicles}-{case.mode}"] = {"speed": sim / wall, "wall_ms_per_tick": 1000 * wall / ticks,
+                                                "speed_cpu": sim / cpu}
             rows.append([
                 str(case.vehicles), case.mode, str(repeats), fmt(sim, 1),
                 fmt(statistics.median(f.mission_s for f in flights), 1), fmt(wall, 2), fmt(sim / wall, 1),
-                fmt(1000 * wall / ticks, 2), ", ".join(reasons),
+                fmt(1000 * wall / ticks, 2), fmt(cpu, 2), fmt(sim / cpu, 1), ", ".join(reasons),
                 fmt(min(f.min_separation_m for f in flights), 2), fmt(max(f.log_mb for f in flights), 1),
             ])
             print(f"sim: N={case.vehicles} {case.mode} done ({wall:.1f} s wall)", file=sys.stderr, flush=True)
     body = (
         f"Lockstep `Mission` flights (what `fleetctl {{track,hover}} --sim` runs), mission {args.duration:g} s "
         "plus climb and landing, start `square`, seeds 1..flights, the flight log written as by the CLI. "
-        "`wall ms per tick` includes the World, the simulated sensors and the log.\n\n"
+        "`wall ms per tick` includes the World, the simulated sensors and the log; `CPU s` is the process's "
+        "CPU time over the same span, which other work on a shared machine inflates far less than the wall time.\n\n"
         + markdown_table(columns, rows, left=2)
     )
     notes = [
