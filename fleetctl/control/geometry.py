@@ -110,8 +110,11 @@ def gnss_distance_matrix_m(lat_deg: ArrayLike, lon_deg: ArrayLike) -> NDArray[np
     """
     lat, lon = np.asarray(lat_deg, float), np.asarray(lon_deg, float)
     n = len(lat)
-    out = np.full((n, n), np.nan)
     ok = np.isfinite(lat) & np.isfinite(lon)
+    if n and ok.all():  # every vehicle placed: the same numbers as below, without the selections
+        ned = LocalFrame(float(lat.mean()), float(lon.mean())).to_ned(lat, lon)
+        return np.linalg.norm(ned[:, None, :2] - ned[None, :, :2], axis=-1)
+    out = np.full((n, n), np.nan)
     if ok.any():
         ned = LocalFrame(float(lat[ok].mean()), float(lon[ok].mean())).to_ned(lat[ok], lon[ok])
         placed = np.flatnonzero(ok)

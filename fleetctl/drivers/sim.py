@@ -21,7 +21,7 @@ from fleetctl.config.px4_fence import fences_at_rest
 from fleetctl.sim.autopilot import AutopilotRejection
 from fleetctl.sim.fleet import SimWorld, build_sim_world
 from fleetctl.sim.sensors import SimGnss
-from fleetctl.sim.world import World
+from fleetctl.sim.world import GROUND_EPS_M, World
 from fleetctl.vehicle import (
     RECENT_TEXTS_S,
     CommandRejected,
@@ -79,21 +79,22 @@ class SimVehicle:
         return self.world.faults.any and self.world.faults.link_silent(self.index, self.world.t_s)
 
     def _telemetry(self) -> Telemetry:
-        lat, lon, alt = self.gnss.fix()
+        lat, lon, alt = self.gnss.fix_floats()
         i, w = self.index, self.world
-        vel = w.vel_ned_m_s[i]
+        vn, ve, vd = w.vel_ned_m_s[i].tolist()
+        height_m = -float(w.pos_ned_m[i, 2])
         return Telemetry(
-            lat_deg=float(lat[i]),
-            lon_deg=float(lon[i]),
-            alt_rel_m=float(alt[i]),
+            lat_deg=lat[i],
+            lon_deg=lon[i],
+            alt_rel_m=alt[i],
             heading_deg=float(w.heading_deg[i]),
-            vel_ned_m_s=(float(vel[0]), float(vel[1]), float(vel[2])),
+            vel_ned_m_s=(vn, ve, vd),
             armed=self._autopilot.armed,
-            in_air=not w.on_ground(i),
+            in_air=not height_m < GROUND_EPS_M,  # World.on_ground, on the same float
             mode=self._autopilot.mode,
             battery_pct=w.battery_pct(i),
             stamp_s=w.t_s if self.connected else -math.inf,
-            distance_sensor_m=float(-w.pos_ned_m[i, 2]),
+            distance_sensor_m=height_m,
             distance_sensor_stamp_s=w.t_s if self.connected else -math.inf,
             heartbeat_stamp_s=w.t_s if self.connected else -math.inf,
         )

@@ -216,7 +216,7 @@ class SimAutopilot:
         v = self.params.hold_gain_1_s * (goal - pos)
         if horizontal_only:
             v[2] = 0.0
-        speed = float(np.linalg.norm(v))
+        speed = math.sqrt(v.dot(v))  # np.linalg.norm's own sum and root, without its checks
         if speed > self.params.hold_max_speed_m_s:
             v *= self.params.hold_max_speed_m_s / speed
         return v

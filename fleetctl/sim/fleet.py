@@ -39,13 +39,13 @@ class SimWorld:
         w = self.world
         body = w.body_pos_ned_m
         return {
-            "vehicles": [_ned(p) for p in w.pos_ned_m],
-            "target": None if body is None else _ned(body),
+            "vehicles": [_ned(p) for p in w.pos_ned_m.tolist()],  # Python floats, converted at once
+            "target": None if body is None else _ned(body.tolist()),
         }
 
 
-def _ned(p: np.ndarray) -> dict[str, float]:
-    return {"n": round(float(p[0]), 4), "e": round(float(p[1]), 4), "d": round(float(p[2]), 4)}
+def _ned(p: list[float]) -> dict[str, float]:
+    return {"n": round(p[0], 4), "e": round(p[1], 4), "d": round(p[2], 4)}
 
 
 def build_sim_world(

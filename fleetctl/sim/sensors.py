@@ -47,6 +47,7 @@ class SimGnss:
         self.error_ned_m = rng.normal(0.0, 1.0, size=(world.n_vehicles, 3)) * self.sigma
         self._stamp_s = -math.inf
         self._fix: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None = None
+        self._fix_floats: tuple[list[float], list[float], list[float]] | None = None
 
     def fix(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """(lat deg, lon deg, altitude above the origin m) of every vehicle, now."""
@@ -62,8 +63,17 @@ class SimGnss:
                 noisy[self.world.faults.gnss_lost(len(noisy), t)] = np.nan
             lat, lon, h = self.frame.to_geodetic(noisy[:, 0], noisy[:, 1], noisy[:, 2])
             self._fix = (lat, lon, h - self.frame.alt0_m)
+            self._fix_floats = None
             self._stamp_s = t
         return self._fix
+
+    def fix_floats(self) -> tuple[list[float], list[float], list[float]]:
+        """:meth:`fix` as Python floats (the same numbers), converted once per World time for
+        every vehicle's telemetry."""
+        fix = self.fix()
+        if self._fix_floats is None:
+            self._fix_floats = (fix[0].tolist(), fix[1].tolist(), fix[2].tolist())
+        return self._fix_floats
 
 
 def _next_due_s(due_s: float, t_s: float, period_s: float) -> float:

@@ -25,7 +25,7 @@ from fleetctl.sim.faults import WorldFaults
 from fleetctl.sim.px4_vehicle import Px4Vehicle, sim_px4_params
 from fleetctl.sim.scenarios import BodyMotion
 
-__all__ = ["World"]
+__all__ = ["GROUND_EPS_M", "World"]
 
 GROUND_EPS_M = 0.02
 
