@@ -3,6 +3,7 @@ writes ``bench/RESULTS.md``.
 
     python -m bench control     one tick's control computation, N = 4 .. 256
     python -m bench sim         simulated seconds per wall second (lockstep simulator)
+    python -m bench.sim_logs --out DIR [--against OLD]  fixed-seed simulator flights, their logs compared with OLD's
     python -m bench realpath    fleetctl hover against the emulator in real time, N = 4 .. 64
     python -m bench floor       a minimal pymavlink ground station against the same emulator
     python -m bench mavsdk-floor  fleetctl's MAVSDK links without the laws, against the same emulator
