@@ -4,7 +4,8 @@
 
 Relays each vehicle of fleet file F (``fleetctl.sim.radio.run_radio``: PX4 keeps sending to F's
 udpin port, fleetctl listens K ports above it). Prints ``ready`` once it listens; on SIGTERM /
-SIGINT it stops and writes what it did per vehicle and direction to ``--out`` (JSON).
+SIGINT it stops and writes what it did per vehicle and direction to ``--out`` (JSON): its counts, and the
+MAVLink frames offered each wall-clock second by message id (``fleetctl.sim.radio.traffic``).
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
 
         done = await run_radio(spec, routes, say=say, stop=stop)
         counts = {r.name: {d.value: asdict(done.counts(r.name, d)) for d in Direction} for r in done.routes}
-        args.out.write_text(json.dumps({"spec": spec.text(), "counts": counts}, indent=1))
+        traffic = {r.name: {d.value: done.traffic[(r.name, d)].to_json() for d in Direction} for r in done.routes}
+        args.out.write_text(json.dumps({"spec": spec.text(), "counts": counts, "traffic": traffic}, indent=1))
 
     asyncio.run(relay())
     return 0

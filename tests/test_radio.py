@@ -8,6 +8,7 @@ import struct
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mavlink2
 
 from fleetctl.sim.emulate.ports import free_base_port
 from fleetctl.sim.radio import (
@@ -19,7 +20,9 @@ from fleetctl.sim.radio import (
     RadioSpec,
     RadioSpecError,
     Route,
+    Traffic,
     fleet_routes,
+    mavlink_frames,
     open_relay,
     parse_radio_spec,
     relayed_fleet_text,
@@ -247,6 +250,66 @@ def test_relay_answers_px4_at_the_address_it_sends_from():
 
     down, up, counts = asyncio.run(round_trip())
     assert (down, up, counts.delivered) == ([b"heartbeat"], [b"setpoint"], 1)
+
+
+# --- the tally of MAVLink frames -------------------------------------------------------------
+
+
+def _px4_frames() -> tuple[bytes, bytes]:
+    """A HEARTBEAT and a GLOBAL_POSITION_INT as PX4 sends them (MAVLink 2, pymavlink's encoder)."""
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    heartbeat = mav.heartbeat_encode(2, 12, 157, 0, 4).pack(mav)
+    position = mav.global_position_int_encode(1000, 454671160, -737578370, 240000, 5000, 1, 2, 3, 9000).pack(mav)
+    return heartbeat, position
+
+
+def test_frames_of_a_datagram_by_message_and_wire_size():
+    heartbeat, position = _px4_frames()
+    assert (len(heartbeat), len(position)) == (21, 40)  # 10 + payload + 2: 9 and 28 bytes of payload
+    assert list(mavlink_frames(b"\x00" + heartbeat + position)) == [(0, 21), (33, 40)]  # a stray byte skipped
+    signed = bytearray(position)
+    signed[2] |= 0x01  # MAVLINK_IFLAG_SIGNED: 13 bytes of signature follow the CRC
+    assert list(mavlink_frames(bytes(signed) + b"s" * 13)) == [(33, 53)]
+    assert list(mavlink_frames(heartbeat + position[:20])) == [(0, 21)]  # a frame cut short is not counted
+    v1 = bytes([0xFE, 9, 0, 1, 1, 0]) + b"p" * 9 + b"cc"  # MAVLink 1 HEARTBEAT: 6 + 9 + 2
+    assert list(mavlink_frames(v1)) == [(0, 17)]
+
+
+def test_traffic_by_second_and_message():
+    heartbeat, position = _px4_frames()
+    traffic = Traffic()
+    for k in range(40):  # 20 positions a second for 2 s, a heartbeat a second
+        t = 100.0 + 0.05 * k
+        traffic.add(t, position + (heartbeat if k % 20 == 0 else b""))
+    assert traffic.window(100, 102) == {33: (40, 1600), 0: (2, 42)}
+    assert traffic.bytes_per_s(100, 102) == pytest.approx(821.0)
+    assert traffic.bytes_per_s(101, 102) == pytest.approx(821.0)
+    assert traffic.bytes_per_s(102, 110) == 0.0
+    assert Traffic.from_json(traffic.to_json()).window(100, 102) == traffic.window(100, 102)
+
+
+def test_relay_tallies_what_is_offered_lost_or_not():
+    heartbeat, position = _px4_frames()
+
+    async def offered():
+        ends = Ends()
+        relay = await open_relay(parse_radio_spec("loss=50%,seed=4"), [ends.route])
+        try:
+            for _ in range(100):
+                ends.px4.sendto(heartbeat + position, ends.route.vehicle)
+                await asyncio.sleep(0.001)
+            await asyncio.sleep(0.1)
+        finally:
+            relay.close()
+            ends.close()
+        return relay
+
+    relay = asyncio.run(offered())
+    traffic = relay.traffic[("px4-0", Direction.DOWN)]
+    counts = relay.counts("px4-0", Direction.DOWN)
+    assert counts.lost > 20  # the loss draw took some ...
+    seconds = sorted(traffic.seconds)
+    assert traffic.window(seconds[0], seconds[-1] + 1) == {0: (100, 2100), 33: (100, 4000)}  # ... the tally all
 
 
 # --- routes from a fleet file ------------------------------------------------------------------

@@ -5,13 +5,15 @@ instance i sends from 14580 + i to 127.0.0.1:14540 + i, /work/shared/px4-sitl/RE
 answers PX4 at the address PX4's datagrams come from; the ground side sends to the port fleetctl
 listens on (its fleet file's ``udpin://127.0.0.1:<port>``), from a socket of its own, at which
 MAVSDK then answers. Each datagram goes through its direction's :class:`Channel` and is sent at
-the delivery time the channel drew (``loop.call_at``), in arrival order unless it reorders.
+the delivery time the channel drew (``loop.call_at``), in arrival order unless it reorders. Every
+datagram offered, lost or not, is tallied by MAVLink message and wall-clock second (:class:`Traffic`).
 """
 
 from __future__ import annotations
 
 import asyncio
 import socket
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -19,6 +21,7 @@ from typing import Any
 
 from fleetctl.sim.radio.channel import Air, Channel, ChannelCounts
 from fleetctl.sim.radio.spec import Direction, RadioSpec
+from fleetctl.sim.radio.traffic import Traffic
 
 __all__ = ["RadioRelay", "Route", "Routes", "open_relay"]
 
@@ -57,6 +60,7 @@ class RadioRelay:
     def __init__(self, spec: RadioSpec, routes: Sequence[Route]) -> None:
         self.spec, self.routes = spec, tuple(routes)
         self.channels: dict[tuple[str, Direction], Channel] = {}
+        self.traffic = {(r.name, d): Traffic() for r in self.routes for d in Direction}
         shared = self._air() if spec.shared else None
         for k, route in enumerate(self.routes):
             air = shared or self._air()
@@ -107,6 +111,7 @@ class RadioRelay:
 
     def _schedule(self, route: Route, direction: Direction, data: bytes, to: Address) -> None:
         assert self._loop is not None
+        self.traffic[(route.name, direction)].add(time.time(), data)
         at = self.channels[(route.name, direction)].admit(self._loop.time(), len(data))
         if at is None:
             return
