@@ -101,8 +101,9 @@ def not_armable_at_preflight(code: int | None, stderr: str) -> bool:
     """PX4 said "not armable" when preflight looked, or denied the arm for its own checks: EKF2's
     checks ("horizontal velocity unstable") flap for a moment now and then on a busy machine, and
     a flight with ``--skip-preflight`` meets that at the arm; the operator tries again."""
-    at_preflight = "preflight failed" in stderr and "not armable" in stderr
-    at_arm = "arming failed" in stderr and "COMMAND_DENIED" in stderr and "PX4: Preflight Fail: " in stderr
+    flat = re.sub(r"[│\s]+", " ", stderr)  # a table cell wraps "not" and "armable" onto two rows
+    at_preflight = "preflight failed" in flat and "not armable" in flat
+    at_arm = "arming failed" in flat and "COMMAND_DENIED" in flat and "PX4: Preflight Fail: " in flat
     return code == 1 and (at_preflight or at_arm)
 
 

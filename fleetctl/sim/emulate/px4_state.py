@@ -45,6 +45,9 @@ class VehicleFaults:
     deny_offboard: bool = False  # every switch to offboard is rejected
     battery_pct: float | None = None  # a fixed battery level (low-battery tests)
     rc_takeover_at_s: float = math.inf  # a pilot switches to Position mode with the sticks
+    # ... or this long after the vehicle first entered Offboard: a takeover in the mission however
+    # long the connect, the arm and the climb took (at 9 s after boot it once came in the climb)
+    rc_takeover_in_offboard_s: float = math.inf
     sys_id: int | None = None  # MAV_SYS_ID other than index + 1 (duplicate-id tests)
     start_in_air_m: float = 0.0  # > 0: boots armed, hovering this high in Hold (another ground station flew it)
 
@@ -67,6 +70,7 @@ class Px4State:
         self.params_extra: dict[str, float] = {"MAV_SYS_ID": float(self.sys_id)}
         self.arm_denials_left = 1 if startup.first_arm_denied else 0
         self._rc_taken = False
+        self._offboard_at_s = math.inf  # when it first entered Offboard
 
     @property
     def autopilot(self) -> SimAutopilot:
@@ -106,7 +110,11 @@ class Px4State:
         ap = self.autopilot
         if ap.mode is FlightMode.TAKEOFF and abs(self.pos_ned_m[2] - ap.hold_pos_ned_m[2]) < TAKEOFF_REACHED_M:
             ap.hold(self.pos_ned_m)  # PX4 switches to Hold when the takeoff altitude is reached
-        if t_s >= self.faults.rc_takeover_at_s and not self._rc_taken:
+        if ap.mode is FlightMode.OFFBOARD and self._offboard_at_s == math.inf:
+            self._offboard_at_s = t_s
+        in_offboard_s = t_s - self._offboard_at_s
+        if not self._rc_taken and (t_s >= self.faults.rc_takeover_at_s
+                                   or in_offboard_s >= self.faults.rc_takeover_in_offboard_s):
             self._rc_taken = True
             ap.hold(self.pos_ned_m)
             ap.mode = FlightMode.MANUAL
