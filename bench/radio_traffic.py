@@ -2,10 +2,11 @@
 (``fleetctl.sim.radio.traffic``, written by ``bench/radio_proc.py``) cut to the mission phase of the
 flight's log (its header's ``started`` plus the first and last ``mission`` tick's ``t``).
 
-    python -m bench.radio_traffic DIR NAME      # e.g. a `python -m bench radio --keep DIR` flight, loopback-1
+    python -m bench.radio_traffic DIR NAME [--json OUT]   # e.g. a `python -m bench radio --keep DIR` flight, loopback-1
 
 prints, per direction, each MAVLink message's rate and wire size averaged over the vehicles, and each
-vehicle's bytes a second: the measurement ``fleet_checks.vehicle_demand_b_s`` is held to.
+vehicle's bytes a second: the measurement ``fleetctl/preflight/radio_demand.py`` is held to
+(``--json``: the same as ``bench/data/radio_traffic_px4.json``, which tests/test_radio_demand.py reads).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
-from pymavlink.dialects.v20 import common as mavlink2
+from pymavlink.dialects.v20 import all as mavlink2
 
 from bench.px4_fleet import log_records
 from fleetctl.sim.radio import Traffic
@@ -82,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("directory", type=Path)
     parser.add_argument("name", help="the flight's name: its NAME.jsonl and NAME.radio.json")
+    parser.add_argument("--json", type=Path, default=None, help="also write the rates here")
+    parser.add_argument("--commit", default="", help="the commit it was flown at, for --json")
     args = parser.parse_args(argv)
     log, counts = args.directory / f"{args.name}.jsonl", args.directory / f"{args.name}.radio.json"
     window = mission_window(log) if log.exists() else None
@@ -95,8 +98,16 @@ def main(argv: list[str] | None = None) -> int:
         for r in rates:
             print(f"  {r.name} | {r.hz:.1f} | {r.frame_b:.1f} | {r.b_s:.0f}")
         print(f"  all | {sum(r.hz for r in rates):.1f} | | {sum(r.b_s for r in rates):.0f}")
+    per_vehicle = link_rates(counts, window)
     print("\nper vehicle (down / up B/s): " + ", ".join(
-        f"{name}: {down:.0f} / {up:.0f}" for name, (down, up) in link_rates(counts, window).items()))
+        f"{name}: {down:.0f} / {up:.0f}" for name, (down, up) in per_vehicle.items()))
+    if args.json:
+        rates = {d: {r.name: [round(r.hz, 2), round(r.frame_b, 1)] for r in message_rates(counts, window, d)}
+                 for d in ("down", "up")}
+        args.json.write_text(json.dumps({
+            "flight": args.name, "commit": args.commit, "mission_s": round(window[1] - window[0]),
+            "per_vehicle_b_s": {n: [round(d), round(u)] for n, (d, u) in per_vehicle.items()}, **rates,
+        }, indent=1) + "\n")
     return 0
 
 

@@ -34,6 +34,7 @@ RANKS = {
     "clock": 0,
     "formation_geometry": -1,  # under the bottom floor (numpy only): the formation at rest, for config/ and control/
     "link_quality": -1,  # numpy only: what a link carried, for vehicle.py's status and every backend
+    "telemetry_rates": 0.5,  # the rates fleetctl asks PX4 for (from the fleet file): for drivers/ and preflight/
     "control": 1,
     "estimation": 1,
     "sensors": 1,

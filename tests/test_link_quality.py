@@ -81,18 +81,23 @@ def test_link_quality_check(quality, status, says):
     assert says in check.detail
 
 
-def test_a_57600_baud_radio_carries_two_vehicles_at_20_hz():
-    assert radio_capacity(57600, 20.0) == 2  # 5.76 kB/s over 2.52 kB/s a vehicle
+def test_a_57600_baud_radio_carries_one_vehicle_at_20_hz():
+    assert radio_capacity(57600, 1893.0 + 2547.8) == 1  # 5.76 kB/s over 4.44 kB/s a vehicle (radio_demand.py)
+    assert radio_capacity(115200, 1893.0 + 2547.8) == 2
     vehicles = tuple(VehicleConfig(f"px4-{k}", f"udpin://127.0.0.1:{24544 + k}") for k in range(4))
     config = replace(FleetConfig(), vehicles=vehicles)
     shared = replace(config, preflight=replace(config.preflight, radio_baud=57600, radio_shared=True))
     check = radio_check(shared, {"px4-0": _q(loss=0.4), "px4-1": None})
     assert check.status == "fail"
-    assert check.detail.startswith("4 vehicles share it: a 57600 baud radio (5.76 kB/s) carries 2 vehicle(s) at "
-                                   "20 Hz (2.52 kB/s each: 1.32 up, 1.20 down); fly at most 2")
+    assert check.detail.startswith("4 vehicles share it: a 57600 baud radio (5.76 kB/s) carries 1 vehicle(s) at "
+                                   "20 Hz (4.44 kB/s each: 1.89 up, 2.55 down); fly at most 1")
     assert check.detail.endswith("(heard: px4-0 40 % lost, px4-1 not measured)")
     two = replace(shared, vehicles=shared.vehicles[:2])
-    assert radio_check(two, {}).status == "pass"
+    assert radio_check(two, {}).status == "fail"
+    one = replace(shared, vehicles=shared.vehicles[:1])
+    assert radio_check(one, {}).status == "pass"
+    fast = replace(two, preflight=replace(two.preflight, radio_baud=115200))
+    assert radio_check(fast, {}).status == "pass"  # 11.52 kB/s carries two
     own = replace(config, preflight=replace(config.preflight, radio_baud=57600))
     assert radio_check(own, {}).detail.startswith("each vehicle on its own radio")
     assert radio_check(own, {}).status == "pass"

@@ -427,15 +427,17 @@ def test_link_budget_warns_on_a_shared_sik_link_and_fails_beyond_its_capacity():
     (one,) = link_budget_checks(fleet(["serial:///dev/ttyUSB0:57600"]))
     assert one.status == "pass"
     assert one.detail == (
-        "v0 on /dev/ttyUSB0 (57600 baud): at 20 Hz 1 vehicle(s) need about 2.5 kB/s (1.32 up + 1.20 down each) "
+        "v0 on /dev/ttyUSB0 (57600 baud): at 20 Hz 1 vehicle(s) need about 4.4 kB/s (1.89 up + 2.55 down each) "
         "of the ~7 kB/s a SiK-class radio carries (SENSORS.md 'Links')"
     )
     (shared,) = link_budget_checks(fleet(["serial:///dev/ttyUSB0:57600", "serial:///dev/ttyUSB0"]))
-    assert shared.status == "warn"
-    assert shared.detail.startswith("v0, v1 share /dev/ttyUSB0 (57600 baud): at 20 Hz 2 vehicle(s) need about 5.0 kB/s")
-    assert "do not share a channel without multipoint firmware" in shared.detail
-    (three,) = link_budget_checks(fleet([f"serial:///dev/ttyUSB0:{57600 + i}" for i in range(3)]))
-    assert three.status == "fail" and "need about 7.6 kB/s" in three.detail and three.detail.endswith("too much")
+    assert shared.status == "fail"  # two need 8.9 kB/s of a SiK radio's 7
+    assert shared.detail.startswith("v0, v1 on /dev/ttyUSB0 (57600 baud): at 20 Hz 2 vehicle(s) need about 8.9 kB/s")
+    assert shared.detail.endswith("too much")
+    (fast_shared,) = link_budget_checks(fleet(["serial:///dev/ttyUSB0:921600", "serial:///dev/ttyUSB0:921600"]))
+    assert fast_shared.status == "warn"
+    assert fast_shared.detail.startswith("v0, v1 share /dev/ttyUSB0 (921600 baud): at 20 Hz 2 vehicle(s) need about 8.9")
+    assert "do not share a channel without multipoint firmware" in fast_shared.detail
     (fast,) = link_budget_checks(fleet(["serial:///dev/ttyUSB0:57600"], rate_hz=100.0))
     assert fast.status == "fail" and "at 100 Hz" in fast.detail
     wired, net = link_budget_checks(fleet(["serial:///dev/ttyACM0:921600", "udpin://0.0.0.0:14541"]))

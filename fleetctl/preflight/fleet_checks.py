@@ -7,12 +7,11 @@ is inside ``[safety] geofence_radius_m`` and ``[swarm] h_des`` below ``[safety] 
 load-time rules (``config/rules.py``: a fleet file that breaks them does not load); preflight says
 how much room the formation has, and warns when it fills more than 80 % of the fence.
 
-Link budget, from SENSORS.md "Links" (mavlink.io serialization; SiK radio defaults; PX4
-mavlink_main.cpp): a SET_POSITION_TARGET_LOCAL_NED is 65 bytes on the wire and a HEARTBEAT 21; MAVSDK
-resends the setpoint at 20 Hz by itself, so a vehicle needs 65 B x max(rate, 20 Hz) + 21 B/s up;
-PX4 caps telemetry on TELEM1 at 1200 B/s down. A default SiK 433 MHz pair (57600 baud serial,
-64 kbit/s air) carries roughly 7 kB/s in all: about two vehicles a link at most, and SiK pairs do
-not share a channel without multipoint firmware. A ``serial://`` URL at 115200 baud or less (or
+Link budget: what one vehicle needs each way is ``radio_demand.vehicle_demand_b_s`` (message by
+message, measured on PX4 SITL's API link: 1.9 kB/s up and 2.5 kB/s down at 20 Hz with PX4's laser).
+A default SiK 433 MHz pair (57600 baud serial, 64 kbit/s air; SENSORS.md "Links") carries roughly
+7 kB/s in all: one vehicle a link at 20 Hz, and SiK pairs do not share a channel without
+multipoint firmware. A ``serial://`` URL at 115200 baud or less (or
 with no baud) is taken as a SiK-class radio; faster serial (USB to the autopilot, a companion
 UART) and UDP/TCP (Wi-Fi, Ethernet) links are not held to that budget.
 """
@@ -29,6 +28,7 @@ from fleetctl.control.geometry import gnss_distance_matrix_m
 from fleetctl.control.goal import Mode
 from fleetctl.formation_geometry import formation_extent_m
 from fleetctl.geo import LocalFrame
+from fleetctl.preflight.radio_demand import fleet_vehicle_demand_b_s
 from fleetctl.preflight.vehicle_checks import Check, Status, VehicleSnapshot
 
 __all__ = [
@@ -36,13 +36,8 @@ __all__ = [
     "fleet_checks",
     "link_budget_checks",
     "serial_link",
-    "vehicle_demand_b_s",
 ]
 
-SETPOINT_B = 65  # SET_POSITION_TARGET_LOCAL_NED on the wire, MAVLink 2 (SENSORS.md "Links")
-HEARTBEAT_B = 21
-MAVSDK_RESEND_HZ = 20.0  # MAVSDK resends the last setpoint at 20 Hz (offboard_impl.cpp)
-TELEM1_CAP_B_S = 1200.0  # PX4's default telemetry cap on TELEM1
 SIK_BUDGET_B_S = 7000.0  # a default SiK 433 MHz pair, both directions together
 SIK_MAX_BAUD = 115200
 SERIAL_SCHEMES = ("serial", "serial_flowcontrol")
@@ -152,11 +147,6 @@ def start_area_checks(config: FleetConfig, snaps: Mapping[str, VehicleSnapshot])
     return [Check(None, "start area", "pass", f"every vehicle inside the fence of the start centre; {spread}")]
 
 
-def vehicle_demand_b_s(rate_hz: float) -> tuple[float, float]:
-    """(up, down) bytes per second one vehicle needs at the control rate (see the module docstring)."""
-    return SETPOINT_B * max(rate_hz, MAVSDK_RESEND_HZ) + HEARTBEAT_B, TELEM1_CAP_B_S
-
-
 def serial_link(url: str) -> tuple[str, int | None] | None:
     """(device, baud or None) of a MAVSDK ``serial://`` URL, None for other links."""
     scheme, sep, rest = url.partition("://")
@@ -170,7 +160,7 @@ def serial_link(url: str) -> tuple[str, int | None] | None:
 
 def link_budget_checks(config: FleetConfig) -> list[Check]:
     rate = config.mission.rate_hz
-    up, down = vehicle_demand_b_s(rate)
+    up, down = fleet_vehicle_demand_b_s(config)
     groups: dict[str, list[tuple[str, int | None]]] = {}
     network = []
     for v in config.vehicles:

@@ -14,9 +14,10 @@ only after MAVSDK's resend (0.5 s: drivers/mavsdk/vehicle.py): every mode change
 
 ``radio``, fleet-wide, when ``[preflight] radio_baud`` declares the telemetry radio: 10 bits a
 byte on air (8N1), and each vehicle needs its setpoints up and PX4's telemetry down
-(``fleet_checks.vehicle_demand_b_s``: 2.5 kB/s at 20 Hz). With ``radio_shared`` the fleet shares
-one budget: more vehicles than it carries fail, naming how many it carries; each on its own radio
-is held to the budget alone.
+(``radio_demand.fleet_vehicle_demand_b_s``, message by message as measured through the simulated
+radio: at 20 Hz with PX4's laser 1.89 kB/s up and 2.55 kB/s down, so a 57,600 baud radio carries
+one vehicle). With ``radio_shared`` the fleet shares one budget: more vehicles than it carries
+fail, naming how many it carries; each on its own radio is held to the budget alone.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from collections.abc import Mapping, Sequence
 from fleetctl.config import FleetConfig, PreflightConfig
 from fleetctl.link_quality import LinkQuality
 from fleetctl.preflight.checks import Check, VehicleSnapshot
-from fleetctl.preflight.fleet_checks import vehicle_demand_b_s
+from fleetctl.preflight.radio_demand import fleet_vehicle_demand_b_s
 
 __all__ = [
     "BITS_PER_BYTE", "COMMAND_RESEND_S", "LINK_JUDGE_S", "MIN_RATE_SHARE", "link_checks", "link_quality_check",
@@ -84,16 +85,15 @@ def _link_warnings(q: LinkQuality, pf: PreflightConfig, timeout_s: float) -> lis
     return warnings
 
 
-def radio_capacity(baud: int, rate_hz: float) -> int:
-    """How many vehicles one radio at ``baud`` carries at ``rate_hz``."""
-    up, down = vehicle_demand_b_s(rate_hz)
-    return math.floor(baud / BITS_PER_BYTE / (up + down))
+def radio_capacity(baud: int, vehicle_b_s: float) -> int:
+    """How many vehicles, each needing ``vehicle_b_s`` (both ways), one radio at ``baud`` carries."""
+    return math.floor(baud / BITS_PER_BYTE / vehicle_b_s)
 
 
 def radio_check(config: FleetConfig, measured: Mapping[str, LinkQuality | None]) -> Check:
     pf, rate, n = config.preflight, config.mission.rate_hz, len(config.vehicles)
-    up, down = vehicle_demand_b_s(rate)
-    carries = radio_capacity(pf.radio_baud, rate)
+    up, down = fleet_vehicle_demand_b_s(config)
+    carries = radio_capacity(pf.radio_baud, up + down)
     budget = (f"a {pf.radio_baud} baud radio ({pf.radio_baud / BITS_PER_BYTE / 1000:.2f} kB/s) carries {carries} "
               f"vehicle(s) at {rate:g} Hz ({(up + down) / 1000:.2f} kB/s each: {up / 1000:.2f} up, "
               f"{down / 1000:.2f} down)")

@@ -21,24 +21,10 @@ from fleetctl.drivers.mavsdk.network import MavsdkNetwork
 from fleetctl.drivers.mavsdk.probe import system_id_at
 from fleetctl.drivers.mavsdk.vehicle import MavsdkVehicle
 from fleetctl.drivers.system_ids import system_id_clashes
+from fleetctl.telemetry_rates import DISTANCE_SENSOR_HZ, distance_sensor_hz  # re-exported: the driver's rates
 from fleetctl.vehicle import ConnectError, VehicleError
 
 __all__ = ["DISTANCE_SENSOR_HZ", "FleetConnectError", "MavsdkVehicle", "connect_fleet", "distance_sensor_hz"]
-
-# PX4's laser (laser = "mavlink") below the loop's rate: between readings the mission carries its
-# height by the position's climb (flight/inputs.py), and fewer callbacks a second per vehicle save
-# CPU (15 fewer: about 1 ms/s, docs/mavsdk-fleet.md). At least 5 Hz, and five readings within
-# [safety] sensor_timeout_s (10 Hz at its 0.5 s), never above the loop's rate: with 2.5, two
-# readings lost in a row made the laser stale, which a link losing 5 % of its datagrams did to one
-# of four vehicles in a 2 s preflight about once in three (docs/radio.md).
-DISTANCE_SENSOR_HZ = 5.0
-READINGS_PER_TIMEOUT = 5.0
-
-
-def distance_sensor_hz(config: FleetConfig) -> float:
-    """The rate fleetctl asks PX4 for DISTANCE_SENSOR at."""
-    return min(config.mission.rate_hz, max(DISTANCE_SENSOR_HZ, READINGS_PER_TIMEOUT / config.safety.sensor_timeout_s))
-
 
 class FleetConnectError(ConnectError):
     """Some vehicles of the fleet did not connect (or clashed); every link has been closed.

@@ -31,6 +31,7 @@ from mavsdk.asyncio.plugins.telemetry import TelemetryAsync, TelemetryError
 
 from fleetctl.drivers.mavsdk.network import MavsdkNetwork
 from fleetctl.vehicle import ConnectError
+from fleetctl.telemetry_rates import BATTERY_HZ, GPS_INFO_HZ, LANDED_STATE_HZ
 
 __all__ = [
     "RAW_MESSAGES",
@@ -177,9 +178,9 @@ async def raise_rates(
     rates: list[tuple[str, Any, float]] = [
         ("position", t.set_rate_position, position_rate_hz),
         ("velocity", t.set_rate_velocity_ned, position_rate_hz),
-        ("landed state", t.set_rate_landed_state, 5.0),
-        ("battery", t.set_rate_battery, 1.0),
-        ("GPS info", t.set_rate_gps_info, 1.0),
+        ("landed state", t.set_rate_landed_state, LANDED_STATE_HZ),
+        ("battery", t.set_rate_battery, BATTERY_HZ),
+        ("GPS info", t.set_rate_gps_info, GPS_INFO_HZ),
     ]
     if distance_sensor_rate_hz > 0:
         rates.append(("distance sensor", t.set_rate_distance_sensor, distance_sensor_rate_hz))
