@@ -42,7 +42,7 @@ from typing import Any
 from bench.px4_fleet import SitlFleet, mission_started, not_armable_at_preflight, wait_for
 from bench.radio_traffic import link_rates, mission_window
 from bench.results_blocks import write_block
-from fleetctl.preflight.fleet_checks import vehicle_demand_b_s
+from fleetctl.preflight.radio_demand import vehicle_demand_b_s
 from fleetctl.sim.radio import relayed_fleet_text
 
 __all__ = ["CASES", "RadioFlight", "add_arguments", "main"]
@@ -241,11 +241,11 @@ def _link_summary(flights: list[RadioFlight]) -> str:
     if not measured:
         return ""
     down, up = [m[0] for m in measured], [m[1] for m in measured]
-    up_b, down_b = vehicle_demand_b_s(20.0)
+    up_b, down_b = vehicle_demand_b_s(20.0, 10.0)  # sitl's fleet: 20 Hz, PX4's laser at 10 Hz
     return (f" What each vehicle's link was offered in the mission (`fleetctl.sim.radio.traffic`, per flight "
             f"`python -m bench.radio_traffic DIR NAME`): {min(down):.0f} .. {max(down):.0f} B/s down, "
             f"{min(up):.0f} .. {max(up):.0f} B/s up; the radio budget at 20 Hz "
-            f"(`fleet_checks.vehicle_demand_b_s`): {down_b:.0f} down, {up_b:.0f} up.")
+            f"(`radio_demand.vehicle_demand_b_s`): {down_b:.0f} down, {up_b:.0f} up.")
 
 
 def block(flights: list[RadioFlight], args: argparse.Namespace, started: datetime, commit: str,
