@@ -215,7 +215,8 @@ class FleetInputs:
         """Each vehicle's laser height, from its serial reader or PX4's DISTANCE_SENSOR (NaN when
         stale or invalid: the caller falls back), that reading as it came, and its time.
 
-        PX4's comes at 5 Hz (``connect.DISTANCE_SENSOR_HZ``): its height is carried to this tick by
+        PX4's comes below the loop's rate (``telemetry_rates.distance_sensor_hz``: 10 Hz at the
+        default ``sensor_timeout_s``): its height is carried to this tick by
         the climb since it arrived at the vertical velocity (GLOBAL_POSITION_INT's, 20 Hz). Not by
         the relative altitude's change, whose noise from one message to the next would be added."""
         px4, timeout_s = self._laser_from_px4, self.safety.sensor_timeout_s
