@@ -270,7 +270,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flights", type=int, default=20, help="flights of the lossy case")
     parser.add_argument("--duration", type=float, default=30.0, help="mission seconds per flight")
     parser.add_argument("--cases", default="loopback,lossy,inorder,baud,bursts", help="comma-separated, of CASES")
-    parser.add_argument("--write", action="store_true", help="write the table into bench/RESULTS.md (its radio-px4 block)")
+    parser.add_argument("--write", action="store_true",
+                        help="write the table into bench/RESULTS.md (its radio-px4 block)")
     parser.add_argument("--keep", type=Path, default=None, help="keep every file of the flights in this folder")
 
 

@@ -87,19 +87,18 @@ async def test_a_vehicle_that_goes_silent_leaves_and_the_others_hold(emulator, t
     assert not log.truncated
 
 
-# 8 s after its Offboard began: in the mission (it begins 3.6 s after Offboard here), however long
-# the connect and the arm took; at 9 s after the emulator's boot (0.6 s into the mission) a loaded
-# machine once had it come before the mission
+# timed from the vehicle's Offboard, not from the emulator's boot: 9 s after boot was 0.6 s into
+# the mission on a quiet machine, so a loaded one's slower connect and arm could bring it before
+# Offboard (whose switch then takes the vehicle back: no takeover for fleetctl to see). 8 s after
+# Offboard is in the mission here (it begins 3.6 s after Offboard), in the climb on a starved machine
 @pytest.mark.parametrize("emulator", [{3: VehicleFaults(rc_takeover_in_offboard_s=8.0)}], indirect=True)
 async def test_a_pilot_takeover_releases_that_vehicle_and_the_others_hold(emulator, tmp_path):
     result, log = await fly(emulator, tmp_path, duration_s=30.0)
     assert result.reason == "failsafe: mode_change"
-    hover = next((e["t"] for e in log.events if e["text"] == "at 5 m; hover begins"), None)
-    took = next((e["t"] for e in log.events if e["vehicle"] == "v3" and e["text"].startswith("left offboard")), None)
-    assert hover is not None and took is not None and took > hover, log.events  # in the mission, as meant
-    # fleetctl's own word on v3 (PX4's status text "Pilot took over" may come first: it is v3's too)
-    event = next(e for e in log.events if e["vehicle"] == "v3" and "px4_severity" not in e and not watched(e))
-    assert event["text"].startswith("left offboard (now ") and event["text"].endswith("released, the others hold")
+    # fleetctl's own word on v3 (PX4's status text "Pilot took over" comes first: it is v3's too)
+    told = [e["text"] for e in log.events if e["vehicle"] == "v3" and "px4_severity" not in e and not watched(e)]
+    left = [t for t in told if t.startswith("left offboard")]
+    assert left == ["left offboard (now manual): released, the others hold"], told
     mode, _ = modes(emulator)
     assert mode[:3] == [FlightMode.HOLD] * 3 and mode[3] is not FlightMode.OFFBOARD
 

@@ -436,7 +436,8 @@ def test_link_budget_warns_on_a_shared_sik_link_and_fails_beyond_its_capacity():
     assert shared.detail.endswith("too much")
     (fast_shared,) = link_budget_checks(fleet(["serial:///dev/ttyUSB0:921600", "serial:///dev/ttyUSB0:921600"]))
     assert fast_shared.status == "warn"
-    assert fast_shared.detail.startswith("v0, v1 share /dev/ttyUSB0 (921600 baud): at 20 Hz 2 vehicle(s) need about 8.9")
+    assert fast_shared.detail.startswith(
+        "v0, v1 share /dev/ttyUSB0 (921600 baud): at 20 Hz 2 vehicle(s) need about 8.9")
     assert "do not share a channel without multipoint firmware" in fast_shared.detail
     (fast,) = link_budget_checks(fleet(["serial:///dev/ttyUSB0:57600"], rate_hz=100.0))
     assert fast.status == "fail" and "at 100 Hz" in fast.detail

@@ -2,7 +2,8 @@
 (shared) bandwidth limit, seeded, each direction apart, counting what it did.
 
 ``spec.py`` the parameter objects and the one-line spec; ``channel.py`` the model, sans I/O;
-``relay.py`` the UDP relay; ``traffic.py`` its tally of MAVLink frames by message and second; ``session.py`` routes from a fleet file and :func:`run_radio`.
+``relay.py`` the UDP relay; ``traffic.py`` its tally of MAVLink frames by message and second;
+``session.py`` routes from a fleet file and :func:`run_radio`.
 """
 
 from fleetctl.sim.radio.channel import Air, Channel, ChannelCounts
