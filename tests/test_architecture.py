@@ -1,5 +1,5 @@
 """The package's shape, read from its source with ``ast`` (DESIGN.md "Layers"), and the static
-rules over ``fleetctl/`` and ``bench/``: no import cycle, no module over 300 lines unless its
+rules over ``fleetctl/``, ``bench/`` and ``tests/``: no import cycle, no module over 300 lines unless its
 docstring says why (a line starting "Over 300 lines:"), no function over 60 lines, none with more
 than 6 positional parameters (``self``/``cls`` not counted).
 
@@ -7,6 +7,8 @@ Every import counts, the ones inside functions and under ``TYPE_CHECKING`` inclu
 lazy import hides is still a cycle in the design. What breaks a rule today is listed below, by
 name, in allow-lists that the tests also hold to: an entry that no longer breaks its rule fails,
 so that each list only shrinks.
+
+Over 300 lines: one reading of the source (the import graph, the sizes) serves every rule.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent / "fleetctl"
 BENCH = ROOT.parent / "bench"
+TESTS = ROOT.parent / "tests"
 MAX_LINES = 300
 MAX_FUNCTION_LINES = 60
 MAX_POSITIONAL = 6
@@ -67,7 +70,8 @@ def _modules(root: Path) -> dict[str, Path]:
 
 MODULES = _modules(ROOT)
 BENCH_MODULES = _modules(BENCH)
-ALL_MODULES = {**MODULES, **BENCH_MODULES}
+TEST_MODULES = _modules(TESTS)
+ALL_MODULES = {**MODULES, **BENCH_MODULES, **TEST_MODULES}
 
 
 def _imports(name: str, path: Path) -> set[str]:
@@ -92,11 +96,11 @@ def _imports(name: str, path: Path) -> set[str]:
 
 
 GRAPH = {name: _imports(name, path) for name, path in ALL_MODULES.items()}
-PACKAGES = {"fleetctl", "bench"}
+PACKAGES = {"fleetctl", "bench", "tests"}
 
 
 def _internal(name: str) -> set[str]:
-    """The modules of fleetctl/ and bench/ that ``name`` imports (bench's may import fleetctl's)."""
+    """The modules of fleetctl/, bench/ and tests/ that ``name`` imports (bench's may import fleetctl's)."""
     return {m for m in GRAPH[name] if m in ALL_MODULES and m not in PACKAGES and m != name}
 
 

@@ -3,6 +3,8 @@ each invariant on a synthetic flight, and a fixed handful of seeds flown in the 
 
 A seed that violates an invariant today is marked ``xfail(strict=True)`` with the violation: when
 the flight loop is mended it passes, the strict mark fails, and the mark comes off.
+
+Over 300 lines: the generator, the fault model, each invariant and the seeds flown share the campaign's schedule and judging helpers.
 """
 
 from __future__ import annotations

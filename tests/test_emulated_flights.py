@@ -34,7 +34,7 @@ def emulator(request):
         yield emu
 
 
-async def fly(emu, tmp_path, duration_s=8.0, on_tick=None, safety=None, end_action="land", connect_timeout_s=15.0):
+async def fly(emu, tmp_path, *, duration_s=8.0, on_tick=None, safety=None, end_action="land", connect_timeout_s=15.0):
     raw = tomllib.loads(emu.fleet_toml())
     raw["safety"] = {"held_timeout_s": 1.0, **(safety or {})}  # a fleet-wide hold lands after 1 s
     raw["mission"] = {"end_action": end_action}

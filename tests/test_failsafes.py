@@ -29,7 +29,7 @@ HOVER = Goal("hover")
 
 
 async def fly(
-    tmp_path, config, goal=HOVER, scenario="hover", start="square", duration=40.0, sensors=None, on_tick=None
+    tmp_path, config, *, goal=HOVER, scenario="hover", start="square", duration=40.0, sensors=None, on_tick=None
 ):
     fleet = build_sim_fleet(config, scenario, start, seed=5)
     path = tmp_path / "f.jsonl"

@@ -1,6 +1,9 @@
 """The feed-forward tracker (control/feedforward.py): what it feeds forward, when it does
 not trust the estimate, the bumpless switch, the noise band, the yaw reference, the fleet file, and flights;
-the IMM velocity filter it feeds forward (estimation/manoeuvre.py)."""
+the IMM velocity filter it feeds forward (estimation/manoeuvre.py).
+
+Over 300 lines: one law, from its pure steps to the flights that judge it, sharing the fleet file fixture.
+"""
 
 import math
 
@@ -27,7 +30,7 @@ GAINS = FeedforwardGains(max_sigma_m=0.15, nlos_holdoff_s=0.5, noise_gain=1.0)  
 # noise band has tests of its own
 
 
-def estimate(vn=1.0, ve=0.5, sigma=0.05, ranges=4, accepted=True, nlos=False, an=0.0, manoeuvre=0.0):
+def estimate(*, vn=1.0, ve=0.5, sigma=0.05, ranges=4, accepted=True, nlos=False, an=0.0, manoeuvre=0.0):
     return BodyEstimate(vn, ve, sigma, ranges, accepted, nlos, an_m_s2=an, manoeuvre_prob=manoeuvre)
 
 

@@ -1,6 +1,9 @@
 """Formations for any N: the lattice law, its template and slots, the load-time check,
 and simulated flights of configs/sim-many.toml with only ``vehicles`` changed, judged from the
-flight log's truth. The full sweep (every N, three seeds) is ``python -m bench.formations``."""
+flight log's truth. The full sweep (every N, three seeds) is ``python -m bench.formations``.
+
+Over 300 lines: the lattice law for any N, from its template to the flights, sharing the flight helper.
+"""
 
 import asyncio
 import math
@@ -355,7 +358,7 @@ def many(n, **sections):
     return raw
 
 
-def flight(tmp_path_factory, n, mode="hover", scenario="hover", seed=1, duration_s=60.0, goal=None, start="far",
+def flight(tmp_path_factory, n, mode="hover", scenario="hover", *, seed=1, duration_s=60.0, goal=None, start="far",
            **sections):
     """Fly configs/sim-many.toml with ``n`` vehicles (and ``sections`` replaced); the log."""
     config = config_from_mapping(many(n, **sections), "sim-many.toml")

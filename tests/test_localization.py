@@ -1,5 +1,8 @@
 """The reference body's position from UWB ranges: multilateration (thesis eq. 3.1-3.4), outlier
-gating, the constant-velocity filter, and its accuracy over simulated flights."""
+gating, the constant-velocity filter, and its accuracy over simulated flights.
+
+Over 300 lines: one estimator, from the multilateration to its accuracy in flight, sharing the range helpers.
+"""
 
 import math
 

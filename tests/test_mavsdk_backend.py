@@ -1,4 +1,7 @@
-"""The MAVSDK backend end to end: the real ``mavsdk`` library against the emulator over UDP loopback."""
+"""The MAVSDK backend end to end: the real ``mavsdk`` library against the emulator over UDP loopback.
+
+Over 300 lines: one backend end to end, every test against the same emulator fixture.
+"""
 
 from __future__ import annotations
 

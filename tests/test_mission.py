@@ -1,4 +1,7 @@
-"""The mission loop's exits: interrupts, exceptions, refusals, a lost link, a missing UWB pair."""
+"""The mission loop's exits: interrupts, exceptions, refusals, a lost link, a missing UWB pair.
+
+Over 300 lines: the mission loop's exits, each a fault wrapper of the same simulated fleet (make_mission).
+"""
 
 import asyncio
 import math
@@ -20,6 +23,7 @@ from fleetctl.vehicle import CommandRejected, FlightMode
 
 def make_mission(
     tmp_path,
+    *,
     mode="hover",
     scenario="hover",
     duration=30.0,
@@ -147,7 +151,7 @@ async def test_the_logs_started_is_the_wall_clock_time_of_t_zero_not_of_the_head
 class Failing(Wrapped):
     """A vehicle that behaves until ``after_s`` of simulated time, then fails as told."""
 
-    def __init__(self, inner, world, after_s=math.inf, arm=None, offboard=None, crash=False, freeze=False):
+    def __init__(self, inner, world, *, after_s=math.inf, arm=None, offboard=None, crash=False, freeze=False):
         super().__init__(inner, world)
         self.after_s = after_s
         self.arm_error, self.offboard_error, self.crash, self.freeze = arm, offboard, crash, freeze

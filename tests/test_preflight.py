@@ -1,5 +1,8 @@
 """``fleetctl preflight``: the real mavsdk against the MAVLink emulator, the real serial readers against
-the sensor emulator, both on loopback; plus the pure rules where a fault cannot be injected cheaply."""
+the sensor emulator, both on loopback; plus the pure rules where a fault cannot be injected cheaply.
+
+Over 300 lines: every preflight check, against the emulators and on data, sharing the emulator fixture and the check helpers.
+"""
 
 from __future__ import annotations
 

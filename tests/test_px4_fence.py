@@ -1,6 +1,9 @@
 """PX4's own fence under fleetctl's: the margins (config/px4_fence.py), preflight's verdicts
 (preflight/fence_checks.py), what ``params apply`` plans (params_apply.py), PX4's violation texts
-(flight/px4_fence.py), and a goto refused before arming against the MAVLink emulator."""
+(flight/px4_fence.py), and a goto refused before arming against the MAVLink emulator.
+
+Over 300 lines: PX4's fence from the margins to a refused goto: one concern across four modules, one emulator helper.
+"""
 
 from __future__ import annotations
 

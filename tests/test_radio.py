@@ -1,4 +1,7 @@
-"""The simulated radio (fleetctl/sim/radio): its spec, its model, and the relay over real loopback sockets."""
+"""The simulated radio (fleetctl/sim/radio): its spec, its model, and the relay over real loopback sockets.
+
+Over 300 lines: the relay's every impairment, seeded, and its command, sharing the relay helpers.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""``fleetctl report``: the table's numbers against the raw log, the figures, the CSV, bad files."""
+"""``fleetctl report``: the table's numbers against the raw log, the figures, the CSV, bad files.
+
+Over 300 lines: the report's table, figures and CSV judged on module-scoped flights (circle_report and the rest).
+"""
 
 import csv
 import json
@@ -127,6 +130,13 @@ def test_the_printed_numbers_are_those_of_the_log(circle_report):
     assert value_cell(output, "loop late p50 / p99 / max") == "none late"
     assert value_cell(output, "missed ticks") == f"0 of {len(ticks)}"
 
+
+def test_the_formation_table_and_the_events_are_those_of_the_log(circle_report):
+    log, _, output, _ = circle_report
+    _, mission, t, truth, _ = raw(log)
+    steady = mission & (t >= t[mission][-1] - 10.0)
+    i, j = np.triu_indices(4, 1)
+    pair = np.linalg.norm(truth[:, i, :2] - truth[:, j, :2], axis=-1)
     # the formation table: each pair's mean over the last 10 s against its equilibrium value
     for a, b in zip(i, j, strict=True):
         d = pair[steady][:, list(zip(i, j, strict=True)).index((a, b))]

@@ -1,5 +1,8 @@
 """The safety net reads what the laws do not: lasers held against PX4's altitude, UWB modules
-against GNSS, link apart from position, and exit codes that say how a flight ended."""
+against GNSS, link apart from position, and exit codes that say how a flight ended.
+
+Over 300 lines: each check of the safety net against the source it reads, sharing the simulated-fault helpers.
+"""
 
 from __future__ import annotations
 

@@ -14,6 +14,8 @@ fault rows ``[swarm] h_des = 4`` (shorter climbs and landings; ``min_altitude_m`
 The fault rows fly with ``--skip-preflight``: preflight has its tests above, and the arming step
 waits for PX4 to be armable by itself, where preflight fails a vehicle whose EKF2 checks flap for a
 moment after the previous landing.
+
+Over 300 lines: the flights share one booted PX4 fleet (conftest.py) in an order that matters (the killed PX4 last), which one module keeps.
 """
 
 from __future__ import annotations
