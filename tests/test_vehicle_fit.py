@@ -45,7 +45,7 @@ def test_the_written_section_is_a_fleet_file_that_flies_the_fit(known_flight, tm
     out = tmp_path / "sim.toml"
     assert main([str(known_flight), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "| vehicle | mpc_xy_vel_p_acc |" in printed
+    assert "| vehicle | vel P 1/s | vel I 1/s² | drag kg/s | tilt lag s |" in printed
     sim = config_from_mapping(tomllib.loads(out.read_text()), str(out)).sim
     assert sim.vehicle == "px4-sih"
     for key in FITTED:
@@ -73,7 +73,8 @@ def test_the_section_names_each_vehicle_and_the_fleet_median():
     fits = [VehicleFit(f"v{i}", replace(base, sih_kdv=kdv), 0.1, 0.2, 200, 10.0)
             for i, kdv in enumerate((0.5, 0.7, 2.0))]
     text = sim_section(fits, "flight.jsonl")
-    assert "# v2: mpc_xy_vel_p_acc 1.8, mpc_xy_vel_i_acc 0.4, sih_kdv 2, attitude_tau_s 0.154" in text
+    assert "# v2: mpc_xy_vel_p_acc 1.8, mpc_xy_vel_i_acc 0.4,\n#   sih_kdv 2, attitude_tau_s 0.154; RMS 0.100 m/s" in text
+    assert max(len(line) for line in text.splitlines()) <= 80
     assert "sih_kdv = 0.7\n" in text
 
 
