@@ -20,11 +20,11 @@ import numpy as np
 
 from bench.chaos_invariants import Limits, RunRecord, judged_kinds, violations
 from bench.chaos_schedule import ChaosRun
-from bench.chaos_sim import RunResult
+from bench.chaos_result import RunResult, unflown_result
 from fleetctl.flightlog import FlightLog, read_flight_log
 from fleetctl.sim.emulate.ports import free_base_port
 
-__all__ = ["fly_emulated_run", "fleetctl_command"]
+__all__ = ["fleetctl_command", "fly_emulated_run", "judged_run"]
 
 VEHICLES = 4
 READY_TIMEOUT_S = 30.0
@@ -64,13 +64,19 @@ def fly_emulated_run(run: ChaosRun, log_dir: Path) -> RunResult:
         except subprocess.TimeoutExpired:
             emulator.kill()
             emulator.wait()
+    return judged_run(run, log_path, flight, truth_path)
+
+
+def judged_run(run: ChaosRun, log_path: Path, flight: subprocess.CompletedProcess[str], truth_path: Path) -> RunResult:
+    """The flight judged from fleetctl's outcome (its last stdout line), its log and the emulator's
+    truth; a refusal or a missing log as ``bench/chaos_result.py`` says."""
     try:
         outcome = json.loads(flight.stdout.strip().splitlines()[-1])
     except (json.JSONDecodeError, IndexError):
         tail = flight.stderr.strip().splitlines()[-1:] or ["no output"]
         return RunResult(run, log_path, flight.returncode, "crashed", (), error=f"exit {flight.returncode}: {tail[0]}")
-    if not log_path.exists():
-        return RunResult(run, log_path, flight.returncode, outcome.get("end_reason", ""), ())
+    if (unflown := unflown_result(run, log_path, outcome)) is not None:
+        return unflown
     record = _record(run, read_flight_log(log_path), outcome, truth_path)
     return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)),
                      judged=tuple(judged_kinds(record)))

@@ -66,6 +66,7 @@ class Invariant(StrEnum):
     FAULT_UNTOLD = "fault not an event in time"
     WRONG_MODULE = "a UWB module distrusted for another's GNSS"
     SECOND_FLEETCTL = "a second fleetctl not refused"
+    NO_FLIGHT_LOG = "no flight log"  # fleetctl logs every flight, a refused one too (bench/chaos_result.py)
 
 
 @dataclass(frozen=True, slots=True)

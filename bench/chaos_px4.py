@@ -33,13 +33,14 @@ from bench.chaos_invariants import judged_kinds, violations
 from bench.chaos_px4_faults import KNOBS, Px4Faults
 from bench.chaos_px4_record import px4_record
 from bench.chaos_schedule import ChaosRun
-from bench.chaos_sim import RunResult
+from bench.chaos_result import RunResult, unflown_result
 from bench.px4_fleet import SitlFleet, not_armable_at_preflight
+from bench.px4_state import Px4State
 from bench.realpath import LogTail
 from fleetctl.config import load_config
 from fleetctl.flightlog import read_flight_log
 
-__all__ = ["BASE_INSTANCE", "SECTIONS", "Px4Campaign", "SecondFleetctl", "flight_argv"]
+__all__ = ["BASE_INSTANCE", "SECTIONS", "Px4Campaign", "Px4Ending", "SecondFleetctl", "flight_argv", "judged_run"]
 
 BASE_INSTANCE = 4
 # the PX4 tests' fault rows (tests/px4/test_px4_flights.py): a busy machine must not trip the
@@ -151,19 +152,37 @@ class Px4Campaign:
             return RunResult(run, log_path, -1, "hung", (), error=why), False
         if not faults.onsets_wall and not_armable_at_preflight(process.returncode, err):
             return RunResult(run, log_path, process.returncode, "arm denied", ()), True
-        try:
-            outcome = json.loads(out.strip().splitlines()[-1])
-        except (json.JSONDecodeError, IndexError):
-            tail = err.strip().splitlines()[-1:] or ["no output"]
-            return RunResult(run, log_path, process.returncode, "crashed", (),
-                             error=f"exit {process.returncode}: {tail[0]}"), False
-        if not log_path.exists():
-            return RunResult(run, log_path, process.returncode, outcome.get("end_reason", ""), ()), False
-        log = read_flight_log(log_path)
-        record = px4_record(log, outcome, faults.as_flown(_started_wall(log.header)), px4_end)
-        record.second_fleetctl = second_end
-        return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)),
-                         judged=tuple(judged_kinds(record))), False
+        ended = Px4Ending(process.returncode, out, err, px4_end, second_end)
+        return judged_run(run, log_path, ended, faults), False
+
+
+@dataclass(frozen=True, slots=True)
+class Px4Ending:
+    """How a PX4 run's fleetctl ended: its exit code, stdout and stderr; PX4's own state read after
+    it (``SitlFleet.states``; empty when unread) and the second fleetctl's end (None: none)."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+    px4_end: dict[int, Px4State]
+    second: tuple[int, str] | None = None
+
+
+def judged_run(run: ChaosRun, log_path: Path, ended: Px4Ending, faults: Px4Faults) -> RunResult:
+    """The flight judged from fleetctl's outcome (its last stdout line), its log and PX4's state
+    after it; a refusal or a missing log as ``bench/chaos_result.py`` says."""
+    try:
+        outcome = json.loads(ended.stdout.strip().splitlines()[-1])
+    except (json.JSONDecodeError, IndexError):
+        tail = ended.stderr.strip().splitlines()[-1:] or ["no output"]
+        return RunResult(run, log_path, ended.returncode, "crashed", (), error=f"exit {ended.returncode}: {tail[0]}")
+    if (unflown := unflown_result(run, log_path, outcome)) is not None:
+        return unflown
+    log = read_flight_log(log_path)
+    record = px4_record(log, outcome, faults.as_flown(_started_wall(log.header)), ended.px4_end)
+    record.second_fleetctl = ended.second
+    return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)),
+                     judged=tuple(judged_kinds(record)))
 
 
 def _started_wall(header: dict[str, Any]) -> float:

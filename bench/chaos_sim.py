@@ -11,13 +11,13 @@ import asyncio
 import contextlib
 import io
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from bench.chaos_invariants import Limits, RunRecord, Violation, judged_kinds, violations
+from bench.chaos_invariants import Limits, RunRecord, judged_kinds, violations
+from bench.chaos_result import RunResult, unflown_result
 from bench.chaos_schedule import ChaosRun
 from fleetctl.config import default_config
 from fleetctl.control.step import Goal
@@ -25,17 +25,6 @@ from fleetctl.flightlog import FlightLog, read_flight_log
 from fleetctl.sim.faults import Fault, WorldFaults
 
 __all__ = ["RunResult", "fly_sim_run", "record_from_log"]
-
-
-@dataclass(frozen=True, slots=True)
-class RunResult:
-    run: ChaosRun
-    log_path: Path
-    exit_code: int
-    end_reason: str
-    violations: tuple[Violation, ...]
-    error: str = ""  # fleetctl raised: the run's own violation, of the worst kind
-    judged: tuple[str, ...] = ()  # the kinds of its faults whose invariant was checked (chaos_invariants.judged_kinds)
 
 
 def record_from_log(log: FlightLog, outcome: dict[str, Any], faults: list[tuple[Fault, float | None]]) -> RunRecord:
@@ -67,6 +56,8 @@ def fly_sim_run(run: ChaosRun, log_dir: Path) -> RunResult:
             outcome, faults = asyncio.run(_fly(run, log_path))
         except Exception as exc:  # noqa: BLE001 - a crash of fleetctl is what this bench is for
             return RunResult(run, log_path, -1, "crashed", (), error=f"{type(exc).__name__}: {exc}")
+    if (unflown := unflown_result(run, log_path, outcome)) is not None:
+        return unflown
     record = record_from_log(read_flight_log(log_path), outcome, faults)
     return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)),
                      judged=tuple(judged_kinds(record)))

@@ -604,3 +604,56 @@ def test_on_px4_exit_3_is_said_exactly_when_px4_has_a_vehicle_armed_or_in_the_ai
     assert len(found) == 1 and "not down by PX4's account: v1" in found[0].detail
     found = violations(_record(ned, px4_end=down, outcome=_outcome(exit_code=3, reason="failsafe: x")))
     assert [v.invariant for v in found] == [Invariant.EXIT_CODE] and "account: none" in found[0].detail
+
+
+# --- a refusal's log, and no log at all -------------------------------------------------------
+
+
+def _refused(path: Path, reason: str = "preflight failed") -> dict:
+    """A refusal as fleetctl writes it (fleetctl/flight/refusal.py): its log at ``path``, its outcome."""
+    from fleetctl.control.step import Goal
+    from fleetctl.flight.refusal import Refusal, refused_flight
+
+    code, outcome = refused_flight(default_config(), Goal("hover"), path, Refusal(reason, "v1 armable: not armable"))
+    assert code == 1
+    return outcome
+
+
+def test_a_refusal_is_a_log_saying_refused_and_no_log_at_all_is_a_violation_on_every_backend(tmp_path: Path) -> None:
+    """The old rule read a missing log as a refusal: no violation. A refusal now writes a log whose
+    header says ``refused``; a run with no log is fleetctl's or the harness's failure, named."""
+    import json
+    import subprocess
+
+    from bench.chaos_emulated import judged_run as judged_emulated
+    from bench.chaos_px4 import Px4Ending
+    from bench.chaos_px4 import judged_run as judged_px4
+    from bench.chaos_px4_faults import Px4Faults
+    from bench.chaos_result import unflown_result
+
+    run = draw_run(3, Backend.EMULATOR)
+    refused_log = tmp_path / "refused.jsonl"
+    outcome = _refused(refused_log)
+    missing = tmp_path / "never-written.jsonl"
+    faults = Px4Faults(_FakePx4(), (), {})  # type: ignore[arg-type]
+    truth = tmp_path / "no-truth"  # a refusal is judged without the emulator's truth
+
+    def judge(path: Path, said: dict) -> list:
+        stdout = json.dumps(said) + "\n"
+        results = [unflown_result(run, path, said),
+                   judged_emulated(run, path, subprocess.CompletedProcess(["fleetctl"], said["exit_code"], stdout, ""),
+                                   truth),
+                   judged_px4(run, path, Px4Ending(said["exit_code"], stdout, "", {}), faults)]
+        assert all(r is not None for r in results)
+        return results  # type: ignore[return-value]
+
+    for result in judge(refused_log, outcome):
+        assert (result.exit_code, result.end_reason, result.violations) == (1, "preflight failed", ())
+    for result in judge(missing, {**outcome, "flight_log": None}):
+        assert [v.invariant for v in result.violations] == [Invariant.NO_FLIGHT_LOG]
+        assert f"{missing} was not written (exit 1, 'preflight failed'" in str(result.violations[0])
+    for result in judge(refused_log, {**outcome, "exit_code": 0}):  # a refusal must exit 1
+        assert [v.invariant for v in result.violations] == [Invariant.EXIT_CODE]
+        assert "a refusal ('preflight failed' by its log) ended exit 0" in result.violations[0].detail
+    table = section(judge(missing, outcome)[:1], Backend.EMULATOR, "cmd", 1.0).markdown()
+    assert "| no flight log | 1 | 3 |" in table
