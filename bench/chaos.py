@@ -1,7 +1,7 @@
 """``python -m bench chaos``: random fault campaigns. Each seed draws a mission and 1-3 faults
 (``bench/chaos_schedule.py``), flies them, and judges the flight (``bench/chaos_invariants.py``).
 
-    python -m bench chaos --runs 200 [--seed 1] [--jobs 2] [--backend sim|emulator|px4] [--write]
+    python -m bench chaos --runs 200 [--seed 1] [--jobs 2] [--backend sim|emulator|px4] [--base-instance 4] [--write]
     python -m bench chaos --replay SEED [--backend sim|emulator|px4]   # one seed: its faults, violations, log
 
 Prints the runs, the faults by kind, the violations by invariant with their seeds, and one line
@@ -42,8 +42,8 @@ def replay_command(seed: int, backend: Backend) -> str:
     return f"python -m bench chaos --replay {seed}{extra}"
 
 
-def fly_one(seed: int, backend: Backend, log_dir: Path) -> RunResult:
-    """Draw and fly one seed on ``backend``."""
+def fly_one(seed: int, backend: Backend, log_dir: Path, base_instance: int = 4) -> RunResult:
+    """Draw and fly one seed on ``backend`` (px4: on instances ``base_instance`` .. + 3)."""
     run = draw_run(seed, backend)
     if backend is Backend.SIM:
         from bench.chaos_sim import fly_sim_run
@@ -53,23 +53,24 @@ def fly_one(seed: int, backend: Backend, log_dir: Path) -> RunResult:
         from bench.chaos_emulated import fly_emulated_run
 
         return fly_emulated_run(run, log_dir)
-    return px4_campaign([seed], log_dir)[0]
+    return px4_campaign([seed], log_dir, base_instance=base_instance)[0]
 
 
-def px4_campaign(seeds: list[int], log_dir: Path, notes: list[str] | None = None) -> list[RunResult]:
+def px4_campaign(seeds: list[int], log_dir: Path, notes: list[str] | None = None, *,
+                 base_instance: int = 4) -> list[RunResult]:
     """The seeds flown one by one on one PX4 SITL fleet, stopped by its handle whatever happens;
     how often the fleet was tidied and booted goes to ``notes``."""
     from bench.chaos_px4 import Px4Campaign
 
     results: list[RunResult] = []
-    with Px4Campaign(log_dir / "px4-fleet") as px4:
+    with Px4Campaign(log_dir / "px4-fleet", base_instance) as px4:
         for k, seed in enumerate(seeds, 1):
             result = px4.fly(draw_run(seed, Backend.PX4), log_dir)
             results.append(result)
             _progress(k, len(seeds), result)
         for note in px4.notes:
             print(f"px4: {note}", file=sys.stderr)
-        line = (f"One PX4 SITL fleet (instances 4-7) booted {px4.boots} time(s) for the campaign, "
+        line = (f"One PX4 SITL fleet (instances {base_instance}-{base_instance + 3}) booted {px4.boots} time(s) for the campaign, "
                 f"tidied (land, Hold) before {px4.tidied} of the runs.")
         print(f"px4: {line}", file=sys.stderr)
         if notes is not None:
@@ -92,11 +93,11 @@ def _fly_task(task: tuple[int, Backend, Path]) -> RunResult:
 
 
 def campaign(seeds: list[int], backend: Backend, jobs: int, log_dir: Path,
-             notes: list[str] | None = None) -> list[RunResult]:
+             notes: list[str] | None = None, base_instance: int = 4) -> list[RunResult]:
     if backend is Backend.PX4:
         if jobs != 1:
             raise SystemExit("--backend px4 --jobs: 1 only (one fleet of PX4 SITL flies one run at a time)")
-        return px4_campaign(seeds, log_dir, notes)
+        return px4_campaign(seeds, log_dir, notes, base_instance=base_instance)
     results: list[RunResult] = []
     # a fresh process every few runs: each flight freezes its objects (gc.freeze in mission.py)
     with get_context("spawn").Pool(jobs, maxtasksperchild=20) as pool:
@@ -156,8 +157,8 @@ def section(results: list[RunResult], backend: Backend, command: str, elapsed_s:
     return Section(f"{TITLE} ({backend})", command, "\n".join(body))
 
 
-def replay(seed: int, backend: Backend, log_dir: Path) -> int:
-    result = fly_one(seed, backend, log_dir)
+def replay(seed: int, backend: Backend, log_dir: Path, base_instance: int = 4) -> int:
+    result = fly_one(seed, backend, log_dir, base_instance)
     run: ChaosRun = result.run
     print(f"seed {seed} on {backend}: {run.describe()}")
     for f in run.schedule.faults:
@@ -176,8 +177,10 @@ def run(args: argparse.Namespace) -> Section:
     args.log_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     notes: list[str] = []
-    results = campaign(seeds, backend, args.jobs, args.log_dir, notes)
+    results = campaign(seeds, backend, args.jobs, args.log_dir, notes, args.base_instance)
     command = f"python -m bench chaos --runs {args.runs} --seed {args.seed} --backend {backend} --jobs {args.jobs}"
+    if backend is Backend.PX4 and args.base_instance != 4:
+        command += f" --base-instance {args.base_instance}"
     sec = section(results, backend, command, time.monotonic() - t0, notes)
     if args.write:
         block = f"<!-- chaos-{backend}: {command} -->\n{sec.markdown()}\n<!-- /chaos-{backend} -->\n"
@@ -193,12 +196,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", choices=[b.value for b in Backend], default="sim")
     parser.add_argument("--write", action="store_true", help="put the table into bench/RESULTS.md")
     parser.add_argument("--replay", type=int, default=None, metavar="SEED", help="fly one seed and explain it")
+    parser.add_argument("--base-instance", type=int, default=4, metavar="I",
+                        help="px4: the fleet's PX4 instances I .. I+3 (default 4; the PX4 tests use 0-3)")
     parser.add_argument("--log-dir", type=Path, default=Path("flights/chaos"), help="where the flight logs go")
 
 
 def main(args: argparse.Namespace) -> int:
     if args.replay is not None:
         args.log_dir.mkdir(parents=True, exist_ok=True)
-        return replay(args.replay, Backend(args.backend), args.log_dir)
+        return replay(args.replay, Backend(args.backend), args.log_dir, args.base_instance)
     print(run(args).markdown())
     return 0

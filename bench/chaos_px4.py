@@ -1,7 +1,8 @@
 """The chaos campaign against real PX4 v1.15 SITL (SIH): ``python -m bench chaos --backend px4``.
 
 One fleet for the whole campaign, as a user starts it: ``fleetctl sitl -n 4 --base-instance 4
---write-config F`` in a private network namespace (instances 4-7; the PX4 tests use 0-3), then
+--write-config F`` in a private network namespace (instances 4-7 unless ``--base-instance``
+says otherwise; the PX4 tests use 0-3), then
 ``fleetctl params apply -c F --yes`` once (``bench/px4_fleet.py``). Before each run the fleet must
 be landed, disarmed and armable by PX4's own account: what is not is tidied as a pilot would
 (land, Hold), and a fleet still not ready is booted anew, counted in :attr:`Px4Campaign.boots`.
@@ -69,6 +70,7 @@ class Px4Campaign:
     """The campaign's fleet: booted on entering, stopped by its own handle on leaving (any exit)."""
 
     directory: Path
+    base_instance: int = BASE_INSTANCE  # PX4's -i of the first vehicle (--base-instance of fleetctl sitl)
     boots: int = 0
     tidied: int = 0
     notes: list[str] = field(default_factory=list)
@@ -89,7 +91,7 @@ class Px4Campaign:
         self.boots += 1
         directory = self.directory / f"fleet-{self.boots}"
         shutil.rmtree(directory, ignore_errors=True)  # a fleet file left by an earlier campaign is not this fleet's
-        fleet = self.fleet = SitlFleet(directory, base_instance=BASE_INSTANCE, uwb=False)
+        fleet = self.fleet = SitlFleet(directory, base_instance=self.base_instance, uwb=False)
         fleet.start()
         applied = fleet.fleetctl("params", "apply", "-c", str(fleet.config), "--yes", timeout_s=120)
         if applied.returncode != 0:
