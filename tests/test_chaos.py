@@ -339,6 +339,15 @@ def test_the_campaign_table_says_how_many_runs_judged_each_kind() -> None:
     assert "| autopilot_reboot | 2 | 2 | 0 |" in table and "| laser_stuck | 2 | 0 | 0 |" in table
 
 
+def test_a_simulator_run_says_which_of_its_faults_were_judged_as_the_other_backends_do(tmp_path: Path) -> None:
+    """Seed 30: a track with a noisy UWB module at 7.1 s, a laser stuck at 6.6 s and a stalled loop
+    at 28.6 s; each judged, so the chaos-sim table counts it under "judged in runs"."""
+    result = fly_sim_run(draw_run(30), tmp_path)
+    assert result.judged == ("uwb_noise", "laser_stuck", "loop_stall") and result.violations == ()
+    table = section([result], Backend.SIM, "cmd", 1.0).markdown()
+    assert "| laser_stuck | 1 | 1 | 0 |" in table and "| loop_stall | 1 | 1 | 0 |" in table
+
+
 # --- seeds flown in the simulator ------------------------------------------------------------
 
 SEEDS = [
