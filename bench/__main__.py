@@ -14,6 +14,7 @@ writes ``bench/RESULTS.md``.
     python -m bench all         all of the above -> bench/RESULTS.md (about 20 minutes on 2 cores)
     python -m bench scenarios   the thesis scenarios -> docs/results.md (not part of ``all``)
     python -m bench chaos       random fault campaigns: seeded faults, invariants, replay commands (not part of ``all``)
+    python -m bench laser-stuck a laser stuck near h_des: time to name it, the excursion (not part of ``all``)
     python -m bench radio       hover of four PX4 SITL through the simulated radio relay (not part of ``all``)
     python -m bench sweep       fleetctl sweep of 2 laws x 4 scenarios x 10 seeds, 60 s flights (not part of ``all``)
 """
@@ -31,6 +32,7 @@ from bench import (
     chaos,
     control,
     floor,
+    laser_stuck,
     mavsdk_floor,
     px4_model,
     px4_model_fit,
@@ -62,6 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     repeat.add_arguments(sub.add_parser("repeat", help="one flight again and again (crashes)"))
     sensor_readers.add_arguments(sub.add_parser("sensor-readers", help="what reading the sensors costs"))
     chaos.add_arguments(sub.add_parser("chaos", help="random fault campaigns (bench/chaos.py)"))
+    laser_stuck.add_arguments(sub.add_parser("laser-stuck", help="a laser stuck near h_des (bench/laser_stuck.py)"))
     px4_radio.add_arguments(sub.add_parser("radio", help="PX4 SITL hover flights through the radio relay"))
     sweep_speed.add_arguments(sub.add_parser("sweep", help="how long fleetctl sweep takes (bench/sweep_speed.py)"))
     every = sub.add_parser("all", help="every benchmark, writes bench/RESULTS.md")
@@ -125,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
         return run_all(args)
     if args.name == "chaos":
         return chaos.main(args)
+    if args.name == "laser-stuck":
+        return laser_stuck.main(args)
     if args.name == "px4-model-fit":
         return px4_model_fit.run(args)
     if args.name == "radio":
