@@ -85,11 +85,50 @@ def test_a_locked_instance_is_skipped_or_refused(tmp_path, monkeypatch):
         assert pick_instances(4) == [0, 2, 3, 4]
         with pytest.raises(SitlError, match="instance 1 is running already"):
             pick_instances(2, base=0)
-        with pytest.raises(SitlError, match="must lie in 0..9"):
-            pick_instances(4, base=8)
+        assert pick_instances(4, base=8) == [8, 9, 10, 11]  # from 10 on, with a ROMFS of their own (romfs.py)
+        with pytest.raises(SitlError, match="must lie in 0..39"):
+            pick_instances(4, base=37)
     finally:
         holder.kill()
         holder.wait()
+
+
+# PX4 v1.15.4's etc/init.d-posix/px4-rc.mavlink, its first lines (the API link's ports), verbatim
+STOCK_MAVLINK_RC = """#!/bin/sh
+udp_offboard_port_local=$((14580+px4_instance))
+udp_offboard_port_remote=$((14540+px4_instance))
+[ "$px4_instance" -gt 9 ] && udp_offboard_port_remote=14549 # use the same ports for more than 10 instances to avoid port overlaps
+echo "$udp_offboard_port_local $udp_offboard_port_remote"
+"""
+
+
+def test_instances_from_10_on_get_a_romfs_copy_whose_api_link_keeps_its_own_port(tmp_path):
+    from fleetctl.sitl.romfs import romfs_for
+
+    build = tmp_path / "build"
+    rc_dir = build / "etc" / "init.d-posix"
+    rc_dir.mkdir(parents=True)
+    (rc_dir / "px4-rc.mavlink").write_text(STOCK_MAVLINK_RC)
+    (rc_dir / "rcS").write_text("# rcS\n")
+    for path in (rc_dir / "px4-rc.mavlink", rc_dir / "rcS", rc_dir, build / "etc"):
+        path.chmod(0o444 if path.is_file() else 0o555)  # read-only, as ../shared/px4-sitl is
+
+    def ports(etc, instance):
+        out = subprocess.run(["sh", str(etc / "init.d-posix" / "px4-rc.mavlink")], capture_output=True, text=True,
+                             env={"px4_instance": str(instance), "PATH": "/usr/bin:/bin"}, check=True).stdout
+        return tuple(int(x) for x in out.split())
+
+    try:
+        assert romfs_for(build, [4, 5, 6, 7], tmp_path / "a") == build / "etc"  # below 10: the build's own
+        assert [ports(build / "etc", i) for i in (9, 10, 11)] == [(14589, 14549), (14590, 14549), (14591, 14549)]
+        own = romfs_for(build, [8, 9, 10, 11], tmp_path / "fleet")
+        assert own == tmp_path / "fleet" / "etc" and (own / "init.d-posix" / "rcS").read_text() == "# rcS\n"
+        assert [ports(own, i) for i in (8, 9, 10, 11)] == [(14588, 14548), (14589, 14549), (14590, 14550),
+                                                          (14591, 14551)]
+        assert romfs_for(build, [10], tmp_path / "fleet") == own  # made once, used again
+    finally:
+        for path in (rc_dir, build / "etc"):
+            path.chmod(0o755)
 
 
 def vehicles(tmp_path, n=4):

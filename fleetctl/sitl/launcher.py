@@ -6,8 +6,9 @@ A build folder holds ``bin/px4`` and ``etc/`` (the ROMFS): ``../shared/px4-sitl`
 
 Instance ``i`` (PX4's ``-i``; facts from ``../shared/px4-sitl/README.md`` and PX4's
 ``etc/init.d-posix/px4-rc.mavlink``): MAV_SYS_ID ``i + 1``; its MAVLink links' ports are in
-:mod:`fleetctl.sitl.px4_links` (MAVSDK: ``udpin://127.0.0.1:1454i``). From ``i = 10`` on PX4's
-script sends every API link to 14549, so instances stay below 10; a fleet's need not be
+:mod:`fleetctl.sitl.px4_links` (MAVSDK: ``udpin://127.0.0.1:<14540 + i>``). From ``i = 10`` on PX4's
+script sends every API link to 14549; a fleet with such instances starts from a copy of the ROMFS
+that gives each its own port (:mod:`fleetctl.sitl.romfs`). A fleet's instances need not be
 consecutive. Instance numbers are machine-wide: PX4 holds a lock on ``/tmp/px4_lock-<i>`` while it
 runs (:func:`instance_in_use` probes it), network namespaces or not.
 
@@ -42,6 +43,7 @@ from pathlib import Path
 from typing import Any
 
 from fleetctl.sitl.px4_links import API_LINK_PORT_BASE, API_PORT_BASE, GCS_PORT_BASE, UNUSED_LINK_PORT_BASES
+from fleetctl.sitl.romfs import MAX_INSTANCE, RomfsError, romfs_for
 
 __all__ = [
     "ENV_VAR",
@@ -61,7 +63,6 @@ __all__ = [
 ]
 
 ENV_VAR = "FLEETCTL_PX4_SITL"
-MAX_INSTANCE = 9  # from 10 on, PX4's startup script sends every API link to 14549
 HOME_LAT_E7 = 454671160  # SIH's default home: its magnetic model is this place's
 HOME_LON_E7 = -737578370
 HOME_SPACING_E7 = 2000  # 0.0002 deg of longitude: 15.6 m at 45.47 N
@@ -228,6 +229,10 @@ def start_vehicles(build: Path, instances: list[int], root: Path) -> list[SitlVe
     Returns at once (PX4 boots in the background); an instance that cannot start stops the others.
     """
     bin_dir = client_links(build, root)
+    try:
+        etc = romfs_for(build, instances, root)
+    except RomfsError as exc:
+        raise SitlError(str(exc)) from None
     vehicles: list[SitlVehicle] = []
     try:
         for k, instance in enumerate(instances):
@@ -241,7 +246,7 @@ def start_vehicles(build: Path, instances: list[int], root: Path) -> list[SitlVe
                 bin_dir=bin_dir,
             )
             vehicle.workdir.mkdir(parents=True, exist_ok=False)
-            _launch(build, vehicle)
+            _launch(build, etc, vehicle)
             vehicles.append(vehicle)
     except BaseException:
         stop_vehicles(vehicles)
@@ -249,7 +254,7 @@ def start_vehicles(build: Path, instances: list[int], root: Path) -> list[SitlVe
     return vehicles
 
 
-def _launch(build: Path, vehicle: SitlVehicle) -> None:
+def _launch(build: Path, etc: Path, vehicle: SitlVehicle) -> None:
     env = dict(
         os.environ,
         PATH=f"{vehicle.bin_dir}{os.pathsep}{os.environ.get('PATH', '')}",
@@ -262,7 +267,7 @@ def _launch(build: Path, vehicle: SitlVehicle) -> None:
     env.pop("PX4_SIM_SPEED_FACTOR", None)  # fleetctl runs on the wall clock
     with vehicle.log_path.open("wb") as log:
         vehicle.process = subprocess.Popen(
-            [str(build / "bin" / "px4"), "-i", str(vehicle.instance), "-d", str(build / "etc")],
+            [str(build / "bin" / "px4"), "-i", str(vehicle.instance), "-d", str(etc)],
             cwd=vehicle.workdir,
             env=env,
             stdin=subprocess.DEVNULL,
