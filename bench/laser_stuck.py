@@ -14,10 +14,12 @@ onset; and how far v1 truly moved from the onset to its naming or 2 s, the soone
 has, by the 2 s bound, to tell the stuck laser from a healthy one).
 
 Healthy lasers (``--healthy``): each vehicle of a real PX4 flight log (``backend = mavsdk``) with no
-``laser_distrusted`` event, its mission ticks: every stretch of readings within
-``STUCK_TOLERANCE_M`` of one value (a hold, as ``fleetctl/flight/height_check.py`` sees it), the
-longest hold, and the farthest PX4's altitude moved from where it was when a hold began, within it.
-A stuck test fires on a healthy laser exactly when such a movement reaches its threshold.
+``laser_distrusted`` event, its ticks above 1 m: every stretch of raw readings within
+``STUCK_TOLERANCE_M`` of one value (a hold, as ``fleetctl/flight/height_check.py`` sees it; the
+log's ``laser`` is carried by ``vd`` to the tick, so up to a tick's carry is allowed too, and the
+holds found are at least fleetctl's), the longest hold, and the farthest PX4's altitude moved from
+where it was when a hold began, within it. The drift test fires on a healthy laser when such a
+movement reaches its threshold, ``STUCK_DRIFT_M``.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from bench.results_blocks import write_block
 from fleetctl.flight.height_check import CHECKED_ABOVE_M, STUCK_TOLERANCE_M
 from fleetctl.flightlog import FlightLog, read_flight_log
 
-__all__ = ["HealthyHolds", "StuckFlight", "add_arguments", "fly_stuck", "healthy_holds", "main", "run"]
+__all__ = ["HealthyHolds", "StuckFlight", "add_arguments", "fly_stuck", "healthy_holds", "main", "raw_readings", "run"]
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
 OFFSETS_M = (-3.0, -1.0, -0.6, -0.5, -0.4, -0.3, -0.1, 0.0, 0.1, 0.3, 0.4, 0.5, 0.6, 1.0, 3.0)
@@ -49,6 +51,8 @@ ONSET_S = 14.0  # after the first arm: the climb to h_des takes about 4 s
 MISSION_S = 30.0
 GOTO_NORTH_M = 20.0
 EARLY_S = 2.0  # the bound an event must name the laser within
+TICK_S = 0.05  # the loop's 20 Hz: a new reading is carried at most this long to its first tick
+CARRIED_M = 0.0015  # the log's 3 decimals of laser and vd: a value within this of the last carried is the same reading
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,25 +138,29 @@ class HealthyHolds:
 
 
 def healthy_holds(log: FlightLog) -> list[HealthyHolds]:
-    """Every vehicle of ``log`` whose laser fleetctl never distrusted, judged over its mission ticks
-    above ``CHECKED_ABOVE_M`` by PX4's altitude (where the stuck tests run)."""
+    """Every vehicle of ``log`` whose laser fleetctl never distrusted, judged over its ticks above
+    ``CHECKED_ABOVE_M`` by PX4's altitude, every phase (where the stuck tests run), on its raw
+    readings as :func:`raw_readings` recovers them."""
     told = {e["vehicle"] for e in log.events if e.get("kind") == "laser_distrusted"}
-    mission = [t for t in log.ticks if t.get("phase") == "mission"]
+    ticks = log.ticks
     out = []
     for i, vid in enumerate(log.header["vehicles"]):
-        if vid in told or not mission:
+        if vid in told or not ticks:
             continue
-        t = np.array([x["t"] for x in mission], float)
-        laser = np.array([_num(x["vehicles"][i].get("laser")) for x in mission])
-        alt = np.array([_num(x["vehicles"][i].get("alt")) for x in mission])
+        t = np.array([x["t"] for x in ticks], float)
+        laser, alt, vd = (np.array([_num(x["vehicles"][i].get(key)) for x in ticks]) for key in ("laser", "alt", "vd"))
+        vd = np.nan_to_num(vd)
+        raw = raw_readings(t, laser, vd)
+        slack = TICK_S * np.abs(vd)  # a new reading's own carry to its tick, at most a tick's
         holds, longest, drift, rate = 0, 0.0, 0.0, 0.0
         k = 0
         while k < len(t):
-            if not (np.isfinite(laser[k]) and alt[k] > CHECKED_ABOVE_M):
+            if not (np.isfinite(raw[k]) and alt[k] > CHECKED_ABOVE_M):
                 k += 1
                 continue
             j = k + 1
-            while j < len(t) and abs(laser[j] - laser[k]) <= STUCK_TOLERANCE_M and alt[j] > CHECKED_ABOVE_M:
+            while (j < len(t) and abs(raw[j] - raw[k]) <= STUCK_TOLERANCE_M + slack[j] + slack[k]
+                   and alt[j] > CHECKED_ABOVE_M):
                 j += 1
             if j - k >= 2:
                 moved, held = np.abs(alt[k:j] - alt[k]), t[k:j] - t[k]
@@ -163,6 +171,20 @@ def healthy_holds(log: FlightLog) -> list[HealthyHolds]:
             k = j
         out.append(HealthyHolds(str(log.path.name), vid, holds, longest, drift, rate))
     return out
+
+
+def raw_readings(t: np.ndarray, laser: np.ndarray, vd: np.ndarray) -> np.ndarray:
+    """Each tick's raw reading, from the log's ``laser``: the reading carried by PX4's climb
+    (``-vd``) from tick to tick until a new one comes (docs/flight-log.md); a tick whose value is
+    not its predecessor's carried starts a reading (NaN: no laser)."""
+    raw = np.full(len(t), np.nan)
+    for j in range(len(t)):
+        if not np.isfinite(laser[j]):
+            continue
+        carried = laser[j - 1] - vd[j] * (t[j] - t[j - 1]) if j else np.nan
+        same = np.isfinite(carried) and abs(laser[j] - carried) <= CARRIED_M and np.isfinite(raw[j - 1])
+        raw[j] = raw[j - 1] if same else laser[j]
+    return raw
 
 
 def _num(x: Any) -> float:
@@ -200,8 +222,11 @@ def healthy_section(found: list[HealthyHolds], command: str) -> Section:
     table = markdown_table(["log", "vehicle", "holds", "longest hold (s)", "PX4's altitude moved within a hold, "
                             "worst (m)", "... per second of the hold, holds >= 0.5 s (m/s)"], rows, left=2)
     worst = max((h.worst_drift_m for h in found), default=math.nan)
-    body = (f"Healthy lasers of PX4 flight logs (no `laser_distrusted`), mission ticks above {CHECKED_ABOVE_M:g} m: "
-            f"a hold is readings within {STUCK_TOLERANCE_M:g} m of its first. Worst movement of PX4's altitude "
+    body = (f"Healthy lasers of PX4 flight logs (no `laser_distrusted`), ticks above {CHECKED_ABOVE_M:g} m: a hold "
+            f"is raw readings (the log's carried `laser` undone) within {STUCK_TOLERANCE_M:g} m of its first, and "
+            f"{TICK_S:g} s of carry at `vd` each (a new reading's own carry to its tick): holds at least as long as "
+            "fleetctl's. "
+            "Worst movement of PX4's altitude "
             f"under a held reading: {worst:.2f} m.\n\n{table}")
     return Section("Healthy lasers on PX4 SITL: holds and PX4's altitude under them", command, body)
 

@@ -34,6 +34,19 @@ def test_a_healthy_lasers_holds_and_px4s_altitude_moving_under_them_are_measured
     assert (v2.holds, v2.longest_s, v2.worst_drift_m) == (0, 0.0, 0.0)
 
 
+def test_a_reading_carried_by_px4s_vd_between_readings_is_still_one_hold() -> None:
+    """The log's laser is the reading carried by vd to the tick (docs/flight-log.md): a raw 4.00 m
+    held 1 s at vd = 0.2 m/s down logs 4.00, 3.99, 3.98, 4.00, ... (a new reading every 3 ticks)."""
+    ticks = []
+    for k in range(21):
+        tick = _tick(k * 0.05, [4.0 - 0.01 * (k % 3)], [4.0 - 0.2 * 0.05 * k])
+        tick["vehicles"][0]["vd"] = 0.2
+        ticks.append(tick)
+    found = healthy_holds(FlightLog(path=Path("c.jsonl"), header={"vehicles": ["v0"]}, ticks=ticks, events=[]))
+    assert found[0].holds == 1 and found[0].longest_s == pytest.approx(1.0)
+    assert found[0].worst_drift_m == pytest.approx(0.2)
+
+
 def test_a_laser_stuck_1_m_long_is_named_in_2_s_by_the_commanded_descent_and_stuck_at_h_des_never(
         tmp_path: Path) -> None:
     long = fly_stuck(1.0, "hover", 1, tmp_path / "long.jsonl")
