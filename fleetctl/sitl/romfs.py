@@ -43,10 +43,13 @@ def romfs_for(build: Path, instances: list[int], folder: Path) -> Path:
             for name in dirs:
                 os.chmod(Path(root) / name, 0o755)
         os.chmod(own, 0o755)
-    text = rc.read_text(encoding="utf-8")
-    if SHARED_PORT_LINE in text:
-        rc.write_text(text.replace(SHARED_PORT_LINE, "# (fleetctl sitl: every instance its own API port, 14540 + i)"),
-                      encoding="utf-8")
+    lines = rc.read_text(encoding="utf-8").splitlines(keepends=True)
+    shared = [n for n, line in enumerate(lines) if line.startswith(SHARED_PORT_LINE)]
+    for n in shared:  # the whole line, its comment too
+        lines[n] = "# fleetctl sitl: every instance its own API port, 14540 + i\n"
+    text = "".join(lines)
+    if shared:
+        rc.write_text(text, encoding="utf-8")
     elif "udp_offboard_port_remote=$((14540+px4_instance))" not in text:
         raise RomfsError(f"{etc / _MAVLINK_RC}: not PX4 v1.15's API link lines; cannot give instances "
                            f"{', '.join(str(i) for i in instances if i > STOCK_LAST_OWN_PORT)} their own ports")
