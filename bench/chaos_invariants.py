@@ -417,11 +417,16 @@ def _nothing_new(run: RunRecord, fault: Fault, onset_s: float) -> bool:
         if other.kind in _SILENCING and other.start_s <= fault.start_s < silent_until:
             return True  # its link is silent: nothing of it can be seen
     offset = fault.kind is FaultKind.GNSS_OFFSET  # told by the UWB check, which runs with the laws
-    if not (fault.kind.is_laser or fault.kind.is_uwb or offset):
+    # on PX4 a pilot's takeover is a switch to Hold (SITL has no stick for Position): of a vehicle
+    # fleetctl holds already, or lands, it takes nothing from fleetctl (chaos px4 seed 19)
+    px4_takeover = fault.kind is FaultKind.PILOT_TAKEOVER and run.px4_end is not None
+    if not (fault.kind.is_laser or fault.kind.is_uwb or offset or px4_takeover):
         return False
     k = min(int(np.searchsorted(run.t_s, onset_s)), len(run.t_s) - 1)
     if run.phase[k] not in ("climb", "mission"):
         return True
+    if px4_takeover:
+        return False
     sensor, vid = ("laser" if fault.kind.is_laser else "uwb"), run.ids[fault.vehicle]
     return any(e.get("vehicle") == vid and e["t"] < onset_s and e["level"] != "info" and "px4_severity" not in e
                and sensor in e["text"].lower() for e in run.events)

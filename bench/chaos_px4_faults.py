@@ -177,10 +177,12 @@ class Px4Faults:
         (its nav_state is that mode within a second), None if it followed none or the vehicle
         was not in Offboard (held or landing already: no takeover of fleetctl's)."""
         try:
-            if self.fleet.state(k, where=False).nav_state != NAV_OFFBOARD:
-                self.notes.append(f"px4-{k} not in Offboard at the takeover's time: not made")
-                return None
             for mode, nav in TAKEOVER_MODES:
+                # asked again before each switch: the refused Position takes a second, in which fleetctl
+                # may hold the vehicle itself (chaos px4 seed 19: its Hold 20 ms before the pilot's)
+                if self.fleet.state(k, where=False).nav_state != NAV_OFFBOARD:
+                    self.notes.append(f"px4-{k} not in Offboard at the takeover's {mode}: not made")
+                    return None
                 at = time.time()
                 done = self.fleet.client(k, "commander", "mode", mode)
                 if done.returncode == 0 and wait_for(lambda n=nav: self.fleet.state(k, where=False).nav_state == n,

@@ -512,7 +512,40 @@ def test_a_pilot_takeover_is_the_mode_px4_follows_and_none_of_a_vehicle_not_in_o
     px4 = Px4Faults(fake, (Fault(FaultKind.PILOT_TAKEOVER, 3, 2.0),), {})  # type: ignore[arg-type]
     px4.step(2.5, landing=False)  # in Hold already (the fleet holds): no takeover of fleetctl's to tell
     assert fake.calls == [] and px4.onsets_wall == {}
-    assert px4.notes == ["px4-3 not in Offboard at the takeover's time: not made"]
+    assert px4.notes == ["px4-3 not in Offboard at the takeover's posctl: not made"]
+
+
+def test_a_takeover_is_not_made_once_fleetctl_holds_the_vehicle_during_the_refused_position() -> None:
+    """Chaos px4 seed 19: PX4 refused Position for a second, fleetctl held the fleet meanwhile (another
+    vehicle's failsafe), and the pilot's Hold 20 ms later changed nothing to tell."""
+    from bench.chaos_px4_faults import Px4Faults
+
+    class HeldMeanwhile(_FakePx4):
+        def client(self, k: int, module: str, *args: str):  # noqa: ANN202
+            done = super().client(k, module, *args)
+            if args[:2] == ("mode", "posctl"):
+                self.nav_state = 4  # fleetctl's own Hold came while PX4 refused Position
+            return done
+
+    fake = HeldMeanwhile()
+    px4 = Px4Faults(fake, (Fault(FaultKind.PILOT_TAKEOVER, 1, 2.0),), {})  # type: ignore[arg-type]
+    px4.step(2.5, landing=False)
+    assert fake.calls == [(1, "commander", "mode", "posctl")] and px4.onsets_wall == {}
+    assert px4.notes == ["px4-1 did not follow mode posctl", "px4-1 not in Offboard at the takeover's auto:loiter: "
+                                                             "not made"]
+
+
+def test_on_px4_a_takeover_of_a_vehicle_fleetctl_holds_already_is_not_judged() -> None:
+    """The record of chaos px4 seed 19: the pilot's Hold at 2.0 s, the fleet held by fleetctl from
+    1.9 s: nothing to tell. The same takeover in the mission must be told within 2 s."""
+    takeover = Fault(FaultKind.PILOT_TAKEOVER, 1, 2.0)
+    down = {v: (False, True) for v in IDS}
+    ned = _square(4.0)
+    held = ["mission"] * 19 + ["held"] * 28 + ["land"] * 3
+    assert violations(_record(ned, phase=held, px4_end=down, faults=[(takeover, 2.0)])) == []
+    assert judged_kinds(_record(ned, phase=held, px4_end=down, faults=[(takeover, 2.0)])) == []
+    found = violations(_record(ned, px4_end=down, faults=[(takeover, 2.0)]))
+    assert [(v.invariant, v.vehicle) for v in found] == [(Invariant.FAULT_UNTOLD, "v1")]
 
 
 def test_a_drain_begins_for_the_invariants_when_px4_reads_the_charge_under_the_minimum() -> None:
