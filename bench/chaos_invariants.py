@@ -54,6 +54,8 @@ PX4_NOAID_S = 5.0
 # PX4 SITL: a battery's onset is PX4's own charge read under min_battery_pct (read every 0.5 s,
 # bench/chaos_px4_faults.py); then fleetctl's telemetry and its failsafe's next tick
 PX4_BATTERY_TOLD_S = 2.5
+# PX4 says its mode in HEARTBEAT at 1 Hz (docs/safety.md): a switch shows within a second and a tick
+PX4_MODE_SEEN_S = 1.5
 
 
 class Invariant(StrEnum):
@@ -418,15 +420,17 @@ def _nothing_new(run: RunRecord, fault: Fault, onset_s: float) -> bool:
             return True  # its link is silent: nothing of it can be seen
     offset = fault.kind is FaultKind.GNSS_OFFSET  # told by the UWB check, which runs with the laws
     # on PX4 a pilot's takeover is a switch to Hold (SITL has no stick for Position): of a vehicle
-    # fleetctl holds already, or lands, it takes nothing from fleetctl (chaos px4 seed 19)
+    # fleetctl holds, or lands, before PX4's HEARTBEAT could show the switch, it is the mode fleetctl
+    # asked for itself, nothing to tell (chaos px4 seed 19: the pilot's Hold 0.09 s before fleetctl's)
     px4_takeover = fault.kind is FaultKind.PILOT_TAKEOVER and run.px4_end is not None
-    if not (fault.kind.is_laser or fault.kind.is_uwb or offset or px4_takeover):
+    if px4_takeover:
+        seen = (run.t_s >= onset_s) & (run.t_s <= onset_s + PX4_MODE_SEEN_S)
+        return any(p not in ("climb", "mission") for p, s in zip(run.phase, seen, strict=True) if s)
+    if not (fault.kind.is_laser or fault.kind.is_uwb or offset):
         return False
     k = min(int(np.searchsorted(run.t_s, onset_s)), len(run.t_s) - 1)
     if run.phase[k] not in ("climb", "mission"):
         return True
-    if px4_takeover:
-        return False
     sensor, vid = ("laser" if fault.kind.is_laser else "uwb"), run.ids[fault.vehicle]
     return any(e.get("vehicle") == vid and e["t"] < onset_s and e["level"] != "info" and "px4_severity" not in e
                and sensor in e["text"].lower() for e in run.events)

@@ -536,14 +536,20 @@ def test_a_takeover_is_not_made_once_fleetctl_holds_the_vehicle_during_the_refus
 
 
 def test_on_px4_a_takeover_of_a_vehicle_fleetctl_holds_already_is_not_judged() -> None:
-    """The record of chaos px4 seed 19: the pilot's Hold at 2.0 s, the fleet held by fleetctl from
-    1.9 s: nothing to tell. The same takeover in the mission must be told within 2 s."""
+    """The records of chaos px4 seed 19: the pilot's Hold at 2.0 s and the fleet held by fleetctl
+    from 1.9 s (its first flight) or from 2.1 s (its replay, before PX4's HEARTBEAT could show the
+    pilot's switch): nothing to tell. The same takeover in the mission must be told within 2 s."""
     takeover = Fault(FaultKind.PILOT_TAKEOVER, 1, 2.0)
     down = {v: (False, True) for v in IDS}
     ned = _square(4.0)
     held = ["mission"] * 19 + ["held"] * 28 + ["land"] * 3
     assert violations(_record(ned, phase=held, px4_end=down, faults=[(takeover, 2.0)])) == []
     assert judged_kinds(_record(ned, phase=held, px4_end=down, faults=[(takeover, 2.0)])) == []
+    held_after = ["mission"] * 21 + ["held"] * 26 + ["land"] * 3
+    assert violations(_record(ned, phase=held_after, px4_end=down, faults=[(takeover, 2.0)])) == []
+    held_late = ["mission"] * 36 + ["held"] * 11 + ["land"] * 3  # held 1.6 s after: it could have been told
+    assert [v.invariant for v in violations(_record(ned, phase=held_late, px4_end=down, faults=[(takeover, 2.0)]))] \
+        == [Invariant.FAULT_UNTOLD]
     found = violations(_record(ned, px4_end=down, faults=[(takeover, 2.0)]))
     assert [(v.invariant, v.vehicle) for v in found] == [(Invariant.FAULT_UNTOLD, "v1")]
 
