@@ -337,10 +337,19 @@ def _faults_told(run: RunRecord) -> list[Violation]:
         vid = run.ids[fault.vehicle]
         stall = fault.kind is FaultKind.LOOP_STALL
         kind = "laser_distrusted" if px4 and fault.kind is FaultKind.LASER_STUCK else None
-        if not _told(run, vid, start, start + bound, any_vehicle=stall, fallback=fault.kind.is_uwb, kind=kind):
+        # on PX4 a drain's onset is the bench's own reading of PX4's charge, every 0.5 s: fleetctl's
+        # low_battery may come before it (chaos px4 seed 15: 1.6 s before), and counts from the drain on
+        told_from = _drain_made_s(run, fault, start) if px4 and fault.kind is FaultKind.BATTERY_DRAIN else start
+        if not _told(run, vid, told_from, start + bound, any_vehicle=stall, fallback=fault.kind.is_uwb, kind=kind):
             detail = f"{fault.kind} (value {fault.value:g}): no event within {bound:.1f} s"
             out.append(Violation(Invariant.FAULT_UNTOLD, start, vid, detail, str(fault.kind)))
     return out
+
+
+def _drain_made_s(run: RunRecord, fault: Fault, onset_s: float) -> float:
+    """On PX4, when a drain was made, in log time: the onset less the drain's run to the minimum
+    at ``DRAIN_PCT_S`` from full, the earliest fleetctl could read it low."""
+    return onset_s - (100.0 - run.limits.min_battery_pct) / DRAIN_PCT_S
 
 
 def _notice_bound(run: RunRecord, fault: Fault, onset: float | None) -> float | None:
@@ -426,6 +435,11 @@ def _nothing_new(run: RunRecord, fault: Fault, onset_s: float) -> bool:
     if px4_takeover:
         seen = (run.t_s >= onset_s) & (run.t_s <= onset_s + PX4_MODE_SEEN_S)
         return any(p not in ("climb", "mission") for p, s in zip(run.phase, seen, strict=True) if s)
+    if fault.kind is FaultKind.BATTERY_DRAIN and run.px4_end is not None:
+        # low battery's answer is Land: a fleet landing before fleetctl could read the charge low
+        # (its telemetry, then a tick) is doing it already (chaos px4 seed 14: landing 0.1 s after)
+        seen = (run.t_s >= onset_s) & (run.t_s <= onset_s + PX4_BATTERY_TOLD_S)
+        return any(p == "land" for p, s in zip(run.phase, seen, strict=True) if s)
     if not (fault.kind.is_laser or fault.kind.is_uwb or offset):
         return False
     k = min(int(np.searchsorted(run.t_s, onset_s)), len(run.t_s) - 1)

@@ -571,6 +571,24 @@ def test_a_drain_begins_for_the_invariants_when_px4_reads_the_charge_under_the_m
     assert flown.end_s == math.inf and flown.value == 10.0
 
 
+def test_on_px4_a_drain_is_told_from_its_making_and_not_judged_when_the_fleet_lands_before_it_could_be() -> None:
+    """Chaos px4 seed 15: fleetctl said low_battery 1.6 s before the bench's own reading of PX4's
+    charge (its onset); seed 14: the held fleet began its landing 0.1 s after the onset."""
+    drain = Fault(FaultKind.BATTERY_DRAIN, 1, 2.0, math.inf, 16.8)
+    down = {v: (False, True) for v in IDS}
+    ned = _square(4.0)
+    early = [{"t": 0.4, "level": "error", "vehicle": "v1", "kind": "low_battery", "text": "battery 23 % below 25 %"}]
+    assert violations(_record(ned, px4_end=down, faults=[(drain, 2.0)], events=early)) == []
+    found = violations(_record(ned, px4_end=down, faults=[(drain, 2.0)]))
+    assert [(v.invariant, v.fault) for v in found] == [(Invariant.FAULT_UNTOLD, "battery_drain")]
+    before = [{**early[0], "t": -2.0}]  # before the drain could have been read low: not its telling
+    assert [v.invariant for v in violations(_record(ned, px4_end=down, faults=[(drain, 2.0)], events=before))] == [
+        Invariant.FAULT_UNTOLD]
+    landing = ["mission"] * 21 + ["land"] * 29
+    assert violations(_record(ned, phase=landing, px4_end=down, faults=[(drain, 2.0)])) == []
+    assert judged_kinds(_record(ned, phase=landing, px4_end=down, faults=[(drain, 2.0)])) == []
+
+
 def test_on_px4_a_stuck_laser_is_told_within_1_25_s_unless_within_half_a_metre_of_h_des() -> None:
     limits = Limits(h_des_m=4.0)
     assert notice_bound_s(Fault(FaultKind.LASER_STUCK, 0, 5.0, math.inf, 1.2), limits, px4=True) == 1.25
