@@ -54,6 +54,8 @@ PX4_NOAID_S = 5.0
 # PX4 SITL: a battery's onset is PX4's own charge read under min_battery_pct (read every 0.5 s,
 # bench/chaos_px4_faults.py); then fleetctl's telemetry and its failsafe's next tick
 PX4_BATTERY_TOLD_S = 2.5
+# PX4 says its mode in HEARTBEAT at 1 Hz (docs/safety.md): a switch shows within a second and a tick
+PX4_MODE_SEEN_S = 1.5
 
 
 class Invariant(StrEnum):
@@ -66,6 +68,7 @@ class Invariant(StrEnum):
     FAULT_UNTOLD = "fault not an event in time"
     WRONG_MODULE = "a UWB module distrusted for another's GNSS"
     SECOND_FLEETCTL = "a second fleetctl not refused"
+    NO_FLIGHT_LOG = "no flight log"  # fleetctl logs every flight, a refused one too (bench/chaos_result.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -334,10 +337,19 @@ def _faults_told(run: RunRecord) -> list[Violation]:
         vid = run.ids[fault.vehicle]
         stall = fault.kind is FaultKind.LOOP_STALL
         kind = "laser_distrusted" if px4 and fault.kind is FaultKind.LASER_STUCK else None
-        if not _told(run, vid, start, start + bound, any_vehicle=stall, fallback=fault.kind.is_uwb, kind=kind):
+        # on PX4 a drain's onset is the bench's own reading of PX4's charge, every 0.5 s: fleetctl's
+        # low_battery may come before it (chaos px4 seed 15: 1.6 s before), and counts from the drain on
+        told_from = _drain_made_s(run, fault, start) if px4 and fault.kind is FaultKind.BATTERY_DRAIN else start
+        if not _told(run, vid, told_from, start + bound, any_vehicle=stall, fallback=fault.kind.is_uwb, kind=kind):
             detail = f"{fault.kind} (value {fault.value:g}): no event within {bound:.1f} s"
             out.append(Violation(Invariant.FAULT_UNTOLD, start, vid, detail, str(fault.kind)))
     return out
+
+
+def _drain_made_s(run: RunRecord, fault: Fault, onset_s: float) -> float:
+    """On PX4, when a drain was made, in log time: the onset less the drain's run to the minimum
+    at ``DRAIN_PCT_S`` from full, the earliest fleetctl could read it low."""
+    return onset_s - (100.0 - run.limits.min_battery_pct) / DRAIN_PCT_S
 
 
 def _notice_bound(run: RunRecord, fault: Fault, onset: float | None) -> float | None:
@@ -416,6 +428,18 @@ def _nothing_new(run: RunRecord, fault: Fault, onset_s: float) -> bool:
         if other.kind in _SILENCING and other.start_s <= fault.start_s < silent_until:
             return True  # its link is silent: nothing of it can be seen
     offset = fault.kind is FaultKind.GNSS_OFFSET  # told by the UWB check, which runs with the laws
+    # on PX4 a pilot's takeover is a switch to Hold (SITL has no stick for Position): of a vehicle
+    # fleetctl holds, or lands, before PX4's HEARTBEAT could show the switch, it is the mode fleetctl
+    # asked for itself, nothing to tell (chaos px4 seed 19: the pilot's Hold 0.09 s before fleetctl's)
+    px4_takeover = fault.kind is FaultKind.PILOT_TAKEOVER and run.px4_end is not None
+    if px4_takeover:
+        seen = (run.t_s >= onset_s) & (run.t_s <= onset_s + PX4_MODE_SEEN_S)
+        return any(p not in ("climb", "mission") for p, s in zip(run.phase, seen, strict=True) if s)
+    if fault.kind is FaultKind.BATTERY_DRAIN and run.px4_end is not None:
+        # low battery's answer is Land: a fleet landing before fleetctl could read the charge low
+        # (its telemetry, then a tick) is doing it already (chaos px4 seed 14: landing 0.1 s after)
+        seen = (run.t_s >= onset_s) & (run.t_s <= onset_s + PX4_BATTERY_TOLD_S)
+        return any(p == "land" for p, s in zip(run.phase, seen, strict=True) if s)
     if not (fault.kind.is_laser or fault.kind.is_uwb or offset):
         return False
     k = min(int(np.searchsorted(run.t_s, onset_s)), len(run.t_s) - 1)

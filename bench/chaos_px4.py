@@ -1,7 +1,8 @@
 """The chaos campaign against real PX4 v1.15 SITL (SIH): ``python -m bench chaos --backend px4``.
 
 One fleet for the whole campaign, as a user starts it: ``fleetctl sitl -n 4 --base-instance 4
---write-config F`` in a private network namespace (instances 4-7; the PX4 tests use 0-3), then
+--write-config F`` in a private network namespace (instances 4-7 unless ``--base-instance``
+says otherwise; the PX4 tests use 0-3), then
 ``fleetctl params apply -c F --yes`` once (``bench/px4_fleet.py``). Before each run the fleet must
 be landed, disarmed and armable by PX4's own account: what is not is tidied as a pilot would
 (land, Hold), and a fleet still not ready is booted anew, counted in :attr:`Px4Campaign.boots`.
@@ -33,13 +34,14 @@ from bench.chaos_invariants import judged_kinds, violations
 from bench.chaos_px4_faults import KNOBS, Px4Faults
 from bench.chaos_px4_record import px4_record
 from bench.chaos_schedule import ChaosRun
-from bench.chaos_sim import RunResult
+from bench.chaos_result import RunResult, unflown_result
 from bench.px4_fleet import SitlFleet, not_armable_at_preflight
+from bench.px4_state import Px4State
 from bench.realpath import LogTail
 from fleetctl.config import load_config
 from fleetctl.flightlog import read_flight_log
 
-__all__ = ["BASE_INSTANCE", "SECTIONS", "Px4Campaign", "SecondFleetctl", "flight_argv"]
+__all__ = ["BASE_INSTANCE", "SECTIONS", "Px4Campaign", "Px4Ending", "SecondFleetctl", "flight_argv", "judged_run"]
 
 BASE_INSTANCE = 4
 # the PX4 tests' fault rows (tests/px4/test_px4_flights.py): a busy machine must not trip the
@@ -68,6 +70,7 @@ class Px4Campaign:
     """The campaign's fleet: booted on entering, stopped by its own handle on leaving (any exit)."""
 
     directory: Path
+    base_instance: int = BASE_INSTANCE  # PX4's -i of the first vehicle (--base-instance of fleetctl sitl)
     boots: int = 0
     tidied: int = 0
     notes: list[str] = field(default_factory=list)
@@ -88,7 +91,7 @@ class Px4Campaign:
         self.boots += 1
         directory = self.directory / f"fleet-{self.boots}"
         shutil.rmtree(directory, ignore_errors=True)  # a fleet file left by an earlier campaign is not this fleet's
-        fleet = self.fleet = SitlFleet(directory, base_instance=BASE_INSTANCE, uwb=False)
+        fleet = self.fleet = SitlFleet(directory, base_instance=self.base_instance, uwb=False)
         fleet.start()
         applied = fleet.fleetctl("params", "apply", "-c", str(fleet.config), "--yes", timeout_s=120)
         if applied.returncode != 0:
@@ -151,19 +154,37 @@ class Px4Campaign:
             return RunResult(run, log_path, -1, "hung", (), error=why), False
         if not faults.onsets_wall and not_armable_at_preflight(process.returncode, err):
             return RunResult(run, log_path, process.returncode, "arm denied", ()), True
-        try:
-            outcome = json.loads(out.strip().splitlines()[-1])
-        except (json.JSONDecodeError, IndexError):
-            tail = err.strip().splitlines()[-1:] or ["no output"]
-            return RunResult(run, log_path, process.returncode, "crashed", (),
-                             error=f"exit {process.returncode}: {tail[0]}"), False
-        if not log_path.exists():
-            return RunResult(run, log_path, process.returncode, outcome.get("end_reason", ""), ()), False
-        log = read_flight_log(log_path)
-        record = px4_record(log, outcome, faults.as_flown(_started_wall(log.header)), px4_end)
-        record.second_fleetctl = second_end
-        return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)),
-                         judged=tuple(judged_kinds(record))), False
+        ended = Px4Ending(process.returncode, out, err, px4_end, second_end)
+        return judged_run(run, log_path, ended, faults), False
+
+
+@dataclass(frozen=True, slots=True)
+class Px4Ending:
+    """How a PX4 run's fleetctl ended: its exit code, stdout and stderr; PX4's own state read after
+    it (``SitlFleet.states``; empty when unread) and the second fleetctl's end (None: none)."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+    px4_end: dict[int, Px4State]
+    second: tuple[int, str] | None = None
+
+
+def judged_run(run: ChaosRun, log_path: Path, ended: Px4Ending, faults: Px4Faults) -> RunResult:
+    """The flight judged from fleetctl's outcome (its last stdout line), its log and PX4's state
+    after it; a refusal or a missing log as ``bench/chaos_result.py`` says."""
+    try:
+        outcome = json.loads(ended.stdout.strip().splitlines()[-1])
+    except (json.JSONDecodeError, IndexError):
+        tail = ended.stderr.strip().splitlines()[-1:] or ["no output"]
+        return RunResult(run, log_path, ended.returncode, "crashed", (), error=f"exit {ended.returncode}: {tail[0]}")
+    if (unflown := unflown_result(run, log_path, outcome)) is not None:
+        return unflown
+    log = read_flight_log(log_path)
+    record = px4_record(log, outcome, faults.as_flown(_started_wall(log.header)), ended.px4_end)
+    record.second_fleetctl = ended.second
+    return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)),
+                     judged=tuple(judged_kinds(record)))
 
 
 def _started_wall(header: dict[str, Any]) -> float:

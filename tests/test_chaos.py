@@ -341,6 +341,15 @@ def test_the_campaign_table_says_how_many_runs_judged_each_kind() -> None:
     assert "| autopilot_reboot | 2 | 2 | 0 |" in table and "| laser_stuck | 2 | 0 | 0 |" in table
 
 
+def test_a_simulator_run_says_which_of_its_faults_were_judged_as_the_other_backends_do(tmp_path: Path) -> None:
+    """Seed 30: a track with a noisy UWB module at 7.1 s, a laser stuck at 6.6 s and a stalled loop
+    at 28.6 s; each judged, so the chaos-sim table counts it under "judged in runs"."""
+    result = fly_sim_run(draw_run(30), tmp_path)
+    assert result.judged == ("uwb_noise", "laser_stuck", "loop_stall") and result.violations == ()
+    table = section([result], Backend.SIM, "cmd", 1.0).markdown()
+    assert "| laser_stuck | 1 | 1 | 0 |" in table and "| loop_stall | 1 | 1 | 0 |" in table
+
+
 # --- seeds flown in the simulator ------------------------------------------------------------
 
 SEEDS = [
@@ -505,7 +514,46 @@ def test_a_pilot_takeover_is_the_mode_px4_follows_and_none_of_a_vehicle_not_in_o
     px4 = Px4Faults(fake, (Fault(FaultKind.PILOT_TAKEOVER, 3, 2.0),), {})  # type: ignore[arg-type]
     px4.step(2.5, landing=False)  # in Hold already (the fleet holds): no takeover of fleetctl's to tell
     assert fake.calls == [] and px4.onsets_wall == {}
-    assert px4.notes == ["px4-3 not in Offboard at the takeover's time: not made"]
+    assert px4.notes == ["px4-3 not in Offboard at the takeover's posctl: not made"]
+
+
+def test_a_takeover_is_not_made_once_fleetctl_holds_the_vehicle_during_the_refused_position() -> None:
+    """Chaos px4 seed 19: PX4 refused Position for a second, fleetctl held the fleet meanwhile (another
+    vehicle's failsafe), and the pilot's Hold 20 ms later changed nothing to tell."""
+    from bench.chaos_px4_faults import Px4Faults
+
+    class HeldMeanwhile(_FakePx4):
+        def client(self, k: int, module: str, *args: str):  # noqa: ANN202
+            done = super().client(k, module, *args)
+            if args[:2] == ("mode", "posctl"):
+                self.nav_state = 4  # fleetctl's own Hold came while PX4 refused Position
+            return done
+
+    fake = HeldMeanwhile()
+    px4 = Px4Faults(fake, (Fault(FaultKind.PILOT_TAKEOVER, 1, 2.0),), {})  # type: ignore[arg-type]
+    px4.step(2.5, landing=False)
+    assert fake.calls == [(1, "commander", "mode", "posctl")] and px4.onsets_wall == {}
+    assert px4.notes == ["px4-1 did not follow mode posctl", "px4-1 not in Offboard at the takeover's auto:loiter: "
+                                                             "not made"]
+
+
+def test_on_px4_a_takeover_of_a_vehicle_fleetctl_holds_already_is_not_judged() -> None:
+    """The records of chaos px4 seed 19: the pilot's Hold at 2.0 s and the fleet held by fleetctl
+    from 1.9 s (its first flight) or from 2.1 s (its replay, before PX4's HEARTBEAT could show the
+    pilot's switch): nothing to tell. The same takeover in the mission must be told within 2 s."""
+    takeover = Fault(FaultKind.PILOT_TAKEOVER, 1, 2.0)
+    down = {v: (False, True) for v in IDS}
+    ned = _square(4.0)
+    held = ["mission"] * 19 + ["held"] * 28 + ["land"] * 3
+    assert violations(_record(ned, phase=held, px4_end=down, faults=[(takeover, 2.0)])) == []
+    assert judged_kinds(_record(ned, phase=held, px4_end=down, faults=[(takeover, 2.0)])) == []
+    held_after = ["mission"] * 21 + ["held"] * 26 + ["land"] * 3
+    assert violations(_record(ned, phase=held_after, px4_end=down, faults=[(takeover, 2.0)])) == []
+    held_late = ["mission"] * 36 + ["held"] * 11 + ["land"] * 3  # held 1.6 s after: it could have been told
+    assert [v.invariant for v in violations(_record(ned, phase=held_late, px4_end=down, faults=[(takeover, 2.0)]))] \
+        == [Invariant.FAULT_UNTOLD]
+    found = violations(_record(ned, px4_end=down, faults=[(takeover, 2.0)]))
+    assert [(v.invariant, v.vehicle) for v in found] == [(Invariant.FAULT_UNTOLD, "v1")]
 
 
 def test_a_drain_begins_for_the_invariants_when_px4_reads_the_charge_under_the_minimum() -> None:
@@ -523,6 +571,24 @@ def test_a_drain_begins_for_the_invariants_when_px4_reads_the_charge_under_the_m
     (flown, onset), = px4.as_flown(px4.onsets_wall[0] - 10.0)
     assert flown.start_s == onset == pytest.approx(px4.low_wall[0] - px4.onsets_wall[0] + 10.0)
     assert flown.end_s == math.inf and flown.value == 10.0
+
+
+def test_on_px4_a_drain_is_told_from_its_making_and_not_judged_when_the_fleet_lands_before_it_could_be() -> None:
+    """Chaos px4 seed 15: fleetctl said low_battery 1.6 s before the bench's own reading of PX4's
+    charge (its onset); seed 14: the held fleet began its landing 0.1 s after the onset."""
+    drain = Fault(FaultKind.BATTERY_DRAIN, 1, 2.0, math.inf, 16.8)
+    down = {v: (False, True) for v in IDS}
+    ned = _square(4.0)
+    early = [{"t": 0.4, "level": "error", "vehicle": "v1", "kind": "low_battery", "text": "battery 23 % below 25 %"}]
+    assert violations(_record(ned, px4_end=down, faults=[(drain, 2.0)], events=early)) == []
+    found = violations(_record(ned, px4_end=down, faults=[(drain, 2.0)]))
+    assert [(v.invariant, v.fault) for v in found] == [(Invariant.FAULT_UNTOLD, "battery_drain")]
+    before = [{**early[0], "t": -2.0}]  # before the drain could have been read low: not its telling
+    assert [v.invariant for v in violations(_record(ned, px4_end=down, faults=[(drain, 2.0)], events=before))] == [
+        Invariant.FAULT_UNTOLD]
+    landing = ["mission"] * 21 + ["land"] * 29
+    assert violations(_record(ned, phase=landing, px4_end=down, faults=[(drain, 2.0)])) == []
+    assert judged_kinds(_record(ned, phase=landing, px4_end=down, faults=[(drain, 2.0)])) == []
 
 
 def test_on_px4_a_stuck_laser_is_told_within_1_25_s_unless_within_half_a_metre_of_h_des() -> None:
@@ -606,3 +672,56 @@ def test_on_px4_exit_3_is_said_exactly_when_px4_has_a_vehicle_armed_or_in_the_ai
     assert len(found) == 1 and "not down by PX4's account: v1" in found[0].detail
     found = violations(_record(ned, px4_end=down, outcome=_outcome(exit_code=3, reason="failsafe: x")))
     assert [v.invariant for v in found] == [Invariant.EXIT_CODE] and "account: none" in found[0].detail
+
+
+# --- a refusal's log, and no log at all -------------------------------------------------------
+
+
+def _refused(path: Path, reason: str = "preflight failed") -> dict:
+    """A refusal as fleetctl writes it (fleetctl/flight/refusal.py): its log at ``path``, its outcome."""
+    from fleetctl.control.step import Goal
+    from fleetctl.flight.refusal import Refusal, refused_flight
+
+    code, outcome = refused_flight(default_config(), Goal("hover"), path, Refusal(reason, "v1 armable: not armable"))
+    assert code == 1
+    return outcome
+
+
+def test_a_refusal_is_a_log_saying_refused_and_no_log_at_all_is_a_violation_on_every_backend(tmp_path: Path) -> None:
+    """The old rule read a missing log as a refusal: no violation. A refusal now writes a log whose
+    header says ``refused``; a run with no log is fleetctl's or the harness's failure, named."""
+    import json
+    import subprocess
+
+    from bench.chaos_emulated import judged_run as judged_emulated
+    from bench.chaos_px4 import Px4Ending
+    from bench.chaos_px4 import judged_run as judged_px4
+    from bench.chaos_px4_faults import Px4Faults
+    from bench.chaos_result import unflown_result
+
+    run = draw_run(3, Backend.EMULATOR)
+    refused_log = tmp_path / "refused.jsonl"
+    outcome = _refused(refused_log)
+    missing = tmp_path / "never-written.jsonl"
+    faults = Px4Faults(_FakePx4(), (), {})  # type: ignore[arg-type]
+    truth = tmp_path / "no-truth"  # a refusal is judged without the emulator's truth
+
+    def judge(path: Path, said: dict) -> list:
+        stdout = json.dumps(said) + "\n"
+        results = [unflown_result(run, path, said),
+                   judged_emulated(run, path, subprocess.CompletedProcess(["fleetctl"], said["exit_code"], stdout, ""),
+                                   truth),
+                   judged_px4(run, path, Px4Ending(said["exit_code"], stdout, "", {}), faults)]
+        assert all(r is not None for r in results)
+        return results  # type: ignore[return-value]
+
+    for result in judge(refused_log, outcome):
+        assert (result.exit_code, result.end_reason, result.violations) == (1, "preflight failed", ())
+    for result in judge(missing, {**outcome, "flight_log": None}):
+        assert [v.invariant for v in result.violations] == [Invariant.NO_FLIGHT_LOG]
+        assert f"{missing} was not written (exit 1, 'preflight failed'" in str(result.violations[0])
+    for result in judge(refused_log, {**outcome, "exit_code": 0}):  # a refusal must exit 1
+        assert [v.invariant for v in result.violations] == [Invariant.EXIT_CODE]
+        assert "a refusal ('preflight failed' by its log) ended exit 0" in result.violations[0].detail
+    table = section(judge(missing, outcome)[:1], Backend.EMULATOR, "cmd", 1.0).markdown()
+    assert "| no flight log | 1 | 3 |" in table
