@@ -1,5 +1,8 @@
 """``fleetctl sitl``'s parts that need no PX4: finding a build, instance locks, the fleet file, the
-GCS link's reading of PX4's messages, and the UWB modules computed from PX4's positions."""
+GCS link's reading of PX4's messages, and the UWB modules computed from PX4's positions.
+
+Over 300 lines: one command's parts without PX4, sharing the fake build and the PX4 message helpers.
+"""
 
 from __future__ import annotations
 
