@@ -20,7 +20,7 @@ import numpy as np
 
 from bench.chaos_invariants import Limits, RunRecord, judged_kinds, violations
 from bench.chaos_schedule import ChaosRun
-from bench.chaos_result import RunResult, unflown_result
+from bench.chaos_result import RunResult, outcome_or_result
 from fleetctl.flightlog import FlightLog, read_flight_log
 from fleetctl.sim.emulate.ports import free_base_port
 
@@ -70,13 +70,9 @@ def fly_emulated_run(run: ChaosRun, log_dir: Path) -> RunResult:
 def judged_run(run: ChaosRun, log_path: Path, flight: subprocess.CompletedProcess[str], truth_path: Path) -> RunResult:
     """The flight judged from fleetctl's outcome (its last stdout line), its log and the emulator's
     truth; a refusal or a missing log as ``bench/chaos_result.py`` says."""
-    try:
-        outcome = json.loads(flight.stdout.strip().splitlines()[-1])
-    except (json.JSONDecodeError, IndexError):
-        tail = flight.stderr.strip().splitlines()[-1:] or ["no output"]
-        return RunResult(run, log_path, flight.returncode, "crashed", (), error=f"exit {flight.returncode}: {tail[0]}")
-    if (unflown := unflown_result(run, log_path, outcome)) is not None:
-        return unflown
+    outcome = outcome_or_result(run, log_path, flight.returncode, flight.stdout, flight.stderr)
+    if isinstance(outcome, RunResult):
+        return outcome
     record = _record(run, read_flight_log(log_path), outcome, truth_path)
     return RunResult(run, log_path, outcome["exit_code"], outcome["end_reason"], tuple(violations(record)),
                      judged=tuple(judged_kinds(record)))

@@ -19,7 +19,6 @@ flight whose arm PX4 denied for its own checks is flown once more, as an operato
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import shutil
 import signal
@@ -34,7 +33,7 @@ from bench.chaos_invariants import judged_kinds, violations
 from bench.chaos_px4_faults import KNOBS, Px4Faults
 from bench.chaos_px4_record import px4_record
 from bench.chaos_schedule import ChaosRun
-from bench.chaos_result import RunResult, unflown_result
+from bench.chaos_result import RunResult, outcome_or_result
 from bench.px4_fleet import SitlFleet, not_armable_at_preflight
 from bench.px4_state import Px4State
 from bench.realpath import LogTail
@@ -173,13 +172,9 @@ class Px4Ending:
 def judged_run(run: ChaosRun, log_path: Path, ended: Px4Ending, faults: Px4Faults) -> RunResult:
     """The flight judged from fleetctl's outcome (its last stdout line), its log and PX4's state
     after it; a refusal or a missing log as ``bench/chaos_result.py`` says."""
-    try:
-        outcome = json.loads(ended.stdout.strip().splitlines()[-1])
-    except (json.JSONDecodeError, IndexError):
-        tail = ended.stderr.strip().splitlines()[-1:] or ["no output"]
-        return RunResult(run, log_path, ended.returncode, "crashed", (), error=f"exit {ended.returncode}: {tail[0]}")
-    if (unflown := unflown_result(run, log_path, outcome)) is not None:
-        return unflown
+    outcome = outcome_or_result(run, log_path, ended.returncode, ended.stdout, ended.stderr)
+    if isinstance(outcome, RunResult):
+        return outcome
     log = read_flight_log(log_path)
     record = px4_record(log, outcome, faults.as_flown(_started_wall(log.header)), ended.px4_end)
     record.second_fleetctl = ended.second

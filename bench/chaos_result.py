@@ -13,6 +13,7 @@ a refusal.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +23,7 @@ from bench.chaos_invariants import Invariant, Violation
 from bench.chaos_schedule import ChaosRun
 from fleetctl.flightlog import FlightLogError, read_flight_log
 
-__all__ = ["RunResult", "unflown_result"]
+__all__ = ["RunResult", "outcome_or_result", "unflown_result"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,3 +58,15 @@ def unflown_result(run: ChaosRun, log_path: Path, outcome: dict[str, Any]) -> Ru
                                f"a refusal ({header['refused']!r} by its log) ended exit {code}, {reason!r}, "
                                f"refused={outcome.get('refused')}"))
     return RunResult(run, log_path, code, reason, tuple(found))
+
+
+def outcome_or_result(run: ChaosRun, log_path: Path, returncode: int, stdout: str,
+                      stderr: str) -> dict[str, Any] | RunResult:
+    """fleetctl's ``--json`` outcome (its last stdout line) of a flight to judge, or the run's result
+    when there is none to judge: a crash (no outcome), a refusal or a missing log (:func:`unflown_result`)."""
+    try:
+        outcome = json.loads(stdout.strip().splitlines()[-1])
+    except (json.JSONDecodeError, IndexError):
+        tail = stderr.strip().splitlines()[-1:] or ["no output"]
+        return RunResult(run, log_path, returncode, "crashed", (), error=f"exit {returncode}: {tail[0]}")
+    return unflown_result(run, log_path, outcome) or outcome
