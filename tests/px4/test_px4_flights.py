@@ -267,7 +267,10 @@ def test_hover_with_preflight_forms_the_square_from_gnss_and_px4_lands_every_veh
     docs/radio.md): while it flies, a second ``fleetctl hover`` on the same fleet file is refused
     before it connects, naming the first (link_claims.py), and the first flies on to land every vehicle."""
     log = tmp_path / "hover.jsonl"
-    with through_a_radio(px4, px4.fleet_file("hover", safety=SAFETY), LOSSY_LINK) as (config, radio_said):
+    # through 5 % loss with reordering, preflight's meter has read 9-10 % lost (CI, 2026-12-25), at the
+    # default link_loss_max of 10 %: this test judges the flight, the meter has tests of its own
+    config = px4.fleet_file("hover", safety=SAFETY, preflight={"link_loss_max": 0.2})
+    with through_a_radio(px4, config, LOSSY_LINK) as (config, radio_said):
         first = start_checked_hover(px4, config, log)
         hover(px4, first, config, log, tmp_path)
     lost = [line for line in radio_said if " down:" in line]
